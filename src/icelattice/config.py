@@ -1,0 +1,223 @@
+"""Configuration: defaults, validation against the JSON schema, overrides, hash.
+
+The schema (``data/config.schema.yaml``, also linked from
+``workflow/schemas/``) is the single source of truth for keys, types, ranges
+and defaults. Every entry point (command line, Snakemake workflow, Python API)
+goes through :func:`resolve_config`, so a bad key or value is reported the
+same way everywhere, before anything runs.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import re
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import yaml
+from jsonschema import Draft202012Validator
+
+
+class ConfigError(ValueError):
+    """A configuration key has a bad value; the message names key, value and range."""
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that reads ``1e7`` and ``1.0e7`` as floats (YAML 1.2), as users write them."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |\.[0-9_]+(?:[eE][-+][0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."),
+)
+
+
+def read_yaml(text: str):
+    """Parse YAML text with floats read as YAML 1.2 does."""
+    return yaml.load(text, Loader=_Loader)
+
+
+def _coerce_numbers(node_schema: Mapping, value: Any) -> Any:
+    """Turn numeric strings (``"1e7"`` from a YAML 1.1 reader) into numbers where the schema wants one."""
+    if isinstance(value, dict):
+        props = node_schema.get("properties", {})
+        return {k: _coerce_numbers(props.get(k, {}), v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_coerce_numbers(node_schema.get("items", {}), v) for v in value]
+    types = node_schema.get("type")
+    types = types if isinstance(types, list) else [types]
+    if isinstance(value, str) and "number" in types:
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
+@lru_cache(maxsize=1)
+def schema() -> dict:
+    """The configuration JSON schema as a dict."""
+    text = resources.files("icelattice").joinpath("data/config.schema.yaml").read_text()
+    return read_yaml(text)
+
+
+def _fill_defaults(node_schema: Mapping, value: Any) -> Any:
+    if node_schema.get("type") == "object" or "properties" in node_schema:
+        if value is None:
+            value = copy.deepcopy(node_schema.get("default", {}))
+        if not isinstance(value, dict):
+            return value  # the validator reports the type error
+        out = dict(value)
+        for key, sub in node_schema.get("properties", {}).items():
+            if key in out:
+                out[key] = _fill_defaults(sub, out[key])
+            elif "default" in sub:
+                out[key] = _fill_defaults(sub, copy.deepcopy(sub["default"]))
+        return out
+    return value
+
+
+def defaults() -> dict:
+    """The complete default configuration (the paper's velocity study)."""
+    return _fill_defaults(schema(), {})
+
+
+def _allowed(err) -> str:
+    s = err.schema
+    if "enum" in s:
+        return "one of " + ", ".join(repr(v) for v in s["enum"])
+    lo = s.get("minimum", s.get("exclusiveMinimum"))
+    hi = s.get("maximum", s.get("exclusiveMaximum"))
+    if lo is not None or hi is not None:
+        left = "[" if "minimum" in s else "("
+        right = "]" if "maximum" in s else ")"
+        lo_s = "-inf" if lo is None else f"{lo:g}"
+        hi_s = "inf" if hi is None else f"{hi:g}"
+        kind = s.get("type", "number")
+        return f"{'an' if str(kind)[0] in 'aeiou' else 'a'} {kind} in {left}{lo_s}, {hi_s}{right}"
+    if "type" in s:
+        t = s["type"]
+        return "of type " + (" or ".join(t) if isinstance(t, list) else t)
+    if "minItems" in s:
+        return f"a list of at least {s['minItems']} item(s)"
+    return "as the schema says"
+
+
+def _format_error(err) -> str:
+    key = ".".join(str(p) for p in err.absolute_path) or "<top level>"
+    if err.validator == "additionalProperties":
+        known = sorted(err.schema.get("properties", {}))
+        extra = sorted(set(err.instance) - set(known))
+        where = f"under '{key}'" if err.absolute_path else "at the top level"
+        return (f"unknown config key(s) {', '.join(repr(e) for e in extra)} {where}; "
+                f"allowed keys: {', '.join(known)}")
+    if err.validator == "minItems":
+        return f"config key '{key}' = {err.instance!r} must not be empty ({_allowed(err)})"
+    return f"config key '{key}' = {err.instance!r} is invalid: allowed {_allowed(err)}"
+
+
+def validate(config: Mapping) -> None:
+    """Raise :class:`ConfigError` listing every schema violation, key by key."""
+    validator = Draft202012Validator(schema())
+    errors = sorted(validator.iter_errors(config), key=lambda e: list(map(str, e.absolute_path)))
+    if errors:
+        raise ConfigError("invalid configuration:\n  " + "\n  ".join(_format_error(e) for e in errors))
+    _check_consistency(config)
+
+
+def _check_consistency(cfg: Mapping) -> None:
+    """Checks across keys that a JSON schema cannot express."""
+    sh, st, lo = cfg["sheet"], cfg["structure"], cfg["loading"]
+    for key in ("length_m", "width_m"):
+        if sh[key] < sh["spacing_m"]:
+            raise ConfigError(f"config key 'sheet.{key}' = {sh[key]!r} must be at least "
+                              f"sheet.spacing_m = {sh['spacing_m']!r} (one lattice cell)")
+    if st["kind"] == "indenter":
+        if st["width_m"] is None:
+            raise ConfigError("config key 'structure.width_m' is required for structure.kind 'indenter'")
+    if st["center_y_m"] is not None and not (0.0 <= st["center_y_m"] <= sh["width_m"]):
+        raise ConfigError(f"config key 'structure.center_y_m' = {st['center_y_m']!r}: the structure "
+                          f"must face the sheet, allowed [0, {sh['width_m']:g}] (sheet.width_m)")
+    if st["kind"] == "indenter" and st["width_m"] is not None and st["width_m"] > 10 * sh["width_m"]:
+        raise ConfigError(f"config key 'structure.width_m' = {st['width_m']!r} is allowed up to "
+                          f"10 x sheet.width_m = {10 * sh['width_m']:g}")
+    if lo["end_time_s"] is not None and not math.isfinite(lo["end_time_s"]):
+        raise ConfigError("config key 'loading.end_time_s' must be finite")
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Parse ``section.key=value`` (value read as YAML) into (path, value)."""
+    if "=" not in text:
+        raise ConfigError(f"override {text!r} must look like section.key=value, e.g. solver.alpha=0")
+    key, raw = text.split("=", 1)
+    path = [p for p in key.strip().split(".") if p]
+    if not path:
+        raise ConfigError(f"override {text!r} has an empty key")
+    try:
+        value = read_yaml(raw) if raw.strip() else None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"override {text!r}: value is not valid YAML ({exc.problem})") from None
+    return path, value
+
+
+def apply_overrides(config: dict, overrides: Iterable[str]) -> dict:
+    """Return a copy of ``config`` with ``--set`` style overrides applied."""
+    out = copy.deepcopy(config)
+    for text in overrides or ():
+        path, value = parse_override(text)
+        node = out
+        for p in path[:-1]:
+            if not isinstance(node.get(p), dict):
+                node[p] = {} if p not in node else node[p]
+                if not isinstance(node[p], dict):
+                    raise ConfigError(f"override {text!r}: '{p}' is not a section")
+            node = node[p]
+        node[path[-1]] = value
+    return out
+
+
+def resolve_config(config: Mapping | None = None, overrides: Iterable[str] = ()) -> dict:
+    """Merge ``config`` and overrides over the defaults and validate the result."""
+    raw = apply_overrides(dict(config or {}), overrides)
+    if not isinstance(raw, dict):
+        raise ConfigError("the configuration must be a mapping of sections")
+    filled = _fill_defaults(schema(), _coerce_numbers(schema(), raw))
+    validate(filled)
+    return filled
+
+
+def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -> dict:
+    """Read a YAML config file (or none: defaults) and resolve it."""
+    raw: dict = {}
+    if path is not None:
+        p = Path(path)
+        if not p.is_file():
+            raise ConfigError(f"config file {str(p)!r} does not exist")
+        try:
+            raw = read_yaml(p.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"config file {str(p)!r} is not valid YAML: {exc}") from None
+        if not isinstance(raw, dict):
+            raise ConfigError(f"config file {str(p)!r} must hold a mapping of sections")
+    return resolve_config(raw, overrides)
+
+
+def physics_config(config: Mapping) -> dict:
+    """The part of a config that determines a realisation's numbers."""
+    return {k: v for k, v in config.items() if k != "study"} | {
+        "study": {"seed": config["study"]["seed"]}}
+
+
+def config_hash(config: Mapping) -> str:
+    """Short SHA-256 of the canonical JSON of a resolved config."""
+    text = json.dumps(config, sort_keys=True, separators=(",", ":"), default=float)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]

@@ -1,0 +1,94 @@
+# JSON schema (draft 2020-12, written as YAML) for an icelattice configuration.
+# Every key has a default; the defaults are the paper's velocity study
+# (Dorival, Metrikine & Simone, OMAE 2008, section 4, Table 1).
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: icelattice configuration
+type: object
+additionalProperties: false
+default: {}
+properties:
+  study:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      seed: {type: integer, minimum: 0, default: 2008, description: "study seed; realisation seeds are SeedSequence((seed, velocity index, realisation index))"}
+      velocities_m_s:
+        type: array
+        minItems: 1
+        items: {type: number, exclusiveMinimum: 0, maximum: 50}
+        default: [0.1, 0.2, 0.3, 0.4, 0.5]
+        description: "ice velocities of the sweep, m/s"
+      realisations: {type: integer, minimum: 1, maximum: 1000000, default: 30, description: "random sheets per velocity"}
+      batch_size: {type: integer, minimum: 1, maximum: 100000, default: 1, description: "realisations run by one workflow job"}
+      history_grid_s: {type: number, exclusiveMinimum: 0, default: 0.05, description: "time grid of the per-velocity force-history bands, s"}
+  sheet:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      length_m: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 70.0, description: "extent along the push direction x, m"}
+      width_m: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 40.0, description: "extent along the wall y, m"}
+      spacing_m: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 1.0, description: "mean spring length h, m"}
+      thickness_m: {type: number, exclusiveMinimum: 0, maximum: 100, default: 1.0, description: "sheet thickness t (unit thickness in the paper), m"}
+      perturbation: {type: number, minimum: 0, maximum: 0.45, default: 0.2, description: "node perturbation radius as a fraction of h"}
+      orientation: {enum: ["y", "x"], default: "y", description: "y: node columns parallel to the wall (flat faces); x: rows along the push (zig-zag faces)"}
+      flat_faces: {type: boolean, default: true, description: "keep the pushed and structure-facing faces flat under perturbation"}
+  material:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      youngs_modulus_Pa: {type: number, exclusiveMinimum: 0, maximum: 1.0e+12, default: 1.0e+7}
+      calibration: {enum: ["paper", "youngs"], default: "paper", description: "paper: eq. 3 as printed (the modulus is C11); youngs: the true plane-strain Young's modulus"}
+      density_kg_m3: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 920.0}
+      damping_ratio: {type: number, minimum: 0, maximum: 10, default: 0.01, description: "damping ratio of each element's two-mass oscillator"}
+      critical_strain: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.01, description: "dl_lim / l0 of a normal element"}
+      weak_fraction: {type: number, minimum: 0, maximum: 1, default: 0.10}
+      weak_factor: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.1, description: "dl_lim reduction of weak elements"}
+      cov_stiffness: {type: number, minimum: 0, maximum: 1, default: 0.1}
+      cov_damping: {type: number, minimum: 0, maximum: 1, default: 0.1}
+      cov_strength: {type: number, minimum: 0, maximum: 1, default: 0.1}
+  contact:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      mu_structure: {type: number, minimum: 0, maximum: 2, default: 0.02}
+      mu_ice: {type: number, minimum: 0, maximum: 2, default: 0.1}
+      lip_distance_factor: {type: number, exclusiveMinimum: 0, maximum: 1.5, default: 0.8, description: "crack lips interact closer than this times h"}
+      lip_stiffness_factor: {type: number, exclusiveMinimum: 0, maximum: 100, default: 1.0, description: "lip spring stiffness as a multiple of the regular element stiffness"}
+      search_skin_factor: {type: number, exclusiveMinimum: 0, maximum: 2, default: 0.3, description: "Verlet skin as a fraction of h"}
+  structure:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      kind: {enum: ["wall", "indenter", "inclined"], default: "wall"}
+      width_m: {type: ["number", "null"], exclusiveMinimum: 0, default: null, description: "indenter: width of the flat wall, m"}
+      center_y_m: {type: ["number", "null"], default: null, description: "indenter/inclined: y of the wall centre, m (default: sheet centre)"}
+      angle_deg: {type: number, minimum: -60, maximum: 60, default: 0.0, description: "inclined: angle of the wall from the y axis, degrees"}
+  loading:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      displacement_m: {type: number, exclusiveMinimum: 0, maximum: 10000, default: 2.5, description: "stop when the pushed edge has moved this far, m"}
+      end_time_s: {type: ["number", "null"], exclusiveMinimum: 0, default: null, description: "stop at this time instead, s"}
+      gap_m: {type: number, minimum: 0, maximum: 1000, default: 0.0, description: "initial gap between the face and the structure, m"}
+      initial_motion: {enum: ["edge", "sheet"], default: "edge", description: "edge: sheet at rest, left edge starts moving; sheet: the whole sheet drifts at v"}
+  solver:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      integrator: {enum: ["hht", "hht-newton", "explicit"], default: "hht"}
+      alpha: {type: number, minimum: 0, maximum: 0.3333333333333334, default: 0.1, description: "HHT alpha, in [0, 1/3]"}
+      dt_factor: {type: number, exclusiveMinimum: 0, maximum: 100, default: 0.1, description: "dt = dt_factor * T_crit, T_crit = h sqrt(rho/E)"}
+      record_every: {type: integer, minimum: 1, maximum: 1000000, default: 10}
+      cg_tol: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 1.0e-10, description: "relative residual of the linear solve"}
+      cg_max_iter: {type: integer, minimum: 1, maximum: 100000, default: 500}
+      newton_tol: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 1.0e-8, description: "hht-newton: relative residual force"}
+      newton_max_iter: {type: integer, minimum: 1, maximum: 1000, default: 20}
+      energy_tolerance: {type: number, exclusiveMinimum: 0, default: 0.5, description: "divergence if energy exceeds work by this fraction of the work (plus a floor)"}
+      n_snapshots: {type: integer, minimum: 0, maximum: 1000, default: 6, description: "crack-pattern snapshots per run (plus the peak)"}

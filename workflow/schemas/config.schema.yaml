@@ -1,0 +1,1 @@
+../../src/icelattice/data/config.schema.yaml
