@@ -7,7 +7,7 @@ from .geometry import perturb_positions, triangular_lattice, voronoi_masses
 from .material import sample_material
 from .sheet import Sheet
 
-__all__ = ["build_sheet"]
+__all__ = ["build_sheet", "sample_sheet"]
 
 
 def build_sheet(*, length_m: float, width_m: float, spacing_m: float, orientation: str = "y",
@@ -65,3 +65,12 @@ def build_sheet(*, length_m: float, width_m: float, spacing_m: float, orientatio
                  spacing_m=lattice.spacing_m, thickness_m=float(thickness_m),
                  meta={"orientation": orientation, "perturbation": float(perturbation),
                        "flat_faces": bool(flat_faces)})
+
+
+def sample_sheet(config: dict, rng) -> Sheet:
+    """Sample the sheet a resolved config describes (``sheet`` and ``material`` sections)."""
+    sh, mat = config["sheet"], config["material"]
+    return build_sheet(length_m=sh["length_m"], width_m=sh["width_m"], spacing_m=sh["spacing_m"],
+                       orientation=sh["orientation"], perturbation=sh["perturbation"],
+                       flat_faces=sh["flat_faces"], thickness_m=sh["thickness_m"], rng=rng,
+                       **mat)

@@ -22,6 +22,7 @@ properties:
       realisations: {type: integer, minimum: 1, maximum: 1000000, default: 30, description: "random sheets per velocity"}
       batch_size: {type: integer, minimum: 1, maximum: 100000, default: 1, description: "realisations run by one workflow job"}
       history_grid_s: {type: number, exclusiveMinimum: 0, default: 0.05, description: "time grid of the per-velocity force-history bands, s"}
+      runtime_min_per_realisation: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 10, description: "workflow: scheduler runtime estimate per realisation, minutes (a simulate job asks for 5 + batch count x this)"}
   sheet:
     type: object
     additionalProperties: false
@@ -56,7 +57,7 @@ properties:
     properties:
       mu_structure: {type: number, minimum: 0, maximum: 2, default: 0.02}
       mu_ice: {type: number, minimum: 0, maximum: 2, default: 0.1}
-      lip_distance_factor: {type: number, exclusiveMinimum: 0, maximum: 1.5, default: 0.8, description: "crack lips interact closer than this times h"}
+      lip_distance_factor: {type: number, exclusiveMinimum: 0, maximum: 1.5, default: 1.0, description: "crack lips touch closer than f*h (never-joined nodes) or f*min(l0, length at break) (lips of a broken element)"}
       lip_stiffness_factor: {type: number, exclusiveMinimum: 0, maximum: 100, default: 1.0, description: "lip spring stiffness as a multiple of the regular element stiffness"}
       search_skin_factor: {type: number, exclusiveMinimum: 0, maximum: 2, default: 0.3, description: "Verlet skin as a fraction of h"}
   structure:

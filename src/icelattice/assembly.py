@@ -1,0 +1,88 @@
+"""The implicit system matrix in a fixed, element-wise sparse pattern.
+
+``A = M + a_k K + a_c C`` (eq. 19) is a symmetric 2N x 2N matrix whose
+off-diagonal 2x2 block (i, j) belongs to exactly one element e = (i, j):
+``A_ij = -B_e`` with ``B_e = (a_k k + a_c c) u u^T`` (plus, for Newton's
+tangent, the geometric stiffness ``a_k k (1 - l0/l)(I - u u^T)``), and whose
+diagonal blocks are ``m_i I + sum_e B_e``. :class:`SystemMatrix` stores
+exactly that: three values (xx, xy, yy) per element and per node, in arrays
+allocated once per sheet. The pattern is the element list and never changes;
+a broken element's block is written as zero.
+
+The values are written by the fused force kernel
+(:func:`icelattice.forces.element_forces_assemble`); :func:`matvec` is the
+product used inside CG (an edge loop reads 3 values per element, where a
+block-CSR product reads 8, which measured 1.7x faster on the paper's sheet);
+:meth:`SystemMatrix.to_scipy` returns the same matrix as a
+``scipy.sparse.csr_matrix`` for direct solvers, checks and benchmarks.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numba import njit
+
+from ._numba import FASTMATH
+
+
+@dataclass
+class SystemMatrix:
+    """diag : (N, 3) and off : (E, 3) float64 block values (xx, xy, yy);
+    elements : (E, 2) int32, the pattern."""
+
+    diag: np.ndarray
+    off: np.ndarray
+    elements: np.ndarray
+
+    @classmethod
+    def for_sheet(cls, n_nodes: int, elements: np.ndarray) -> "SystemMatrix":
+        return cls(np.zeros((n_nodes, 3)), np.zeros((elements.shape[0], 3)),
+                   np.ascontiguousarray(elements, dtype=np.int32))
+
+    @property
+    def n_nodes(self) -> int:
+        return self.diag.shape[0]
+
+    def to_scipy(self) -> sp.csr_matrix:
+        """The current values as a ``scipy.sparse.csr_matrix`` (2N x 2N)."""
+        n = self.n_nodes
+        ei = self.elements[:, 0].astype(np.int64)
+        ej = self.elements[:, 1].astype(np.int64)
+        nodes = np.arange(n, dtype=np.int64)
+        rows, cols, vals = [], [], []
+
+        def put(r_nodes, c_nodes, blocks, sign):
+            for (a, b), q in (((0, 0), 0), ((0, 1), 1), ((1, 0), 1), ((1, 1), 2)):
+                rows.append(2 * r_nodes + a)
+                cols.append(2 * c_nodes + b)
+                vals.append(sign * blocks[:, q])
+
+        put(nodes, nodes, self.diag, 1.0)
+        put(ei, ej, self.off, -1.0)
+        put(ej, ei, self.off, -1.0)
+        rows, cols, vals = map(np.concatenate, (rows, cols, vals))
+        return sp.csr_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n))
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def matvec(diag, off, elements, x, y):
+    """y = A x; x, y : (N, 2)."""
+    for i in range(x.shape[0]):
+        y[i, 0] = diag[i, 0] * x[i, 0] + diag[i, 1] * x[i, 1]
+        y[i, 1] = diag[i, 1] * x[i, 0] + diag[i, 2] * x[i, 1]
+    for e in range(elements.shape[0]):
+        i = elements[e, 0]
+        j = elements[e, 1]
+        bxx = off[e, 0]
+        bxy = off[e, 1]
+        byy = off[e, 2]
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xj0 = x[j, 0]
+        xj1 = x[j, 1]
+        y[i, 0] -= bxx * xj0 + bxy * xj1
+        y[i, 1] -= bxy * xj0 + byy * xj1
+        y[j, 0] -= bxx * xi0 + bxy * xi1
+        y[j, 1] -= bxy * xi0 + byy * xi1

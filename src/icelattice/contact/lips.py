@@ -1,0 +1,287 @@
+"""Crack-lip interaction (paper section 2.2, eq. 7).
+
+Two nodes not joined by an intact element that come closer than their
+contact distance push each other apart through a compressive-only
+spring-dashpot along the line joining them, plus Coulomb friction
+``mu_ice |F_n|`` along the tangent, in the direction of the relative
+tangential velocity (eq. 7: ``alpha = sign((v_j - v_i).t)``). They never pull.
+
+Contact distance of a pair: ``f * h`` for nodes that were never joined, and
+``f * min(l0, l_break)`` for the two lips of a broken element, where ``f`` is
+``contact.lip_distance_factor``: a crack opened in tension closes back to the
+element's rest length; the lips of an element crushed in compression touch
+again only when they come closer than they were when it broke. So a break
+never puts energy into a lip spring: the element's stored energy is counted
+as fracture energy once, and a lip starts from zero force.
+
+Model only what the scene requires: the search is not run before the first
+break, and then only over *lip candidates* — nodes that lost an element, and
+the sheet's free boundary — using a cell list and a Verlet pair list with a
+skin, rebuilt only when a candidate moved more than half the skin or new
+elements broke. Friction terms are skipped when ``mu_ice = 0``.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def node_element_adjacency(n_nodes, elements):
+    """CSR adjacency node -> incident elements: (ptr (N+1,), elems (2E,))."""
+    deg = np.zeros(n_nodes + 1, dtype=np.int64)
+    for e in range(elements.shape[0]):
+        deg[elements[e, 0] + 1] += 1
+        deg[elements[e, 1] + 1] += 1
+    for i in range(n_nodes):
+        deg[i + 1] += deg[i]
+    fill = deg[:-1].copy()
+    out = np.empty(2 * elements.shape[0], dtype=np.int32)
+    for e in range(elements.shape[0]):
+        for s in range(2):
+            i = elements[e, s]
+            out[fill[i]] = e
+            fill[i] += 1
+    return deg, out
+
+
+@njit(cache=True)
+def _joining_element(i, j, adj_ptr, adj, elements):
+    """The element joining nodes i and j, or -1."""
+    for p in range(adj_ptr[i], adj_ptr[i + 1]):
+        e = adj[p]
+        if elements[e, 0] == j or elements[e, 1] == j:
+            return e
+    return -1
+
+
+@njit(cache=True)
+def build_pairs(x, cand, n_cand, cutoff, skin, d_free, contact_len, adj_ptr, adj, elements,
+                alive, pairs, pair_d, max_pairs):
+    """Verlet list of candidate pairs within their contact distance plus ``skin``.
+
+    Pairs joined by an intact element are skipped; a pair joined by a broken
+    element gets ``contact_len[e]``, any other pair ``d_free`` as contact
+    distance (``pair_d``). Cell list over the candidates' bounding box (cells
+    of size ``cutoff`` >= every contact distance + skin): O(n_cand). Returns
+    the number of pairs written to ``pairs`` (P, 2), or -1 if ``max_pairs``
+    was too small.
+    """
+    if n_cand < 2:
+        return 0
+    xmin = np.inf
+    ymin = np.inf
+    xmax = -np.inf
+    ymax = -np.inf
+    for q in range(n_cand):
+        i = cand[q]
+        xmin = min(xmin, x[i, 0])
+        xmax = max(xmax, x[i, 0])
+        ymin = min(ymin, x[i, 1])
+        ymax = max(ymax, x[i, 1])
+    nx = int((xmax - xmin) / cutoff) + 1
+    ny = int((ymax - ymin) / cutoff) + 1
+    ncell = nx * ny
+    head = np.full(ncell, -1, dtype=np.int64)
+    nxt = np.empty(n_cand, dtype=np.int64)
+    cell_of = np.empty(n_cand, dtype=np.int64)
+    for q in range(n_cand):
+        i = cand[q]
+        cx = int((x[i, 0] - xmin) / cutoff)
+        cy = int((x[i, 1] - ymin) / cutoff)
+        c = cx * ny + cy
+        cell_of[q] = c
+        nxt[q] = head[c]
+        head[c] = q
+    c2 = cutoff * cutoff
+    npair = 0
+    for q in range(n_cand):
+        i = cand[q]
+        cx = cell_of[q] // ny
+        cy = cell_of[q] % ny
+        for ddx in range(-1, 2):
+            gx = cx + ddx
+            if gx < 0 or gx >= nx:
+                continue
+            for ddy in range(-1, 2):
+                gy = cy + ddy
+                if gy < 0 or gy >= ny:
+                    continue
+                r = head[gx * ny + gy]
+                while r >= 0:
+                    j = cand[r]
+                    if j > i:
+                        ddx2 = x[j, 0] - x[i, 0]
+                        ddy2 = x[j, 1] - x[i, 1]
+                        r2 = ddx2 * ddx2 + ddy2 * ddy2
+                        if r2 < c2:
+                            e = _joining_element(i, j, adj_ptr, adj, elements)
+                            if e >= 0 and alive[e] != 0:
+                                r = nxt[r]
+                                continue
+                            d = d_free if e < 0 else contact_len[e]
+                            if r2 < (d + skin) * (d + skin):
+                                if npair >= max_pairs:
+                                    return -1
+                                pairs[npair, 0] = i
+                                pairs[npair, 1] = j
+                                pair_d[npair] = d
+                                npair += 1
+                    r = nxt[r]
+    return npair
+
+
+@njit(cache=True)
+def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, v_reg, f):
+    """Add crack-lip forces to ``f`` (N, 2).
+
+    Returns (potential_J, dashpot_power_W, friction_power_W, n_active): the
+    stored energy ``k_lip (d - r)^2 / 2`` of the pairs in contact and the
+    power dissipated by their dashpots and friction. ``v_reg`` (m/s)
+    regularises sign() of the relative tangential velocity.
+    """
+    pot = 0.0
+    dpow = 0.0
+    fpow = 0.0
+    nact = 0
+    for p in range(n_pairs):
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        dx = x[j, 0] - x[i, 0]
+        dy = x[j, 1] - x[i, 1]
+        r = np.sqrt(dx * dx + dy * dy)
+        d_c = pair_d[p]
+        if r >= d_c or r == 0.0:
+            continue
+        nx = dx / r
+        ny = dy / r
+        delta = d_c - r
+        dvx = v[j, 0] - v[i, 0]
+        dvy = v[j, 1] - v[i, 1]
+        w = -(dvx * nx + dvy * ny)  # closing speed
+        fn = k_lip * delta + c_lip * w
+        pot += 0.5 * k_lip * delta * delta
+        nact += 1
+        if fn <= 0.0:
+            # separating faster than the spring relaxes: no pull; the spring's
+            # stored energy that is not returned counts as dissipated
+            dpow += k_lip * delta * (-w)
+            continue
+        dpow += c_lip * w * w
+        f[i, 0] -= fn * nx
+        f[i, 1] -= fn * ny
+        f[j, 0] += fn * nx
+        f[j, 1] += fn * ny
+        if mu > 0.0:
+            tx = -ny
+            ty = nx
+            vt = dvx * tx + dvy * ty
+            s = vt / v_reg
+            if s > 1.0:
+                s = 1.0
+            elif s < -1.0:
+                s = -1.0
+            ft = mu * fn * s
+            f[i, 0] += ft * tx
+            f[i, 1] += ft * ty
+            f[j, 0] -= ft * tx
+            f[j, 1] -= ft * ty
+            fpow += ft * vt
+    return pot, dpow, fpow, nact
+
+
+@njit(cache=True)
+def max_displacement2(x, x_ref, cand, n_cand):
+    """Largest squared displacement of the candidates since ``x_ref`` was taken."""
+    m = 0.0
+    for q in range(n_cand):
+        i = cand[q]
+        dx = x[i, 0] - x_ref[i, 0]
+        dy = x[i, 1] - x_ref[i, 1]
+        m = max(m, dx * dx + dy * dy)
+    return m
+
+
+class LipContacts:
+    """Crack-lip contact for one sheet: candidate set, Verlet list and forces.
+
+    Parameters are SI: ``factor`` the lip distance factor f, ``spacing`` h (m),
+    ``skin`` (m), ``k_lip`` (N/m), ``c_lip`` (N s/m), ``mu`` ice-ice friction,
+    ``v_reg`` (m/s). ``boundary`` (N,) bool marks the free boundary nodes that
+    become candidates once anything has broken.
+    """
+
+    def __init__(self, n_nodes, elements, boundary, factor, spacing, skin, k_lip, c_lip, mu,
+                 v_reg=1e-4):
+        self.elements = elements
+        self.factor = float(factor)
+        self.d_free = self.factor * float(spacing)
+        self.contact_len = np.zeros(elements.shape[0])
+        self.cutoff = self.d_free + float(skin)
+        self.skin = float(skin)
+        self.k_lip = float(k_lip)
+        self.c_lip = float(c_lip)
+        self.mu = float(mu)
+        self.v_reg = float(v_reg)
+        self.adj_ptr, self.adj = node_element_adjacency(n_nodes, elements)
+        self.is_cand = np.asarray(boundary, dtype=bool).copy()
+        self.cand = np.empty(n_nodes, dtype=np.int64)
+        self.n_cand = 0
+        self.active = False  # nothing broken yet: no search at all
+        self.pairs = np.empty((max(64, n_nodes), 2), dtype=np.int64)
+        self.pair_d = np.empty(self.pairs.shape[0])
+        self.n_pairs = 0
+        self.x_ref = np.zeros((n_nodes, 2))
+        self.n_builds = 0
+        self._dirty = True
+
+    def add_broken(self, broken_elements, l0, length_at_break):
+        """Register newly broken elements (their nodes become lip candidates).
+
+        l0, length_at_break : rest and current lengths of those elements (m).
+        """
+        if len(broken_elements) == 0:
+            return
+        d = self.factor * np.minimum(l0, length_at_break)
+        self.contact_len[broken_elements] = d
+        self.cutoff = max(self.cutoff, float(d.max()) + self.skin)
+        nodes = self.elements[broken_elements].ravel()
+        self.is_cand[nodes] = True
+        self.active = True
+        self._dirty = True
+
+    def warm_up(self, x):
+        """Dispatch the kernels once on empty input (cache load/compile at set-up)."""
+        alive = np.ones(self.elements.shape[0], dtype=np.uint8)
+        build_pairs(x, self.cand, 0, self.cutoff, self.skin, self.d_free, self.contact_len,
+                    self.adj_ptr, self.adj, self.elements, alive, self.pairs, self.pair_d,
+                    self.pairs.shape[0])
+        lip_forces(x, x, self.pairs, self.pair_d, 0, self.k_lip, self.c_lip, self.mu,
+                   self.v_reg, np.zeros_like(x))
+        max_displacement2(x, self.x_ref, self.cand, 0)
+
+    def _rebuild(self, x, alive):
+        idx = np.flatnonzero(self.is_cand)
+        self.n_cand = idx.size
+        self.cand[: idx.size] = idx
+        while True:
+            n = build_pairs(x, self.cand, self.n_cand, self.cutoff, self.skin, self.d_free,
+                            self.contact_len, self.adj_ptr, self.adj, self.elements, alive,
+                            self.pairs, self.pair_d, self.pairs.shape[0])
+            if n >= 0:
+                break
+            self.pairs = np.empty((2 * self.pairs.shape[0], 2), dtype=np.int64)
+            self.pair_d = np.empty(self.pairs.shape[0])
+        self.n_pairs = n
+        self.x_ref[:] = x
+        self.n_builds += 1
+        self._dirty = False
+
+    def forces(self, x, v, alive, f):
+        """Add lip forces to f; returns (potential_J, dashpot_W, friction_W, n_active)."""
+        if not self.active:
+            return 0.0, 0.0, 0.0, 0
+        if self._dirty or max_displacement2(x, self.x_ref, self.cand, self.n_cand) > (0.5 * self.skin) ** 2:
+            self._rebuild(x, alive)
+        return lip_forces(x, v, self.pairs, self.pair_d, self.n_pairs, self.k_lip, self.c_lip,
+                          self.mu, self.v_reg, f)

@@ -1,0 +1,261 @@
+"""Unilateral frictional contact with a rigid structure (paper section 3.1).
+
+The structure is a polyline of straight segments; each segment has a unit
+normal ``n`` pointing from the structure into the ice. Active-set strategy:
+a node in contact gets the kinematic constraint ``a.n = 0`` (eq. 13); a
+sticking node also ``a.t = 0`` (eq. 14); a slipping node moves tangentially
+under the lattice forces plus Coulomb friction ``mu |lambda_n|`` against its
+slip (eq. 15). The multipliers ``lambda = m a - f`` are computed after the
+solve; the sets are then updated from (8)-(12): release on tension, stick to
+slip when ``|lambda_t| > mu lambda_n``, slip to stick when the tangential
+velocity reverses. A free node found behind a segment is put back on it and
+its normal velocity removed (the energy lost is the impact loss).
+
+Per-node contact state (plain arrays, numba kernels):
+``state`` (N,) int8: 0 free, 1 slipping, 2 sticking; ``seg`` (N,) int32 the
+segment; ``slip_sign`` (N,) float64 the direction of slip along ``t``;
+``lam`` (N, 2) the last multiplier (force of the structure on the node, N).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+FREE, SLIP, STICK = 0, 1, 2
+
+
+@dataclass
+class Structure:
+    """A rigid structure as straight segments.
+
+    segments_m : (S, 2, 2) float64 — end points of each segment, m.
+    normals : (S, 2) float64 — unit normals pointing into the ice.
+    kind : str — "wall", "indenter", "inclined" (for pictures and logs).
+    """
+
+    segments_m: np.ndarray
+    normals: np.ndarray
+    kind: str = "wall"
+
+
+def _segment(p0, p1, ice_side_point) -> tuple[np.ndarray, np.ndarray]:
+    p0 = np.asarray(p0, float)
+    p1 = np.asarray(p1, float)
+    d = p1 - p0
+    n = np.array([-d[1], d[0]]) / np.hypot(*d)
+    if np.dot(np.asarray(ice_side_point) - p0, n) < 0:
+        n = -n
+    return np.stack([p0, p1]), n
+
+
+def make_structure(kind: str, *, face_x_m: float, width_m: float, gap_m: float = 0.0,
+                   structure_width_m: float | None = None, center_y_m: float | None = None,
+                   angle_deg: float = 0.0) -> Structure:
+    """The paper's plane wall, a narrow indenter or an inclined wall.
+
+    The structure stands at ``x = face_x_m + gap_m`` facing the sheet (which
+    occupies ``x < face_x_m``, ``0 <= y <= width_m``).
+
+    - ``wall``: a vertical segment spanning the sheet's width with margins
+      (the paper's plane rigid structure);
+    - ``indenter``: a vertical segment of ``structure_width_m`` centred at
+      ``center_y_m`` (default the sheet centre);
+    - ``inclined``: a plane wall through ``(face_x + gap, center_y)`` rotated
+      by ``angle_deg`` from the y axis (positive: its top leans away).
+    """
+    xw = face_x_m + gap_m
+    yc = 0.5 * width_m if center_y_m is None else center_y_m
+    inside = (face_x_m - width_m - 1.0, yc)
+    if kind == "wall":
+        span = 1.5 * width_m + 10.0
+        seg, n = _segment((xw, yc - span), (xw, yc + span), inside)
+    elif kind == "indenter":
+        if structure_width_m is None:
+            raise ValueError("structure.width_m is required for structure.kind 'indenter'")
+        half = 0.5 * structure_width_m
+        seg, n = _segment((xw, yc - half), (xw, yc + half), inside)
+    elif kind == "inclined":
+        a = np.radians(angle_deg)
+        span = (1.5 * width_m + 10.0) / max(np.cos(a), 0.2)
+        d = np.array([np.sin(a), np.cos(a)])
+        c = np.array([xw, yc])
+        seg, n = _segment(c - span * d, c + span * d, inside)
+    else:
+        raise ValueError(f"structure.kind must be one of 'wall', 'indenter', 'inclined', got {kind!r}")
+    return Structure(seg[None, :, :].copy(), n[None, :].copy(), kind)
+
+
+@njit(cache=True)
+def gap_to_segments(px, py, segments, normals, depth):
+    """Signed gap of point (px, py) to the nearest segment it projects onto.
+
+    Returns (gap, segment) with gap > 0 on the ice side; only points whose
+    projection falls inside a segment and that are less than ``depth`` behind
+    it count; (inf, -1) if none.
+    """
+    best = np.inf
+    best_s = -1
+    for s in range(segments.shape[0]):
+        x0 = segments[s, 0, 0]
+        y0 = segments[s, 0, 1]
+        dx = segments[s, 1, 0] - x0
+        dy = segments[s, 1, 1] - y0
+        ll = dx * dx + dy * dy
+        tpar = ((px - x0) * dx + (py - y0) * dy) / ll
+        if tpar < 0.0 or tpar > 1.0:
+            continue
+        g = (px - x0) * normals[s, 0] + (py - y0) * normals[s, 1]
+        if g < -depth:
+            continue
+        if abs(g) < abs(best):
+            best = g
+            best_s = s
+    return best, best_s
+
+
+@njit(cache=True)
+def find_candidates(x, movable, segments, normals, margin, out):
+    """Indices of movable nodes within ``margin`` of the structure; returns count."""
+    m = 0
+    for i in range(x.shape[0]):
+        if not movable[i]:
+            continue
+        g, s = gap_to_segments(x[i, 0], x[i, 1], segments, normals, margin)
+        if s >= 0 and g < margin:
+            out[m] = i
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def constraint_arrays(cand, n_cand, state, seg, normals, ctype, cnorm):
+    """Set the per-node constraint type/normal of contact nodes (others untouched)."""
+    for q in range(n_cand):
+        i = cand[q]
+        if state[i] == STICK:
+            ctype[i] = 2
+        elif state[i] == SLIP:
+            ctype[i] = 1
+            cnorm[i, 0] = normals[seg[i], 0]
+            cnorm[i, 1] = normals[seg[i], 1]
+        else:
+            ctype[i] = 0
+
+
+@njit(cache=True)
+def friction_forces(cand, n_cand, state, seg, normals, slip_sign, lam_n, mu, f_ext):
+    """Add Coulomb friction ``-mu lam_n s t`` of slipping nodes to ``f_ext`` (N, 2)."""
+    if mu == 0.0:
+        return
+    for q in range(n_cand):
+        i = cand[q]
+        if state[i] != SLIP:
+            continue
+        nx = normals[seg[i], 0]
+        ny = normals[seg[i], 1]
+        tx = -ny
+        ty = nx
+        ft = -mu * lam_n[i] * slip_sign[i]
+        f_ext[i, 0] += ft * tx
+        f_ext[i, 1] += ft * ty
+
+
+@njit(cache=True)
+def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n,
+                    segments, normals, mu, depth, out):
+    """After a step: multipliers, active-set update, new contacts.
+
+    f : (N, 2) total non-contact force on each node at the new state
+    (internal + lips + friction), N. Positions/velocities/accelerations of
+    nodes put back on the structure are corrected in place.
+
+    out : (6,) float64, out — [force_normal_N, force_tangential_N (both the
+    force of the ice on the structure), max_penetration_m, impact_loss_J,
+    stick_loss_J, n_contacts].
+    """
+    fn_tot = 0.0
+    ft_tot = 0.0
+    max_pen = 0.0
+    impact = 0.0
+    stickloss = 0.0
+    nc = 0
+    for q in range(n_cand):
+        i = cand[q]
+        if state[i] == FREE:
+            g, s = gap_to_segments(x[i, 0], x[i, 1], segments, normals, depth)
+            if s < 0 or g >= 0.0:
+                continue
+            # caught behind the structure: put back, remove normal velocity
+            nx = normals[s, 0]
+            ny = normals[s, 1]
+            if -g > max_pen:
+                max_pen = -g
+            x[i, 0] -= g * nx
+            x[i, 1] -= g * ny
+            vn = v[i, 0] * nx + v[i, 1] * ny
+            if vn < 0.0:
+                impact += 0.5 * mass[i] * vn * vn
+                v[i, 0] -= vn * nx
+                v[i, 1] -= vn * ny
+            an = a[i, 0] * nx + a[i, 1] * ny
+            if an < 0.0:
+                a[i, 0] -= an * nx
+                a[i, 1] -= an * ny
+            seg[i] = s
+            vt = -v[i, 0] * ny + v[i, 1] * nx
+            if mu > 0.0:
+                # caught sticking; a tangential pull beyond mu N frees it next step
+                state[i] = STICK
+                stickloss += 0.5 * mass[i] * vt * vt
+                v[i, 0] += vt * ny
+                v[i, 1] -= vt * nx
+                a[i, 0] = 0.0
+                a[i, 1] = 0.0
+            else:
+                state[i] = SLIP
+                slip_sign[i] = 1.0 if vt >= 0.0 else -1.0
+            # its multiplier is unknown until the next step: estimate from f
+            lam_n[i] = max(-(f[i, 0] * nx + f[i, 1] * ny), 0.0)
+            fn_tot += lam_n[i]
+            nc += 1
+            continue
+        s = seg[i]
+        nx = normals[s, 0]
+        ny = normals[s, 1]
+        tx = -ny
+        ty = nx
+        lx = mass[i] * a[i, 0] - f[i, 0]
+        ly = mass[i] * a[i, 1] - f[i, 1]
+        ln = lx * nx + ly * ny
+        lt = lx * tx + ly * ty
+        if state[i] == SLIP:
+            lt = -mu * lam_n[i] * slip_sign[i]
+        if ln < 0.0:
+            state[i] = FREE  # the structure would have to pull: release (9)
+            lam_n[i] = 0.0
+            continue
+        lam_n[i] = ln
+        fn_tot += ln
+        ft_tot -= lt
+        nc += 1
+        if state[i] == STICK:
+            if abs(lt) > mu * ln:
+                state[i] = SLIP
+                slip_sign[i] = 1.0 if lt < 0.0 else -1.0
+        else:
+            vt = v[i, 0] * tx + v[i, 1] * ty
+            if mu > 0.0 and vt * slip_sign[i] < 0.0:
+                state[i] = STICK
+                stickloss += 0.5 * mass[i] * vt * vt
+                v[i, 0] -= vt * tx
+                v[i, 1] -= vt * ty
+                a[i, 0] = 0.0
+                a[i, 1] = 0.0
+    out[0] = fn_tot
+    out[1] = ft_tot
+    out[2] = max_pen
+    out[3] = impact
+    out[4] = stickloss
+    out[5] = nc

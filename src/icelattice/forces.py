@@ -1,0 +1,220 @@
+"""Element forces, energies and the failure rule (paper eq. 5 and section 2.2).
+
+All kernels work on plain arrays in the *current* configuration (geometric
+nonlinearity: each element's direction ``u`` follows its nodes):
+
+- ``x, v``: (N, 2) positions (m) and velocities (m/s);
+- ``elements``: (E, 2) int32 node indices;
+- ``k, c, l0, dl_lim``: (E,) stiffness (N/m), dashpot (N s/m), rest length and
+  breaking elongation (m);
+- ``alive``: (E,) uint8, 1 while the element is intact. An element is removed
+  for good (set to 0) on the step its ``|l - l0|`` first exceeds ``dl_lim``.
+
+The force on node i of element (i, j) is ``+(k (l - l0) + c (v_j - v_i).u) u``
+with ``u = (x_j - x_i)/l``; node j gets the opposite (eq. 5).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ._numba import FASTMATH
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def element_forces(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags):
+    """Internal forces with the failure rule applied, plus energy terms.
+
+    Elements whose elongation exceeds ``dl_lim`` are broken *before* their
+    force is added: they carry no force from this step on.
+
+    Parameters
+    ----------
+    f : (N, 2) float64, out
+        Internal force per node, N (overwritten).
+    break_flags : (E,) uint8, out
+        Set to 1 where the element broke in this call (others untouched).
+
+    Returns
+    -------
+    strain_energy_J : float
+        Sum of ``k (l - l0)^2 / 2`` over intact elements.
+    damping_power_W : float
+        Sum of ``c ((v_j - v_i).u)^2`` over intact elements.
+    fracture_energy_J : float
+        Strain energy the elements broken in this call held when they broke.
+    n_new_breaks : int
+    """
+    f[:, :] = 0.0
+    se = 0.0
+    dp = 0.0
+    fe = 0.0
+    nb = 0
+    for e in range(elements.shape[0]):
+        if alive[e] == 0:
+            continue
+        i = elements[e, 0]
+        j = elements[e, 1]
+        dx = x[j, 0] - x[i, 0]
+        dy = x[j, 1] - x[i, 1]
+        l = np.sqrt(dx * dx + dy * dy)
+        dl = l - l0[e]
+        if abs(dl) > dl_lim[e]:
+            alive[e] = 0
+            break_flags[e] = 1
+            fe += 0.5 * k[e] * dl * dl
+            nb += 1
+            continue
+        inv = 1.0 / l
+        ux = dx * inv
+        uy = dy * inv
+        dvn = (v[j, 0] - v[i, 0]) * ux + (v[j, 1] - v[i, 1]) * uy
+        kd = k[e] * dl
+        cd = c[e] * dvn
+        s = kd + cd
+        se += kd * dl
+        dp += cd * dvn
+        fx = s * ux
+        fy = s * uy
+        f[i, 0] += fx
+        f[i, 1] += fy
+        f[j, 0] -= fx
+        f[j, 1] -= fy
+    return 0.5 * se, dp, fe, nb
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags,
+                            u, length, diag, off, mass, a_k, a_c, geometric,
+                            a, c_x, c_v, g, predict):
+    """:func:`element_forces` fused with the implicit step's other element passes.
+
+    One pass over the elements
+
+    - computes the forces at (x, v), failure rule applied;
+    - stores each element's direction ``u`` (E, 2) and length (E,);
+    - writes ``M + a_k K + a_c C`` into the fixed-pattern values ``diag``
+      (N, 3) and ``off`` (E, 3) of :class:`icelattice.assembly.SystemMatrix`,
+      with ``K_e = k u u^T`` plus, if ``geometric``, the geometric stiffness
+      ``k (1 - l0/l)(I - u u^T)``, and ``C_e = c u u^T``;
+    - if ``predict``: the force linearised about this state, evaluated at the
+      Newmark predictor of the *next* step, ``g = F0 - K (x + dx) - C vt``
+      with ``dx = c_x[0] v + c_x[1] a`` and ``vt = v + c_v a`` (eq. 19's
+      right-hand side; ``a`` (N, 2) is this state's acceleration).
+
+    Broken elements contribute nothing (their block is written as zero).
+
+    Returns the same tuple as :func:`element_forces`.
+    """
+    f[:, :] = 0.0
+    if predict:
+        g[:, :] = 0.0
+    for i in range(diag.shape[0]):
+        diag[i, 0] = mass[i]
+        diag[i, 1] = 0.0
+        diag[i, 2] = mass[i]
+    se = 0.0
+    dp = 0.0
+    fe = 0.0
+    nb = 0
+    cx0 = c_x[0]
+    cx1 = c_x[1]
+    for e in range(elements.shape[0]):
+        i = elements[e, 0]
+        j = elements[e, 1]
+        dx = x[j, 0] - x[i, 0]
+        dy = x[j, 1] - x[i, 1]
+        l = np.sqrt(dx * dx + dy * dy)
+        inv = 1.0 / l
+        ux = dx * inv
+        uy = dy * inv
+        u[e, 0] = ux
+        u[e, 1] = uy
+        length[e] = l
+        dl = l - l0[e]
+        if alive[e] != 0 and abs(dl) > dl_lim[e]:
+            alive[e] = 0
+            break_flags[e] = 1
+            fe += 0.5 * k[e] * dl * dl
+            nb += 1
+        if alive[e] == 0:
+            off[e, 0] = 0.0
+            off[e, 1] = 0.0
+            off[e, 2] = 0.0
+            continue
+        dvx = v[j, 0] - v[i, 0]
+        dvy = v[j, 1] - v[i, 1]
+        dvn = dvx * ux + dvy * uy
+        kd = k[e] * dl
+        cd = c[e] * dvn
+        s = kd + cd
+        se += kd * dl
+        dp += cd * dvn
+        fx = s * ux
+        fy = s * uy
+        f[i, 0] += fx
+        f[i, 1] += fy
+        f[j, 0] -= fx
+        f[j, 1] -= fy
+        if predict:
+            dax = a[j, 0] - a[i, 0]
+            day = a[j, 1] - a[i, 1]
+            dan = dax * ux + day * uy
+            sp = k[e] * (dl + cx0 * dvn + cx1 * dan) + c[e] * (dvn + c_v * dan)
+            g[i, 0] += sp * ux
+            g[i, 1] += sp * uy
+            g[j, 0] -= sp * ux
+            g[j, 1] -= sp * uy
+        w = a_k * k[e] + a_c * c[e]
+        bxx = w * ux * ux
+        bxy = w * ux * uy
+        byy = w * uy * uy
+        if geometric:
+            gk = a_k * k[e] * dl * inv
+            bxx += gk * (1.0 - ux * ux)
+            bxy -= gk * ux * uy
+            byy += gk * (1.0 - uy * uy)
+        off[e, 0] = bxx
+        off[e, 1] = bxy
+        off[e, 2] = byy
+        diag[i, 0] += bxx
+        diag[i, 1] += bxy
+        diag[i, 2] += byy
+        diag[j, 0] += bxx
+        diag[j, 1] += bxy
+        diag[j, 2] += byy
+    return 0.5 * se, dp, fe, nb
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def linearised_forces(elements, k, c, l0, alive, u, length, dx, vel, g):
+    """Internal force linearised about the configuration where ``u, length`` were taken.
+
+    ``g_i = sum_e [k (l_n - l0 + u.(dx_j - dx_i)) + c u.(vel_j - vel_i)] u``
+    (node j: the opposite), i.e. ``F0 - K (x_n + dx) - C vel`` of eq. 6 with
+    ``K, C`` frozen at state n, as the paper's one-solve HHT step uses them.
+
+    dx, vel, g : (N, 2) float64 (g is overwritten), m, m/s, N.
+    """
+    g[:, :] = 0.0
+    for e in range(elements.shape[0]):
+        if alive[e] == 0:
+            continue
+        i = elements[e, 0]
+        j = elements[e, 1]
+        ux = u[e, 0]
+        uy = u[e, 1]
+        dln = (dx[j, 0] - dx[i, 0]) * ux + (dx[j, 1] - dx[i, 1]) * uy
+        dvn = (vel[j, 0] - vel[i, 0]) * ux + (vel[j, 1] - vel[i, 1]) * uy
+        s = k[e] * (length[e] - l0[e] + dln) + c[e] * dvn
+        g[i, 0] += s * ux
+        g[i, 1] += s * uy
+        g[j, 0] -= s * ux
+        g[j, 1] -= s * uy
+
+
+def strain_energy(x, elements, k, l0, alive) -> float:
+    """Strain energy of the intact elements at positions ``x`` (J); numpy, for checks."""
+    d = x[elements[:, 1]] - x[elements[:, 0]]
+    dl = np.hypot(d[:, 0], d[:, 1]) - l0
+    return float(0.5 * np.sum((alive != 0) * k * dl * dl))

@@ -1,0 +1,103 @@
+"""Explicit central-difference (velocity Verlet) integration.
+
+``v_{n+1/2} = v_n + dt/2 a_n``, ``x_{n+1} = x_n + dt v_{n+1/2}``,
+``a_{n+1} = M^-1 F(x_{n+1}, v_{n+1/2})`` (constraints projected out),
+``v_{n+1} = v_{n+1/2} + dt/2 a_{n+1}``.
+
+Conditionally stable: :func:`stable_time_step` computes the limit
+``2/omega_max (sqrt(1 + zeta^2) - zeta)`` from the lattice's largest
+eigenfrequency (sparse Lanczos on ``M^-1/2 K M^-1/2``) and the dashpots'
+damping ratio at that frequency; the stepper refuses a larger dt.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .kernels import axpby, explicit_accel
+
+
+class UnstableTimeStep(ValueError):
+    """dt exceeds the explicit stability limit."""
+
+
+def _element_matrix(n_nodes, elements, weights, directions):
+    """Assembled sum_e w_e B_e^T (u u^T) B_e as scipy CSR (2N x 2N)."""
+    ei, ej = elements[:, 0], elements[:, 1]
+    ux, uy = directions[:, 0], directions[:, 1]
+    blocks = np.stack([ux * ux, ux * uy, uy * ux, uy * uy], axis=1) * weights[:, None]
+    rows, cols, vals = [], [], []
+    for a_node, b_node, sign in ((ei, ei, 1), (ej, ej, 1), (ei, ej, -1), (ej, ei, -1)):
+        for q, (r, c) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+            rows.append(2 * a_node + r)
+            cols.append(2 * b_node + c)
+            vals.append(sign * blocks[:, q])
+    rows, cols, vals = map(np.concatenate, (rows, cols, vals))
+    return sp.csr_matrix((vals, (rows, cols)), shape=(2 * n_nodes, 2 * n_nodes))
+
+
+def stable_time_step(positions_m, mass_kg, elements, k, c, alive=None) -> float:
+    """Largest stable central-difference dt (s) of the lattice.
+
+    ``omega_max`` is the largest eigenfrequency of ``K x = omega^2 M x`` of the
+    intact elements at ``positions_m``; ``zeta`` the dashpots' modal damping
+    ratio at omega_max, bounded by ``omega_max max(c/k) / 2``.
+    """
+    if alive is None:
+        alive = np.ones(elements.shape[0], dtype=bool)
+    el = elements[alive != 0]
+    d = positions_m[el[:, 1]] - positions_m[el[:, 0]]
+    u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    kk = _element_matrix(positions_m.shape[0], el, k[alive != 0], u)
+    minv = 1.0 / np.sqrt(np.repeat(mass_kg, 2))
+    a = sp.diags(minv) @ kk @ sp.diags(minv)
+    if a.shape[0] <= 400:
+        lam = float(np.linalg.eigvalsh(a.toarray()).max())
+    else:
+        lam = float(spla.eigsh(a, k=1, which="LA", tol=1e-6, return_eigenvectors=False)[0])
+    omega = np.sqrt(max(lam, 1e-300))
+    ratio = np.max(c[alive != 0] / k[alive != 0]) if el.size else 0.0
+    zeta = 0.5 * omega * ratio
+    return float(2.0 / omega * (np.sqrt(1.0 + zeta * zeta) - zeta))
+
+
+class Explicit:
+    """Velocity-Verlet stepper over a :class:`~icelattice.model.Model`."""
+
+    def __init__(self, model, dt, dt_limit=None):
+        sh = model.scene.sheet
+        self.dt_limit = dt_limit if dt_limit is not None else stable_time_step(
+            sh.positions_m, sh.mass_kg, sh.elements, sh.k_N_m, sh.c_N_s_m)
+        if dt > self.dt_limit:
+            raise UnstableTimeStep(
+                f"explicit time step {dt:.4e} s exceeds the stability limit {self.dt_limit:.4e} s "
+                f"of this lattice (solver.dt_factor = {dt / model.scene.t_crit_s:.4g}; the limit is "
+                f"dt_factor <= {self.dt_limit / model.scene.t_crit_s:.4g}); use a smaller "
+                f"solver.dt_factor or integrator hht")
+        self.m = model
+        self.dt = float(dt)
+        self.vh = np.zeros((model.n, 2))
+        self.cg_iterations = 0
+        self.newton_iterations = 0
+
+    def init(self, s, terms):
+        m = self.m
+        m.apply_constraints()
+        explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+        return terms
+
+    def step(self, s, step_index, terms):
+        m, dt = self.m, self.dt
+        m.apply_constraints()
+        axpby(1.0, s.v, 0.5 * dt, s.a, self.vh)
+        axpby(1.0, s.x, dt, self.vh, s.x)
+        s.t += dt
+        m.friction(m.f_fric)
+        terms = m.total_force(s.x, self.vh, s.f, step=step_index, t=s.t, terms=terms)
+        explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+        axpby(1.0, self.vh, 0.5 * dt, s.a, s.v)
+        return terms
+
+    def after_contact(self, s):
+        pass

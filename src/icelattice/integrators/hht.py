@@ -1,0 +1,142 @@
+"""HHT-alpha implicit integration (paper section 3.2, eqs. 16-19).
+
+``M a_{n+1} = (1-alpha) F_{n+1} + alpha F_n`` with Newmark updates,
+``beta = (1+alpha)^2/4``, ``gamma = 1/2 + alpha``, alpha in [0, 1/3].
+
+- ``newton=False``: the paper's one solve per step. ``F_{n+1}`` is linearised
+  about state n with the element directions frozen,
+  ``F0_n - K_n X_{n+1} - C_n V_{n+1}`` (eq. 19 *with* the ``(1-alpha) F0``
+  term that eq. 18 carries), and the system matrix
+  ``M + (1-alpha)(beta dt^2 K_n + gamma dt C_n)`` is the one assembled with
+  the exact forces at the end of the previous step.
+- ``newton=True``: Newton iterations on the nonlinear HHT residual with the
+  consistent tangent (geometric stiffness included) to ``newton_tol``.
+
+Crack-lip forces are not in the matrix (their pairs change); they enter the
+``n+1`` side evaluated at the predicted state (one solve) or at each Newton
+iterate. Linear systems: projected block-Jacobi CG warm-started from the
+extrapolated acceleration (:mod:`icelattice.linsolve`); at dt ~ T_crit/10 the
+matrix is mass-dominated and CG needs a handful of iterations.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..linsolve import pcg, project
+from .kernels import add_into, axpby, newmark_correct, newmark_predict, residual_hht
+
+
+class SolverDivergence(RuntimeError):
+    """The linear or Newton solve failed to converge."""
+
+
+class HHT:
+    """HHT-alpha stepper over a :class:`~icelattice.model.Model`."""
+
+    def __init__(self, model, dt, alpha, *, newton=False, cg_tol=1e-10, cg_max_iter=500,
+                 newton_tol=1e-8, newton_max_iter=20):
+        if not (0.0 <= alpha <= 1.0 / 3.0 + 1e-12):
+            raise ValueError(f"solver.alpha must be in [0, 1/3], got {alpha}")
+        self.m = model
+        self.dt = dt = float(dt)
+        self.alpha = float(alpha)
+        self.beta = 0.25 * (1.0 + alpha) ** 2
+        self.gamma = 0.5 + alpha
+        self.newton = newton
+        self.cg_tol = cg_tol
+        self.cg_max_iter = cg_max_iter
+        self.newton_tol = newton_tol
+        self.newton_max_iter = newton_max_iter
+        n = model.n
+        self.xt, self.vt, self.b, self.fl, self.vp = (np.zeros((n, 2)) for _ in range(5))
+        self.f_old, self.r, self.z, self.p, self.q = (np.zeros((n, 2)) for _ in range(5))
+        self.da, self.a_prev = np.zeros((n, 2)), np.zeros((n, 2))
+        self.dx_unused = np.zeros((n, 2))
+        self.dinv = np.zeros((n, 3))
+        self.cg_iterations = 0
+        self.newton_iterations = 0
+        # every exact force evaluation also assembles M + (1-alpha)(beta dt^2 K + gamma dt C)
+        # (tangent stiffness for Newton) and, for the one-solve scheme, the linearised force
+        # at the next step's predictor
+        model.matrix_coefficients = ((1.0 - alpha) * self.beta * dt * dt,
+                                     (1.0 - alpha) * self.gamma * dt, bool(newton))
+        if not newton:
+            model.predictor = (np.array([dt, 0.5 * dt * dt * (1.0 - 2.0 * self.beta)]),
+                               dt * (1.0 - self.gamma))
+
+    def init(self, s, terms):
+        """Initial acceleration from ``M a0 = F0`` (constraints applied).
+
+        Call after the first force evaluation; re-evaluates once so that the
+        linearised force sees ``a0``.
+        """
+        m = self.m
+        m.apply_constraints()
+        for d in range(2):
+            s.a[:, d] = s.f[:, d] / m.mass
+        project(s.a, m.ctype, m.cnorm)
+        self.a_prev[:] = s.a
+        return m.total_force(s.x, s.v, s.f, step=0, t=s.t, terms=terms, a=s.a)
+
+    def _solve(self, rhs, x):
+        m, mat = self.m, self.m.matrix
+        it, res = pcg(mat.diag, mat.off, mat.elements, m.ctype, m.cnorm, rhs, x,
+                      self.cg_tol, self.cg_max_iter, self.r, self.z, self.p, self.q, self.dinv)
+        if it < 0:
+            raise SolverDivergence(f"CG did not converge in {self.cg_max_iter} iterations "
+                                   f"(relative residual {res:.2e})")
+        self.cg_iterations += it
+        return it
+
+    def step(self, s, step_index, terms):
+        """Advance ``s`` by dt in place; returns the ForceTerms of the new state."""
+        m, dt, al = self.m, self.dt, self.alpha
+        m.apply_constraints()
+        newmark_predict(s.x, s.v, s.a, dt, self.beta, self.gamma, self.xt, self.vt,
+                        self.dx_unused)
+        self.f_old[:] = s.f  # F_n (exact, incl. lips and friction at n)
+        m.friction(m.f_fric)
+        if not self.newton:
+            # b = (1-alpha)[F0_n - K_n xt - C_n vt + lips(xt) + friction] + alpha F_n,
+            # with the element part (m.g) from the previous exact evaluation
+            self.b[:] = m.g
+            if m.lips_enabled and m.lips.active:
+                self.fl[:] = 0.0
+                axpby(1.0, s.v, dt, s.a, self.vp)  # velocity predictor v + dt a
+                m.lips.forces(self.xt, self.vp, m.alive, self.fl)
+                add_into(self.b, self.fl)
+            add_into(self.b, m.f_fric)
+            axpby(1.0 - al, self.b, al, self.f_old, self.b)
+            # warm start: linear extrapolation of the acceleration
+            axpby(2.0, s.a, -1.0, self.a_prev, self.da)
+            self.a_prev[:] = s.a
+            s.a[:] = self.da
+            self._solve(self.b, s.a)
+            newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
+        else:
+            self.a_prev[:] = s.a
+            scale = 0.0
+            for it in range(self.newton_max_iter + 1):
+                newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
+                m.total_force(s.x, s.v, s.f, allow_break=False, terms=terms)
+                residual_hht(m.mass, s.a, al, s.f, self.f_old, self.r)
+                project(self.r, m.ctype, m.cnorm)
+                rn = float(np.sqrt(np.sum(self.r * self.r)))
+                scale = max(scale, float(np.sqrt(np.sum(s.f * s.f))),
+                            float(np.sqrt(np.sum(self.f_old * self.f_old))))
+                if rn <= self.newton_tol * scale or rn == 0.0:
+                    break
+                if it == self.newton_max_iter:
+                    raise SolverDivergence(f"Newton did not converge in {self.newton_max_iter} "
+                                           f"iterations (residual {rn:.3e} N, scale {scale:.3e} N)")
+                self.da[:] = 0.0
+                self.b[:] = self.r
+                self._solve(self.b, self.da)
+                add_into(s.a, self.da)
+                self.newton_iterations += 1
+        s.t += dt
+        # exact forces at the new state, failure rule applied; assembles the next matrix
+        return m.total_force(s.x, s.v, s.f, step=step_index, t=s.t, terms=terms, a=s.a)
+
+    def after_contact(self, s):
+        """Nothing to do: the matrix was assembled with the exact forces of the new state."""

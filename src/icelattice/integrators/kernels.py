@@ -1,0 +1,89 @@
+"""Small fused numba loops shared by the integrators (no allocation)."""
+from __future__ import annotations
+
+from numba import njit
+
+
+@njit(cache=True)
+def newmark_predict(x, v, a, dt, beta, gamma, xt, vt, dx):
+    """Newmark predictors (eqs. 16-17 without the a_{n+1} terms), in place.
+
+    xt = x + dt v + dt^2/2 (1 - 2 beta) a;  vt = v + dt (1 - gamma) a;  dx = xt - x.
+    """
+    c1 = 0.5 * dt * dt * (1.0 - 2.0 * beta)
+    c2 = dt * (1.0 - gamma)
+    for i in range(x.shape[0]):
+        for d in range(2):
+            step = dt * v[i, d] + c1 * a[i, d]
+            dx[i, d] = step
+            xt[i, d] = x[i, d] + step
+            vt[i, d] = v[i, d] + c2 * a[i, d]
+
+
+@njit(cache=True)
+def newmark_correct(xt, vt, a, dt, beta, gamma, x, v):
+    """x = xt + beta dt^2 a;  v = vt + gamma dt a (in place)."""
+    cb = beta * dt * dt
+    cg = gamma * dt
+    for i in range(x.shape[0]):
+        for d in range(2):
+            x[i, d] = xt[i, d] + cb * a[i, d]
+            v[i, d] = vt[i, d] + cg * a[i, d]
+
+
+@njit(cache=True)
+def axpby(alpha, x, beta, y, out):
+    """out = alpha x + beta y for (N, 2) arrays."""
+    for i in range(x.shape[0]):
+        out[i, 0] = alpha * x[i, 0] + beta * y[i, 0]
+        out[i, 1] = alpha * x[i, 1] + beta * y[i, 1]
+
+
+@njit(cache=True)
+def add_into(x, y):
+    """x += y for (N, 2) arrays."""
+    for i in range(x.shape[0]):
+        x[i, 0] += y[i, 0]
+        x[i, 1] += y[i, 1]
+
+
+@njit(cache=True)
+def kinetic_energy(v, mass):
+    s = 0.0
+    for i in range(v.shape[0]):
+        s += mass[i] * (v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
+    return 0.5 * s
+
+
+@njit(cache=True)
+def masked_dot(f, d, mask):
+    """sum over mask nodes of f . d (work of forces f over displacements d)."""
+    s = 0.0
+    for i in range(f.shape[0]):
+        if mask[i]:
+            s += f[i, 0] * d[i, 0] + f[i, 1] * d[i, 1]
+    return s
+
+
+@njit(cache=True)
+def explicit_accel(f, mass, ctype, cnorm, a):
+    """a = f / m with the constrained components removed (lumped mass)."""
+    for i in range(f.shape[0]):
+        a[i, 0] = f[i, 0] / mass[i]
+        a[i, 1] = f[i, 1] / mass[i]
+        t = ctype[i]
+        if t == 2:
+            a[i, 0] = 0.0
+            a[i, 1] = 0.0
+        elif t == 1:
+            d = a[i, 0] * cnorm[i, 0] + a[i, 1] * cnorm[i, 1]
+            a[i, 0] -= d * cnorm[i, 0]
+            a[i, 1] -= d * cnorm[i, 1]
+
+
+@njit(cache=True)
+def residual_hht(mass, a, alpha, f_new, f_old, r):
+    """r = (1 - alpha) f_new + alpha f_old - M a (the HHT equilibrium residual)."""
+    for i in range(a.shape[0]):
+        for d in range(2):
+            r[i, d] = (1.0 - alpha) * f_new[i, d] + alpha * f_old[i, d] - mass[i] * a[i, d]

@@ -1,0 +1,140 @@
+"""Projected, block-Jacobi preconditioned conjugate gradients (numba).
+
+The HHT system ``A a = b`` at dt ~ T_crit/10 is mass-dominated (condition
+number close to 1), so warm-started CG converges in a handful of iterations;
+keeping the whole iteration inside one numba call removes the Python overhead
+that would otherwise dominate a 35 us matrix product.
+
+Constraints are per node (``ctype``): 0 free; 1 the component along the unit
+normal ``cnorm[i]`` is prescribed to zero (contact, slipping); 2 both
+components prescribed to zero (sticking contact, pushed edge). CG runs on the
+projected operator ``P A P`` whose solution has zero constrained components.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ._numba import FASTMATH
+from .assembly import matvec
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def project(y, ctype, cnorm):
+    """Zero the constrained components of y (N, 2) in place."""
+    for i in range(y.shape[0]):
+        t = ctype[i]
+        if t == 0:
+            continue
+        if t == 2:
+            y[i, 0] = 0.0
+            y[i, 1] = 0.0
+        else:
+            d = y[i, 0] * cnorm[i, 0] + y[i, 1] * cnorm[i, 1]
+            y[i, 0] -= d * cnorm[i, 0]
+            y[i, 1] -= d * cnorm[i, 1]
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def block_jacobi(diag, ctype, cnorm, dinv):
+    """Per-node preconditioner ``P_i (P_i A_ii P_i)^+ P_i`` as (N, 3): (xx, xy, yy).
+
+    Free nodes: the inverse of their 2x2 diagonal block; nodes constrained
+    along ``cnorm``: ``t t^T / (t.A_ii t)``; fully constrained nodes: zero.
+    """
+    for i in range(diag.shape[0]):
+        t = ctype[i]
+        a00 = diag[i, 0]
+        a01 = diag[i, 1]
+        a11 = diag[i, 2]
+        if t == 0:
+            det = a00 * a11 - a01 * a01
+            dinv[i, 0] = a11 / det
+            dinv[i, 1] = -a01 / det
+            dinv[i, 2] = a00 / det
+        elif t == 2:
+            dinv[i, 0] = 0.0
+            dinv[i, 1] = 0.0
+            dinv[i, 2] = 0.0
+        else:
+            tx = -cnorm[i, 1]
+            ty = cnorm[i, 0]
+            d = tx * (a00 * tx + a01 * ty) + ty * (a01 * tx + a11 * ty)
+            dinv[i, 0] = tx * tx / d
+            dinv[i, 1] = tx * ty / d
+            dinv[i, 2] = ty * ty / d
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def pcg(diag, off, elements, ctype, cnorm, b, x, tol, max_iter, r, z, p, q, dinv):
+    """Solve ``P A P x = P b`` in place, starting from ``x`` (warm start).
+
+    diag, off, elements: the matrix (:class:`~icelattice.assembly.SystemMatrix`);
+    r, z, p, q : (N, 2) and
+    dinv : (N, 3) work arrays. Converged when
+    ``||P(b - A x)|| <= tol * ||P b||``.
+
+    Returns (iterations, relative residual); iterations = -1 if not converged.
+    """
+    n = b.shape[0]
+    block_jacobi(diag, ctype, cnorm, dinv)
+    project(x, ctype, cnorm)
+    matvec(diag, off, elements, x, q)
+    for i in range(n):
+        z[i, 0] = b[i, 0]
+        z[i, 1] = b[i, 1]
+        r[i, 0] = b[i, 0] - q[i, 0]
+        r[i, 1] = b[i, 1] - q[i, 1]
+    project(r, ctype, cnorm)
+    project(z, ctype, cnorm)
+    bnorm2 = 0.0
+    rnorm2 = 0.0
+    for i in range(n):
+        bnorm2 += z[i, 0] * z[i, 0] + z[i, 1] * z[i, 1]
+        rnorm2 += r[i, 0] * r[i, 0] + r[i, 1] * r[i, 1]
+    if bnorm2 == 0.0:
+        if rnorm2 == 0.0:
+            return 0, 0.0
+        bnorm2 = 1.0
+    thresh = tol * tol * bnorm2
+    if rnorm2 <= thresh:
+        return 0, np.sqrt(rnorm2 / bnorm2)
+    rz = 0.0
+    for i in range(n):
+        z0 = dinv[i, 0] * r[i, 0] + dinv[i, 1] * r[i, 1]
+        z1 = dinv[i, 1] * r[i, 0] + dinv[i, 2] * r[i, 1]
+        p[i, 0] = z0
+        p[i, 1] = z1
+        rz += r[i, 0] * z0 + r[i, 1] * z1
+    for it in range(1, max_iter + 1):
+        matvec(diag, off, elements, p, q)
+        project(q, ctype, cnorm)
+        pq = 0.0
+        for i in range(n):
+            pq += p[i, 0] * q[i, 0] + p[i, 1] * q[i, 1]
+        if not pq > 0.0:
+            return -1, np.sqrt(rnorm2 / bnorm2)
+        alpha = rz / pq
+        rnorm2 = 0.0
+        rz_new = 0.0
+        for i in range(n):
+            x[i, 0] += alpha * p[i, 0]
+            x[i, 1] += alpha * p[i, 1]
+            r0 = r[i, 0] - alpha * q[i, 0]
+            r1 = r[i, 1] - alpha * q[i, 1]
+            r[i, 0] = r0
+            r[i, 1] = r1
+            rnorm2 += r0 * r0 + r1 * r1
+            z0 = dinv[i, 0] * r0 + dinv[i, 1] * r1
+            z1 = dinv[i, 1] * r0 + dinv[i, 2] * r1
+            z[i, 0] = z0
+            z[i, 1] = z1
+            rz_new += r0 * z0 + r1 * z1
+        if rnorm2 <= thresh:
+            return it, np.sqrt(rnorm2 / bnorm2)
+        beta = rz_new / rz
+        rz = rz_new
+        for i in range(n):
+            p[i, 0] = z[i, 0] + beta * p[i, 0]
+            p[i, 1] = z[i, 1] + beta * p[i, 1]
+    return -1, np.sqrt(rnorm2 / bnorm2)

@@ -1,0 +1,231 @@
+"""A scene compiled into arrays, and the forces acting on it.
+
+:class:`Model` owns the per-run arrays (material, alive mask, sparse pattern,
+contact state, work buffers) so that the time loop allocates nothing.
+:class:`State` is the plain-array dynamic state. ``Model.total_force``
+evaluates everything that acts on the nodes besides the constraints: element
+forces with the failure rule (eq. 5, section 2.2), crack-lip forces (eq. 7)
+and structure friction of slipping nodes (eq. 15).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .assembly import SystemMatrix
+from .contact import structure as cs
+from .contact.lips import LipContacts
+from .forces import element_forces, element_forces_assemble
+from .scene import Scene
+from .sheet import ROLE_PUSHED
+
+
+_NO_PREDICT = np.zeros(2)
+
+
+@dataclass
+class State:
+    """Dynamic state: positions x (m), velocities v (m/s), accelerations a (m/s^2), (N, 2) each,
+    and f, the total non-constraint force at (x, v) (N)."""
+
+    t: float
+    x: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    f: np.ndarray
+
+
+@dataclass
+class ForceTerms:
+    """Energy-relevant by-products of one force evaluation."""
+
+    strain_J: float = 0.0  # elements + lip springs
+    damping_W: float = 0.0  # element and lip dashpots
+    lip_friction_W: float = 0.0
+    fracture_J: float = 0.0  # energy of elements broken in this evaluation
+    n_new_breaks: int = 0
+    n_lip_contacts: int = 0
+
+
+class Model:
+    """Arrays of one run of ``scene``; see the module docstring."""
+
+    def __init__(self, scene: Scene, implicit: bool):
+        sh = scene.sheet
+        self.scene = scene
+        n, e = sh.n_nodes, sh.n_elements
+        self.n = n
+        self.mass = sh.mass_kg
+        self.elements = sh.elements
+        self.k = sh.k_N_m
+        self.c = sh.c_N_s_m
+        self.l0 = sh.l0_m
+        self.dl_lim = sh.dl_lim_m
+        self.no_limit = np.full(e, np.inf)
+        self.alive = np.ones(e, dtype=np.uint8)
+        self.u = np.zeros((e, 2))
+        self.length = sh.l0_m.copy()
+        self.break_flags = np.zeros(e, dtype=np.uint8)
+        self.pushed = sh.role == ROLE_PUSHED
+        self.movable = ~self.pushed
+        # constraints: pushed edge fully prescribed; contacts added per step
+        self.ctype = np.zeros(n, dtype=np.int8)
+        self.cnorm = np.zeros((n, 2))
+        self.ctype_base = np.where(self.pushed, 2, 0).astype(np.int8)
+        self.ctype[:] = self.ctype_base
+        self.matrix = SystemMatrix.for_sheet(n, sh.elements) if implicit else None
+        # (a_k, a_c, geometric) of the matrix the force kernel assembles, set by the integrator
+        self.matrix_coefficients = None
+        # predictor coefficients ((dt, dt^2 (1-2 beta)/2), dt (1-gamma)) for the linearised
+        # force g of the paper's one-solve HHT step, or None
+        self.predictor = None
+        self.g = np.zeros((n, 2))
+        self._zero_a = np.zeros((n, 2))
+        # structure contact
+        st = scene.structure
+        self.segments = np.ascontiguousarray(st.segments_m)
+        self.normals = np.ascontiguousarray(st.normals)
+        self.contact_enabled = scene.contact_enabled
+        self.cstate = np.zeros(n, dtype=np.int8)
+        self.cseg = np.full(n, -1, dtype=np.int32)
+        self.slip_sign = np.zeros(n)
+        self.lam_n = np.zeros(n)
+        self.cand = np.empty(n, dtype=np.int64)
+        self.n_cand = 0
+        h = sh.spacing_m
+        self.contact_depth = 0.5 * h  # a node deeper than this behind a segment is not caught
+        self.cand_margin = 2.0 * h
+        self.cand_x_ref = sh.positions_m.copy()
+        self.contact_out = np.zeros(6)
+        self.f_fric = np.zeros((n, 2))
+        # crack lips
+        boundary = self._boundary_nodes(sh)
+        self.lips = LipContacts(n, sh.elements, boundary, scene.lip_distance_factor,
+                                sh.spacing_m, scene.lip_skin_m, scene.k_lip_N_m,
+                                scene.c_lip_N_s_m, scene.mu_ice)
+        self.lips_enabled = scene.lips_enabled
+        self.breaks: list[tuple] = []  # (step, time, element ids, (k, 2) midpoints at the break)
+        self.refresh_candidates(sh.positions_m, force=True)
+        self._warm_up()
+
+    def _warm_up(self):
+        """Dispatch every contact kernel once on empty input, so that loading them from
+        numba's cache (or compiling) happens at set-up, not inside the timed loop."""
+        x = self.scene.sheet.positions_m
+        none = np.zeros(0, dtype=np.int64)
+        cs.constraint_arrays(none, 0, self.cstate, self.cseg, self.normals, self.ctype, self.cnorm)
+        cs.friction_forces(none, 0, self.cstate, self.cseg, self.normals, self.slip_sign,
+                           self.lam_n, 1.0, self.f_fric)
+        a = np.zeros_like(x)
+        cs.update_contacts(x.copy(), a, a, a, self.mass, none, 0, self.cstate, self.cseg,
+                           self.slip_sign, self.lam_n, self.segments, self.normals, 0.0,
+                           self.contact_depth, self.contact_out)
+        self.lips.warm_up(x)
+
+    @staticmethod
+    def _boundary_nodes(sh) -> np.ndarray:
+        deg = np.bincount(sh.elements.ravel(), minlength=sh.n_nodes)
+        return deg < 6
+
+    # -- structure contact -------------------------------------------------
+    def refresh_candidates(self, x, force=False):
+        """Re-select the nodes near the structure when anything moved a margin/2."""
+        if not self.contact_enabled:
+            self.n_cand = 0
+            return
+        if not force:
+            d = x - self.cand_x_ref
+            if np.max(np.einsum("ij,ij->i", d, d)) < (0.5 * self.cand_margin) ** 2:
+                return
+        old = self.cand[: self.n_cand].copy()
+        self.n_cand = cs.find_candidates(x, self.movable, self.segments, self.normals,
+                                         self.cand_margin, self.cand)
+        # nodes in contact always stay candidates
+        keep = old[self.cstate[old] != cs.FREE]
+        if keep.size:
+            merged = np.union1d(self.cand[: self.n_cand], keep)
+            self.n_cand = merged.size
+            self.cand[: self.n_cand] = merged
+        self.cand_x_ref[:] = x
+
+    def apply_constraints(self):
+        """Constraint arrays (ctype, cnorm) for the next solve from the contact sets."""
+        self.ctype[:] = self.ctype_base
+        if self.n_cand:
+            cs.constraint_arrays(self.cand, self.n_cand, self.cstate, self.cseg, self.normals,
+                                 self.ctype, self.cnorm)
+            # the pushed edge keeps its prescription even if it touches the structure
+            self.ctype[self.pushed] = 2
+
+    def friction(self, out):
+        """Structure friction on slipping nodes from the lagged normal multipliers (N, 2)."""
+        out[:, :] = 0.0
+        if self.n_cand and self.scene.mu_structure > 0.0:
+            cs.friction_forces(self.cand, self.n_cand, self.cstate, self.cseg, self.normals,
+                               self.slip_sign, self.lam_n, self.scene.mu_structure, out)
+
+    def update_contacts(self, s: State):
+        """Multipliers and active sets after a step; returns the contact_out row."""
+        if not self.n_cand:
+            self.contact_out[:] = 0.0
+            return self.contact_out
+        cs.update_contacts(s.x, s.v, s.a, s.f, self.mass, self.cand, self.n_cand, self.cstate,
+                           self.cseg, self.slip_sign, self.lam_n, self.segments, self.normals,
+                           self.scene.mu_structure, self.contact_depth, self.contact_out)
+        return self.contact_out
+
+    # -- forces -------------------------------------------------------------
+    def total_force(self, x, v, f, step=-1, t=0.0, allow_break=True, terms=None, a=None):
+        """f = element + lip + structure-friction forces at (x, v); returns ForceTerms.
+
+        With ``allow_break`` the failure rule is applied (and recorded); Newton
+        iterates evaluate trial states without it. For implicit integrators
+        (``matrix_coefficients`` set) the same pass assembles the system
+        matrix at (x, v), stores element directions and lengths and, with
+        ``predictor`` set, the linearised element force ``self.g`` at the next
+        step's Newmark predictor built from ``a`` (N, 2).
+        """
+        terms = terms or ForceTerms()
+        # trial states see an infinite limit, so nothing breaks and alive is untouched
+        limit = self.dl_lim if allow_break else self.no_limit
+        if self.matrix_coefficients is None:
+            se, dp, fe, nb = element_forces(x, v, self.elements, self.k, self.c, self.l0, limit,
+                                            self.alive, f, self.break_flags)
+        else:
+            a_k, a_c, geometric = self.matrix_coefficients
+            mat = self.matrix
+            if self.predictor is not None and a is not None:
+                c_x, c_v = self.predictor
+                predict = True
+            else:
+                c_x, c_v, predict, a = _NO_PREDICT, 0.0, False, self._zero_a
+            se, dp, fe, nb = element_forces_assemble(
+                x, v, self.elements, self.k, self.c, self.l0, limit, self.alive, f,
+                self.break_flags, self.u, self.length, mat.diag, mat.off,
+                self.mass, a_k, a_c, geometric, a, c_x, c_v, self.g, predict)
+        terms.strain_J = se
+        terms.damping_W = dp
+        terms.fracture_J = fe
+        terms.n_new_breaks = nb
+        if nb:
+            idx = np.flatnonzero(self.break_flags)
+            self.break_flags[idx] = 0
+            xi = x[self.elements[idx, 0]]
+            xj = x[self.elements[idx, 1]]
+            self.breaks.append((step, t, idx, 0.5 * (xi + xj)))
+            self.lips.add_broken(idx, self.l0[idx], np.hypot(*(xj - xi).T))
+        if self.lips_enabled:
+            pot, ldp, lfp, nact = self.lips.forces(x, v, self.alive, f)
+            terms.strain_J += pot
+            terms.damping_W += ldp
+            terms.lip_friction_W = lfp
+            terms.n_lip_contacts = nact
+        if self.n_cand and self.scene.mu_structure > 0.0:
+            f += self.f_fric
+        return terms
+
+    @property
+    def n_broken(self) -> int:
+        return int(self.alive.size - np.count_nonzero(self.alive))
+

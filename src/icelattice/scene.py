@@ -1,0 +1,91 @@
+"""A scene is data: sheet + structure + loading + stop rule + solver settings.
+
+:func:`build_scene` turns a resolved config (see :mod:`icelattice.config`)
+and a sheet into a :class:`Scene`; nothing here steps in time.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .contact.structure import Structure, make_structure
+from .material import regular_stiffness
+from .sheet import ROLE_FACE, Sheet
+
+
+@dataclass
+class Scene:
+    """Everything one simulation needs.
+
+    velocity_m_s : prescribed x-velocity of the pushed edge (m/s);
+    initial_motion : "edge" (sheet at rest) or "sheet" (all nodes at v);
+    end_time_s : stop time (s), from ``displacement_m / v`` or ``end_time_s``;
+    dt_s : time step (s) = dt_factor * T_crit;
+    t_crit_s : ``h sqrt(rho/E)`` (eq. 20);
+    k_regular_N_m, c_regular_N_s_m : nominal element constants, used for
+    crack-lip springs.
+    """
+
+    sheet: Sheet
+    structure: Structure
+    velocity_m_s: float
+    end_time_s: float
+    dt_s: float
+    t_crit_s: float
+    initial_motion: str = "edge"
+    mu_structure: float = 0.02
+    mu_ice: float = 0.1
+    lip_distance_factor: float = 1.0
+    lip_skin_m: float = 0.3
+    k_lip_N_m: float = 0.0
+    c_lip_N_s_m: float = 0.0
+    integrator: str = "hht"
+    alpha: float = 0.1
+    record_every: int = 10
+    cg_tol: float = 1e-10
+    cg_max_iter: int = 500
+    newton_tol: float = 1e-8
+    newton_max_iter: int = 20
+    energy_tolerance: float = 0.5
+    n_snapshots: int = 6
+    contact_enabled: bool = True
+    lips_enabled: bool = True
+    meta: dict = field(default_factory=dict)
+
+
+def critical_time(spacing_m: float, density_kg_m3: float, youngs_modulus_Pa: float) -> float:
+    """Eq. 20: ``T_crit = h sqrt(rho / E)`` (s)."""
+    return spacing_m * math.sqrt(density_kg_m3 / youngs_modulus_Pa)
+
+
+def build_scene(config: dict, sheet: Sheet, velocity_m_s: float) -> Scene:
+    """Scene of ``sheet`` pushed at ``velocity_m_s`` against the configured structure."""
+    sh, mat, con, st, lo, so = (config[k] for k in
+                                ("sheet", "material", "contact", "structure", "loading", "solver"))
+    h = sheet.spacing_m
+    face = sheet.positions_m[sheet.role == ROLE_FACE]
+    face_x = float(face[:, 0].max()) if face.size else float(sheet.positions_m[:, 0].max())
+    structure = make_structure(st["kind"], face_x_m=face_x, width_m=sheet.width_m,
+                               gap_m=lo["gap_m"], structure_width_m=st["width_m"],
+                               center_y_m=st["center_y_m"], angle_deg=st["angle_deg"])
+    t_crit = critical_time(h, mat["density_kg_m3"], mat["youngs_modulus_Pa"])
+    if lo["end_time_s"] is not None:
+        end_time = float(lo["end_time_s"])
+    else:
+        end_time = lo["displacement_m"] / velocity_m_s
+    k_reg = regular_stiffness(mat["youngs_modulus_Pa"], mat["calibration"], sheet.thickness_m)
+    # the nominal element dashpot of icelattice.material: damping ratio of two regular nodes
+    mu_red = 0.5 * mat["density_kg_m3"] * sheet.thickness_m * (math.sqrt(3.0) / 2.0) * h * h
+    c_reg = 2.0 * mat["damping_ratio"] * math.sqrt(k_reg * mu_red)
+    return Scene(
+        sheet=sheet, structure=structure, velocity_m_s=float(velocity_m_s),
+        end_time_s=end_time, dt_s=so["dt_factor"] * t_crit, t_crit_s=t_crit,
+        initial_motion=lo["initial_motion"], mu_structure=con["mu_structure"],
+        mu_ice=con["mu_ice"], lip_distance_factor=con["lip_distance_factor"],
+        lip_skin_m=con["search_skin_factor"] * h,
+        k_lip_N_m=con["lip_stiffness_factor"] * k_reg, c_lip_N_s_m=c_reg,
+        integrator=so["integrator"], alpha=so["alpha"], record_every=so["record_every"],
+        cg_tol=so["cg_tol"], cg_max_iter=so["cg_max_iter"], newton_tol=so["newton_tol"],
+        newton_max_iter=so["newton_max_iter"], energy_tolerance=so["energy_tolerance"],
+        n_snapshots=so["n_snapshots"],
+    )

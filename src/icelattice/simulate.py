@@ -1,0 +1,312 @@
+"""The time loop: integrate a scene, keep the energy books, record the history.
+
+``simulate(scene)`` returns a :class:`Result` with the history (one row per
+recorded step), the breaks, snapshots for crack-pattern pictures, a one-row
+summary and a LAMMPS-style log. Energy terms (see DESIGN.md, "Energy
+columns"), each from its own mechanism:
+
+- kinetic ``sum m v^2/2``; strain: intact elements plus lip springs;
+- damping: time integral of the dashpot power ``sum c (dv.u)^2`` (trapezoid,
+  midpoint for the explicit scheme);
+- friction: work of structure friction on the slipping nodes, lip friction
+  power, and the kinetic energy removed when a slipping node sticks;
+- fracture: strain energy held by elements when they broke;
+- impact: kinetic energy removed where contact removes normal velocity;
+- external work: work of the reactions on the prescribed edge
+  (``R = -F`` on its nodes, trapezoid over each step's displacement);
+- residual: ``initial energy + work - everything above``: what the integrator
+  itself dissipated (alpha > 0) or gained.
+
+A run that produces NaN, or whose mechanical energy grows beyond the energy
+put in, stops with :class:`SimulationDiverged` naming the step, time and reason.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from .integrators.explicit import Explicit
+from .integrators.hht import HHT
+from .integrators.kernels import kinetic_energy, masked_dot
+from .model import ForceTerms, Model, State
+from .scene import Scene
+
+HISTORY_COLUMNS = [
+    "time_s", "step", "edge_displacement_m", "force_normal_N", "force_tangential_N",
+    "max_penetration_m", "n_contacts", "n_broken", "n_lip_contacts",
+    "kinetic_energy_J", "strain_energy_J", "damping_dissipated_J", "friction_dissipated_J",
+    "fracture_energy_J", "impact_dissipated_J", "external_work_J", "initial_energy_J",
+    "energy_residual_J", "solver_iterations",
+]
+
+
+class SimulationDiverged(RuntimeError):
+    """A run produced NaN or gained energy it was not given."""
+
+    def __init__(self, step, time_s, reason):
+        super().__init__(f"diverged at step {step} (t = {time_s:.6g} s): {reason}")
+        self.step = step
+        self.time_s = time_s
+        self.reason = reason
+
+
+@dataclass
+class Result:
+    history: pd.DataFrame
+    breaks: pd.DataFrame
+    snapshots: pd.DataFrame
+    summary: dict
+    log: list[str] = field(default_factory=list)
+    status: str = "ok"
+    error: str = ""
+
+
+class _Progress:
+    """A one-line progress bar on a terminal; silent otherwise."""
+
+    def __init__(self, total, enabled):
+        self.total = max(total, 1)
+        self.enabled = enabled and sys.stderr.isatty()
+        self.last = 0.0
+
+    def __call__(self, n, extra=""):
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if now - self.last < 0.25 and n < self.total:
+            return
+        self.last = now
+        frac = n / self.total
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f}% {extra}")
+        if n >= self.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def make_integrator(scene: Scene, model: Model):
+    if scene.integrator == "explicit":
+        return Explicit(model, scene.dt_s)
+    if scene.integrator in ("hht", "hht-newton"):
+        return HHT(model, scene.dt_s, scene.alpha, newton=scene.integrator == "hht-newton",
+                   cg_tol=scene.cg_tol, cg_max_iter=scene.cg_max_iter,
+                   newton_tol=scene.newton_tol, newton_max_iter=scene.newton_max_iter)
+    raise ValueError(f"solver.integrator must be one of 'hht', 'hht-newton', 'explicit', "
+                     f"got {scene.integrator!r}")
+
+
+def initial_state(scene: Scene, model: Model, x0=None, v0=None) -> State:
+    n = model.n
+    x = scene.sheet.positions_m.copy() if x0 is None else np.array(x0, dtype=float)
+    if v0 is not None:
+        v = np.array(v0, dtype=float)
+    else:
+        v = np.zeros((n, 2))
+        if scene.initial_motion == "sheet":
+            v[:, 0] = scene.velocity_m_s
+        else:
+            v[model.pushed, 0] = scene.velocity_m_s
+    return State(0.0, x, v, np.zeros((n, 2)), np.zeros((n, 2)))
+
+
+def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
+             raise_on_divergence: bool = True, n_steps: int | None = None) -> Result:
+    """Integrate ``scene`` to its end time (or ``n_steps``); see the module docstring.
+
+    ``x0, v0`` (N, 2) override the initial positions/velocities (tests use them
+    for free vibration). With ``raise_on_divergence=False`` a diverged run
+    returns its history up to the failure with ``status = "diverged"``.
+    """
+    t_setup = time.perf_counter()
+    model = Model(scene, implicit=scene.integrator != "explicit")
+    integ = make_integrator(scene, model)
+    s = initial_state(scene, model, x0, v0)
+    dt = scene.dt_s
+    if n_steps is None:
+        n_steps = int(math.ceil(scene.end_time_s / dt - 1e-9))
+    rec_every = scene.record_every
+    n_rec = n_steps // rec_every + 2
+    hist = np.full((n_rec, len(HISTORY_COLUMNS)), np.nan)
+    terms = ForceTerms()
+    terms = model.total_force(s.x, s.v, s.f, step=0, t=0.0, terms=terms)
+    model.refresh_candidates(s.x, force=True)
+    terms = integ.init(s, terms) or terms
+    x_edge0 = s.x[model.pushed, 0].mean() if model.pushed.any() else 0.0
+
+    ke = kinetic_energy(s.v, model.mass)
+    e0 = ke + terms.strain_J
+    acc = dict(damp=0.0, fric=0.0, frac=terms.fracture_J, impact=0.0, work=0.0)
+    p_damp_old = terms.damping_W
+    p_lipfric_old = terms.lip_friction_W
+    reaction_old = -s.f  # only the pushed rows are used
+    x_old = s.x.copy()
+    peak_force, peak_time, peak_step = 0.0, 0.0, 0
+    max_pen = 0.0
+    snap_steps = set()
+    if scene.n_snapshots > 0:
+        snap_steps = {int(round(q)) for q in np.linspace(0, n_steps, scene.n_snapshots)}
+    snapshots = []
+    peak_x = s.x.copy()
+    log = [f"icelattice run: {scene.sheet.n_nodes} nodes, {scene.sheet.n_elements} elements, "
+           f"integrator {scene.integrator}, alpha {scene.alpha:g}, dt {dt:.4e} s "
+           f"(T_crit/{scene.t_crit_s / dt:.3g}), {n_steps} steps to t = {n_steps * dt:.4g} s, "
+           f"v = {scene.velocity_m_s:g} m/s"]
+    header = (f"{'step':>8} {'time_s':>9} {'force_N':>11} {'broken':>7} {'KE_J':>10} "
+              f"{'SE_J':>10} {'work_J':>10} {'resid_J':>10} {'iters':>6}")
+    log.append(header)
+    thermo_every = max(1, n_steps // 20)
+    bar = _Progress(n_steps, progress)
+
+    def record(row, step, fnorm, ftan, nc):
+        ke_now = kinetic_energy(s.v, model.mass)
+        resid = e0 + acc["work"] - (ke_now + terms.strain_J + acc["damp"] + acc["fric"]
+                                    + acc["frac"] + acc["impact"])
+        hist[row] = (s.t, step, (s.x[model.pushed, 0].mean() - x_edge0) if model.pushed.any()
+                     else 0.0, fnorm, ftan, max_pen, nc, model.n_broken, terms.n_lip_contacts,
+                     ke_now, terms.strain_J, acc["damp"], acc["fric"], acc["frac"], acc["impact"],
+                     acc["work"], e0, resid, integ.cg_iterations + integ.newton_iterations)
+        return ke_now, resid
+
+    record(0, 0, 0.0, 0.0, 0)
+    snapshots.append((0, 0.0, s.x.copy()))
+    row = 1
+    status, error = "ok", ""
+    t_loop = time.perf_counter()
+    step = 0
+    try:
+        for step in range(1, n_steps + 1):
+            terms = integ.step(s, step, terms)
+            # energy books for the step just taken
+            acc["damp"] += (0.5 * (p_damp_old + terms.damping_W) * dt
+                            if scene.integrator != "explicit" else terms.damping_W * dt)
+            acc["fric"] += 0.5 * (p_lipfric_old + terms.lip_friction_W) * dt
+            acc["frac"] += terms.fracture_J
+            dxs = s.x - x_old
+            acc["fric"] -= masked_dot(model.f_fric, dxs, model.movable)
+            # reactions of the prescribed edge at the new state (a = 0 there)
+            acc["work"] += 0.5 * (masked_dot(reaction_old, dxs, model.pushed)
+                                  - masked_dot(s.f, dxs, model.pushed))
+            np.negative(s.f, out=reaction_old)
+            x_old[:] = s.x
+            p_damp_old = terms.damping_W
+            p_lipfric_old = terms.lip_friction_W
+            # structure contact: multipliers, active sets, new contacts
+            model.refresh_candidates(s.x)
+            out = model.update_contacts(s)
+            fnorm, ftan, pen, imp, stick, nc = out
+            acc["impact"] += imp
+            acc["fric"] += stick
+            if pen > max_pen:
+                max_pen = pen
+            if imp or stick:
+                x_old[:] = s.x
+            integ.after_contact(s)
+            if fnorm > peak_force:
+                peak_force, peak_time, peak_step = float(fnorm), s.t, step
+                peak_x[:] = s.x
+            # divergence checks
+            ke_now = kinetic_energy(s.v, model.mass)
+            mech = ke_now + terms.strain_J
+            if not math.isfinite(mech) or not math.isfinite(fnorm):
+                raise SimulationDiverged(step, s.t, "non-finite state (NaN or inf)")
+            energy_in = e0 + max(acc["work"], 0.0)
+            floor = 1e-6 * (1.0 + energy_in)
+            if mech > (1.0 + scene.energy_tolerance) * energy_in + floor:
+                raise SimulationDiverged(
+                    step, s.t, f"mechanical energy {mech:.4e} J exceeds the energy put in "
+                    f"{energy_in:.4e} J by more than solver.energy_tolerance = "
+                    f"{scene.energy_tolerance:g}")
+            if step % rec_every == 0 or step == n_steps:
+                record(row, step, fnorm, ftan, nc)
+                row += 1
+            if step in snap_steps:
+                snapshots.append((step, s.t, s.x.copy()))
+            if step % thermo_every == 0 or step == n_steps:
+                r = hist[row - 1]
+                log.append(f"{step:>8d} {s.t:>9.4f} {fnorm:>11.4e} {model.n_broken:>7d} "
+                           f"{ke_now:>10.3e} {terms.strain_J:>10.3e} {acc['work']:>10.3e} "
+                           f"{r[HISTORY_COLUMNS.index('energy_residual_J')]:>10.3e} "
+                           f"{integ.cg_iterations + integ.newton_iterations:>6d}")
+            bar(step, f"t={s.t:.3f}s F={fnorm / 1e6:.3f}MN broken={model.n_broken}")
+    except SimulationDiverged as exc:
+        if raise_on_divergence:
+            raise
+        status, error = "diverged", str(exc)
+        log.append(f"DIVERGED: {exc}")
+    except Exception as exc:  # solver failures become a failed, recorded run
+        if raise_on_divergence:
+            raise
+        status, error = "failed", f"{type(exc).__name__}: {exc}"
+        log.append(f"FAILED at step {step}: {error}")
+    runtime = time.perf_counter() - t_loop
+    steps_done = step if status == "ok" else step - 1
+    history = pd.DataFrame(hist[:row], columns=HISTORY_COLUMNS)
+    for col in ("step", "n_contacts", "n_broken", "n_lip_contacts", "solver_iterations"):
+        history[col] = history[col].astype(np.int64)
+    breaks = _breaks_frame(model, scene)
+    snapshots.append((peak_step, peak_time, peak_x))
+    snap = _snapshots_frame(snapshots, peak_step)
+    last = history.iloc[-1]
+    work = float(last["external_work_J"] + last["initial_energy_J"])
+    summary = dict(
+        peak_force_N=peak_force, time_of_peak_s=peak_time, n_broken=model.n_broken,
+        n_nodes=scene.sheet.n_nodes, n_elements=scene.sheet.n_elements, n_steps=int(steps_done),
+        runtime_s=runtime, time_per_step_s=runtime / max(steps_done, 1),
+        setup_s=t_loop - t_setup, integrator=scene.integrator, alpha=scene.alpha,
+        dt_s=dt, dt_factor=dt / scene.t_crit_s, spacing_m=scene.sheet.spacing_m,
+        velocity_m_s=scene.velocity_m_s, end_time_s=float(s.t),
+        max_penetration_m=max_pen, final_force_normal_N=float(last["force_normal_N"]),
+        energy_residual_J=float(last["energy_residual_J"]),
+        energy_residual_rel=float(last["energy_residual_J"]) / work if work > 0 else 0.0,
+        solver_iterations_per_step=(integ.cg_iterations + integ.newton_iterations)
+        / max(steps_done, 1),
+        lip_list_builds=model.lips.n_builds, status=status, reason=error,
+    )
+    log.append(f"done: {steps_done} steps in {runtime:.3f} s ({1e6 * summary['time_per_step_s']:.1f} "
+               f"us/step), peak {peak_force:.4e} N at {peak_time:.4f} s, {model.n_broken} broken, "
+               f"energy residual {summary['energy_residual_J']:.4e} J "
+               f"({100 * summary['energy_residual_rel']:.3f} % of the work)")
+    return Result(history, breaks, snap, summary, log, status, error)
+
+
+def _breaks_frame(model: Model, scene: Scene) -> pd.DataFrame:
+    rows_step, rows_t, rows_e, rows_mid = [], [], [], []
+    for step, t, idx, mid in model.breaks:
+        rows_step.append(np.full(idx.size, step))
+        rows_t.append(np.full(idx.size, t))
+        rows_e.append(idx)
+        rows_mid.append(mid)
+    if rows_e:
+        e = np.concatenate(rows_e)
+        st = np.concatenate(rows_step)
+        tt = np.concatenate(rows_t)
+        mid = np.concatenate(rows_mid)
+    else:
+        e = np.zeros(0, dtype=np.int64)
+        st = np.zeros(0, dtype=np.int64)
+        tt = np.zeros(0)
+        mid = np.zeros((0, 2))
+    el = scene.sheet.elements[e]
+    # position of the break: the element's midpoint in the current configuration
+    return pd.DataFrame({"time_s": tt, "step": st.astype(np.int64), "element": e.astype(np.int64),
+                         "i": el[:, 0].astype(np.int64), "j": el[:, 1].astype(np.int64),
+                         "x_m": mid[:, 0], "y_m": mid[:, 1],
+                         "weak": scene.sheet.weak[e]})
+
+
+def _snapshots_frame(snapshots, peak_step) -> pd.DataFrame:
+    frames = []
+    for q, (step, t, x) in enumerate(snapshots):
+        frames.append(pd.DataFrame({
+            "snapshot": np.full(x.shape[0], q, dtype=np.int64),
+            "step": np.full(x.shape[0], step, dtype=np.int64),
+            "time_s": np.full(x.shape[0], t),
+            "is_peak": np.full(x.shape[0], q == len(snapshots) - 1),
+            "node": np.arange(x.shape[0], dtype=np.int64),
+            "x_m": x[:, 0], "y_m": x[:, 1]}))
+    return pd.concat(frames, ignore_index=True)
