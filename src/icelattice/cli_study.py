@@ -1,0 +1,126 @@
+"""Study subcommands of the ``icelattice`` command line: ``aggregate`` and ``study-plots``.
+
+``icelattice aggregate --config CFG [--set k=v ...] --out-dir DIR RUNDIR...``
+    joins the batch run folders' ``summary.parquet`` into ``DIR/summary.parquet``
+    (one row per realisation), reduces it per velocity into
+    ``DIR/statistics.parquet`` and the force histories into
+    ``DIR/history_bands.parquet``; each file carries the config hash, the
+    package version and the resolved config (JSON) in its metadata.
+
+``icelattice study-plots --config CFG [--set k=v ...] --results DIR --out DIR``
+    writes the study's PNG plots from an aggregated results folder.
+
+:func:`add_study_commands` adds both to the main parser's subparsers; each
+sets ``func`` to a function of the parsed namespace returning the exit code.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from icelattice.config import ConfigError, config_hash, load_config
+
+
+def _config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", default=None,
+                   help="YAML configuration (default: the paper study's defaults)")
+    p.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
+                   help="override one config key, e.g. --set study.realisations=10 (repeatable)")
+
+
+def add_study_commands(subparsers) -> None:
+    """Add the ``aggregate`` and ``study-plots`` subcommands to ``subparsers``."""
+    p = subparsers.add_parser(
+        "aggregate", help="join batch summaries; per-velocity statistics and force-history bands",
+        description="Join the batch run folders' summary.parquet into DIR/summary.parquet "
+                    "(one row per realisation), and write DIR/statistics.parquet (per velocity) "
+                    "and DIR/history_bands.parquet (median and 5-95 %% band of the force "
+                    "histories on the study.history_grid_s grid).")
+    _config_args(p)
+    p.add_argument("--out-dir", required=True, metavar="DIR", help="folder of the study tables")
+    p.add_argument("batch_dirs", nargs="+", metavar="RUNDIR",
+                   help="batch run folders written by 'icelattice run-batch'")
+    p.set_defaults(func=cmd_aggregate)
+
+    p = subparsers.add_parser(
+        "study-plots", help="PNG plots of an aggregated study",
+        description="Write the study's plots (peak force and time of peak per velocity, force "
+                    "history bands, convergence of the mean, crack-pattern gallery) as PNG.")
+    _config_args(p)
+    p.add_argument("--results", required=True, metavar="DIR",
+                   help="folder written by 'icelattice aggregate' (with runs/ and sheets/ below it)")
+    p.add_argument("--sheets", default=None, metavar="DIR",
+                   help="folder of the batch sheet folders (default: RESULTS/sheets)")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder of the PNG files")
+    p.set_defaults(func=cmd_study_plots)
+
+
+def _fail(cmd: str, message: str) -> int:
+    print(f"icelattice {cmd}: error: {message}", file=sys.stderr)
+    return 2
+
+
+def _provenance(cfg: dict) -> dict:
+    from icelattice import __version__
+
+    return {"icelattice_version": __version__, "config_hash": config_hash(cfg), "config": cfg}
+
+
+def cmd_aggregate(args: argparse.Namespace) -> int:
+    """``icelattice aggregate``: write summary, statistics and history bands; return the exit code."""
+    from icelattice import study
+    from icelattice.parquet_io import write_parquet_atomic
+
+    try:
+        cfg = load_config(args.config, args.overrides)
+    except ConfigError as exc:
+        return _fail("aggregate", str(exc))
+    out_dir = Path(args.out_dir)
+    try:
+        summary = study.aggregate([Path(d) / "summary.parquet" for d in args.batch_dirs],
+                                  expected_realisations=cfg["study"]["realisations"],
+                                  velocities_m_s=cfg["study"]["velocities_m_s"])
+        stats = study.statistics(summary)
+        bands = study.history_bands(study.history_paths(summary), cfg["study"]["history_grid_s"])
+    except ValueError as exc:
+        return _fail("aggregate", str(exc))
+    # the realisation folders, relative to the study tables' folder (portable with it)
+    summary["run_dir"] = [os.path.relpath(d, out_dir) for d in summary["run_dir"]]
+    meta = _provenance(cfg)
+    n = {"summary": len(summary), "statistics": len(stats), "history_bands": len(bands)}
+    for name, df in (("summary", summary), ("statistics", stats), ("history_bands", bands)):
+        write_parquet_atomic(df, out_dir / study.STUDY_TABLES[name], meta | {"table": name})
+    n_fail = int((summary["status"] != "ok").sum())
+    print(f"icelattice aggregate: {n['summary']} realisations at {n['statistics']} velocities "
+          f"({n_fail} failed) -> {out_dir}", file=sys.stderr)
+    return 0
+
+
+def cmd_study_plots(args: argparse.Namespace) -> int:
+    """``icelattice study-plots``: write the study's PNGs; return the exit code."""
+    try:
+        cfg = load_config(args.config, args.overrides)
+    except ConfigError as exc:
+        return _fail("study-plots", str(exc))
+    from icelattice.study_plots import make_study_plots
+
+    try:
+        paths = make_study_plots(cfg, args.results, args.out, sheets_dir=args.sheets)
+    except (ValueError, RuntimeError) as exc:
+        return _fail("study-plots", str(exc))
+    print(f"icelattice study-plots: wrote {len(paths)} plots -> {args.out}", file=sys.stderr)
+    return 0
+
+
+def main(argv=None) -> int:
+    """Run the study subcommands on their own (``python -m icelattice.cli_study ...``)."""
+    parser = argparse.ArgumentParser(prog="icelattice")
+    add_study_commands(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,411 @@
+"""Plots of a Monte-Carlo velocity study (PNG, matplotlib Agg backend, seaborn style).
+
+Each figure is meant to be read without a caption: it has a title, axis
+labels with units and a legend. Forces are shown in MN, times in s.
+
+- :func:`plot_peak_force` / :func:`plot_time_of_peak`: distribution over the
+  realisations per velocity (box + every realisation + mean with its 95 % CI),
+  with the paper's Table 2 (one realisation per velocity) overlaid;
+- :func:`plot_force_histories`: median force history per velocity with the
+  5-95 % band over realisations (the paper's Figure 10, statistically);
+- :func:`plot_convergence`: running mean of the peak force and its 95 % CI as
+  realisations are added, one panel per velocity;
+- :func:`plot_crack_gallery`: final crack pattern of realisation 0 per
+  velocity, drawn by :func:`icelattice.plotting.draw_crack_pattern`.
+
+:func:`make_study_plots` reads a study's results folder and writes them all.
+"""
+from __future__ import annotations
+
+import math
+import os
+import re
+import warnings
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import seaborn as sns  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+
+from icelattice.parquet_io import read_parquet_checked  # noqa: E402
+from icelattice.study import (HISTORY_BAND_COLUMNS, PAPER_TABLE2, PLOT_FILES,  # noqa: E402
+                              SUMMARY_REQUIRED, convergence, mean_ci95)
+
+_DPI = 150
+_PAPER_STYLE = dict(marker="*", s=220, color="crimson", edgecolor="black", linewidth=0.8, zorder=6)
+_PAPER_LABEL = "paper, Table 2 (one realisation)"
+
+
+def _palette(velocities: Sequence[float]) -> dict[float, tuple]:
+    vs = sorted(float(v) for v in velocities)
+    colours = sns.color_palette("viridis", max(len(vs), 1))
+    return {v: colours[k] for k, v in enumerate(vs)}
+
+
+def _save(fig, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    try:
+        fig.savefig(tmp, dpi=_DPI, bbox_inches="tight")
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def _counts_note(summary: pd.DataFrame) -> str:
+    n_total = len(summary)
+    n_fail = int((summary["status"] != "ok").sum())
+    n_v = summary["velocity_m_s"].nunique()
+    per_v = summary.groupby("velocity_m_s").size()
+    per = f"{per_v.iloc[0]}" if per_v.nunique() == 1 else f"{per_v.min()}-{per_v.max()}"
+    note = f"{per} realisations per velocity, {n_v} velocities"
+    note += f"; {n_fail} of {n_total} runs failed (left out)" if n_fail else "; no failed runs"
+    return note
+
+
+# --------------------------------------------------------------------------- distributions
+
+def _distribution(summary: pd.DataFrame, column: str, scale: float, unit_label: str,
+                  title: str, path, paper: pd.DataFrame | None) -> Path:
+    sns.set_theme(style="whitegrid", context="notebook")
+    ok = summary[(summary["status"] == "ok") & np.isfinite(summary[column].astype(float))].copy()
+    ok["value"] = ok[column].astype(float) / scale
+    vs = sorted(float(v) for v in summary["velocity_m_s"].unique())
+    pal = _palette(vs)
+    fig, ax = plt.subplots(figsize=(8, 5.2))
+    handles = []
+    paper_v = list(paper["velocity_m_s"]) if paper is not None else []
+    xs = sorted(set(round(float(x), 10) for x in vs + paper_v))
+    step = float(min(np.diff(xs))) if len(xs) > 1 else max(xs[0], 0.1)
+    box_w = 0.45 * step  # box width in m/s
+    if len(ok):
+        # seaborn's native-scale widths are fractions of the smallest spacing of the plotted x
+        ok_v = np.unique(ok["velocity_m_s"].to_numpy(dtype=float))
+        native = float(np.min(np.diff(ok_v))) if ok_v.size > 1 else 1.0
+        with warnings.catch_warnings():  # seaborn 0.13 passes matplotlib 3.11's deprecated `vert`
+            warnings.simplefilter("ignore", matplotlib.MatplotlibDeprecationWarning)
+            sns.boxplot(data=ok, x="velocity_m_s", y="value", hue="velocity_m_s", palette=pal,
+                        native_scale=True, width=box_w / native, fliersize=0, linewidth=1.0,
+                        boxprops={"alpha": 0.45}, legend=False, ax=ax)
+        sns.stripplot(data=ok, x="velocity_m_s", y="value", native_scale=True,
+                      jitter=0.3 * box_w / native, color="0.15", size=3.5, alpha=0.7, ax=ax)
+        means = ok.groupby("velocity_m_s")["value"].apply(lambda s: mean_ci95(s.to_numpy()))
+        mv = np.array(means.index, dtype=float)
+        m = np.array([t[0] for t in means])
+        lo = np.array([t[1] for t in means])
+        hi = np.array([t[2] for t in means])
+        err = np.vstack([m - np.where(np.isfinite(lo), lo, m), np.where(np.isfinite(hi), hi, m) - m])
+        ax.errorbar(mv + 0.5 * box_w + 0.08 * step, m, yerr=err, fmt="D", color="black",
+                    markerfacecolor="white", markersize=6, capsize=4, lw=1.3, zorder=5)
+        handles += [
+            Patch(facecolor="0.75", edgecolor="0.3", label="this study: quartiles, whiskers 1.5 IQR"),
+            Line2D([], [], marker="o", ls="", color="0.15", alpha=0.7, markersize=5,
+                   label=f"this study: each realisation (n = {len(ok)})"),
+            Line2D([], [], marker="D", ls="-", color="black", markerfacecolor="white",
+                   label="this study: mean and 95 % CI of the mean"),
+        ]
+    else:
+        ax.text(0.5, 0.5, "no successful realisation", transform=ax.transAxes, ha="center")
+    if paper is not None and len(paper):
+        ax.scatter(paper["velocity_m_s"], paper[column] / scale, label=_PAPER_LABEL, **_PAPER_STYLE)
+        handles.append(Line2D([], [], ls="", marker="*", markersize=14, markerfacecolor="crimson",
+                              markeredgecolor="black", label=_PAPER_LABEL))
+    ax.set_xlim(min(xs) - 0.7 * step, max(xs) + 0.7 * step)
+    ax.set_xticks(xs)
+    ax.set_xlabel("ice velocity v (m/s)")
+    ax.set_ylabel(unit_label)
+    ax.set_ylim(bottom=0)
+    ax.set_title(f"{title}\n{_counts_note(summary)}", fontsize=11)
+    ax.legend(handles=handles, loc="best", fontsize=8.5, framealpha=0.9)
+    return _save(fig, path)
+
+
+def plot_peak_force(summary: pd.DataFrame, path, paper: pd.DataFrame | None = PAPER_TABLE2) -> Path:
+    """Peak contact force (MN) per velocity: box, realisations, mean +/- 95 % CI, paper's Table 2."""
+    return _distribution(summary, "peak_force_N", 1e6, "peak normal contact force (MN)",
+                         "Peak ice force on the structure vs ice velocity", path, paper)
+
+
+def plot_time_of_peak(summary: pd.DataFrame, path, paper: pd.DataFrame | None = PAPER_TABLE2) -> Path:
+    """Time of the peak force (s) per velocity, as :func:`plot_peak_force`."""
+    return _distribution(summary, "time_of_peak_s", 1.0, "time of the peak force (s)",
+                         "Time of the peak ice force vs ice velocity", path, paper)
+
+
+# --------------------------------------------------------------------------- histories
+
+def plot_force_histories(bands: pd.DataFrame, path, paper: pd.DataFrame | None = PAPER_TABLE2) -> Path:
+    """Median normal contact force history per velocity with its 5-95 % band over realisations."""
+    sns.set_theme(style="whitegrid", context="notebook")
+    fig, ax = plt.subplots(figsize=(9, 5.2))
+    vs = sorted(float(v) for v in bands["velocity_m_s"].unique())
+    pal = _palette(vs)
+    handles = []
+    t_max = float(bands["time_s"].max()) if len(bands) else 1.0
+    shown_paper = False
+    for v in vs:
+        b = bands[bands["velocity_m_s"] == v].sort_values("time_s")
+        c = pal[v]
+        t = b["time_s"].to_numpy()
+        ax.fill_between(t, b["force_normal_p05_N"] / 1e6, b["force_normal_p95_N"] / 1e6,
+                        color=c, alpha=0.22, lw=0)
+        ax.plot(t, b["force_normal_median_N"] / 1e6, color=c, lw=1.6)
+        handles.append(Line2D([], [], color=c, lw=2.5,
+                              label=f"v = {v:g} m/s (n = {int(b['n_runs'].max())} runs)"))
+        if paper is not None:
+            row = paper[np.isclose(paper["velocity_m_s"], v) & (paper["time_of_peak_s"] <= t_max)]
+            if len(row):
+                shown_paper = True
+                ax.scatter(row["time_of_peak_s"], row["peak_force_N"] / 1e6, marker="*", s=200,
+                           color=c, edgecolor="black", linewidth=0.8, zorder=6)
+    handles.append(Patch(facecolor="0.6", alpha=0.35, label="5-95 % band over realisations"))
+    if shown_paper:
+        handles.append(Line2D([], [], ls="", marker="*", markersize=13, markerfacecolor="0.8",
+                              markeredgecolor="black", label="paper, Table 2 peak (one realisation)"))
+    if not vs:
+        ax.text(0.5, 0.5, "no successful realisation", transform=ax.transAxes, ha="center")
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("normal contact force (MN)")
+    ax.set_xlim(0, t_max)
+    ax.set_ylim(bottom=0)
+    ax.set_title("Ice force on the structure over time: median (line) and 5-95 % band per velocity",
+                 fontsize=11)
+    ax.legend(handles=handles, loc="upper right", fontsize=8.5, framealpha=0.9)
+    return _save(fig, path)
+
+
+# --------------------------------------------------------------------------- convergence
+
+def plot_convergence(summary: pd.DataFrame, path, paper: pd.DataFrame | None = PAPER_TABLE2) -> Path:
+    """Running mean peak force (MN) and its 95 % CI against the number of realisations, per velocity."""
+    sns.set_theme(style="whitegrid", context="notebook")
+    conv = convergence(summary, "peak_force_N")
+    vs = sorted(float(v) for v in summary["velocity_m_s"].unique())
+    pal = _palette(vs)
+    ncols = min(len(vs), 3) or 1
+    nrows = max(1, math.ceil(len(vs) / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.4 * nrows), sharex=True,
+                             sharey=True, squeeze=False)
+    for k, v in enumerate(vs):
+        ax = axes.flat[k]
+        c = conv[conv["velocity_m_s"] == v]
+        col = pal[v]
+        if len(c):
+            n = c["n_realisations"].to_numpy()
+            ax.fill_between(n, c["ci95_low"] / 1e6, c["ci95_high"] / 1e6, color=col, alpha=0.25, lw=0,
+                            label="95 % CI of the mean")
+            ax.plot(n, c["mean"] / 1e6, color=col, lw=1.8, marker="o", markersize=2.5,
+                    label="mean of the first n")
+            ax.axhline(c["mean"].iloc[-1] / 1e6, color=col, ls="--", lw=1,
+                       label=f"final mean {c['mean'].iloc[-1] / 1e6:.3g} MN")
+        else:
+            ax.text(0.5, 0.5, "no successful realisation", transform=ax.transAxes, ha="center")
+        if paper is not None:
+            row = paper[np.isclose(paper["velocity_m_s"], v)]
+            if len(row):
+                ax.axhline(float(row["peak_force_N"].iloc[0]) / 1e6, color="crimson", ls=":", lw=1.5,
+                           label="paper, Table 2 (one realisation)")
+        n_fail = int(((summary["velocity_m_s"] == v) & (summary["status"] != "ok")).sum())
+        ax.set_title(f"v = {v:g} m/s" + (f" ({n_fail} failed, left out)" if n_fail else ""), fontsize=10)
+        ax.legend(fontsize=7, loc="best", framealpha=0.9)
+        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+        ax.set_ylim(bottom=0)
+    for ax in axes.flat[len(vs):]:
+        ax.set_visible(False)
+    for ax in axes[-1, :]:
+        ax.set_xlabel("number of realisations n")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("mean peak force (MN)")
+    fig.suptitle("Convergence of the mean peak ice force with the number of realisations", fontsize=12)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+# --------------------------------------------------------------------------- crack patterns
+
+def structure_segments(config: Mapping, face_x_m: float) -> np.ndarray:
+    """Segments ``(S, 2, 2)`` of the rigid structure for drawing, from the config.
+
+    The same placement as :func:`icelattice.contact.structure.make_structure`,
+    cut to the sheet's extent for drawing: the structure stands at
+    ``x = face_x_m + loading.gap_m`` facing the sheet ``[0, L] x [0, W]``; a
+    ``wall`` spans the whole width, an ``indenter`` is ``structure.width_m``
+    wide around ``structure.center_y_m`` (default W/2), an ``inclined`` wall
+    passes through that point at ``structure.angle_deg`` from the y axis
+    (direction ``(sin a, cos a)``: positive angles lean its top away).
+    """
+    st, sh = config["structure"], config["sheet"]
+    w = float(sh["width_m"])
+    x0 = float(face_x_m) + float(config["loading"]["gap_m"])
+    cy = st.get("center_y_m")
+    cy = 0.5 * w if cy is None else float(cy)
+    if st["kind"] == "indenter":
+        half = 0.5 * float(st["width_m"])
+        return np.array([[[x0, cy - half], [x0, cy + half]]])
+    if st["kind"] == "inclined":
+        a = math.radians(float(st.get("angle_deg", 0.0)))
+        half = 0.55 * w / max(math.cos(a), 1e-3)
+        d = np.array([math.sin(a), math.cos(a)])
+        p = np.array([x0, cy])
+        return np.array([[p - half * d, p + half * d]])
+    return np.array([[[x0, -0.05 * w], [x0, 1.05 * w]]])
+
+
+def _draw_crack_pattern():
+    try:
+        from icelattice.plotting import draw_crack_pattern
+    except ImportError as exc:  # the solver's drawing function is the one to use
+        raise RuntimeError("icelattice.plotting.draw_crack_pattern is not available; "
+                           "the crack-pattern gallery needs it") from exc
+    return draw_crack_pattern
+
+
+def plot_crack_gallery(panels: Sequence[Mapping], path) -> Path:
+    """Gallery of crack patterns, one panel per velocity.
+
+    Each panel is a mapping with ``velocity_m_s``, ``title`` (second line of
+    the panel title) and either the drawing data ``positions_m`` (N, 2),
+    ``elements`` (E, 2), ``broken_mask`` (E,), ``structure_segments`` (S, 2, 2),
+    or ``message`` (why there is nothing to draw).
+    """
+    draw = _draw_crack_pattern()
+    sns.set_theme(style="white", context="notebook")
+    n = max(len(panels), 1)
+    ncols = min(n, 2)
+    nrows = math.ceil(n / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(6.4 * ncols, 4.4 * nrows), squeeze=False)
+    legend_handles = None
+    for k, p in enumerate(panels):
+        ax = axes.flat[k]
+        if "message" in p:
+            ax.text(0.5, 0.5, p["message"], transform=ax.transAxes, ha="center", va="center", wrap=True)
+            ax.set_xticks([])
+            ax.set_yticks([])
+        else:
+            draw(ax, np.asarray(p["positions_m"]), np.asarray(p["elements"]),
+                 np.asarray(p["broken_mask"], dtype=bool), np.asarray(p["structure_segments"]))
+            ax.set_aspect("equal")
+            ax.set_xlabel("x (m)")
+            ax.set_ylabel("y (m)")
+            h, lab = ax.get_legend_handles_labels()
+            if h and legend_handles is None:  # labels without per-panel counts such as " (12)"
+                legend_handles = {re.sub(r"\s*\(\d+\)$", "", lb): hd for lb, hd in zip(lab, h)}
+        ax.set_title(f"v = {p['velocity_m_s']:g} m/s\n{p.get('title', '')}", fontsize=10)
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
+    for ax in axes.flat[:len(panels)]:
+        if ax.get_legend() is not None:
+            ax.get_legend().remove()
+    if not legend_handles:
+        legend_handles = {
+            "intact element": Line2D([], [], color="0.55", lw=0.6),
+            "broken element": Line2D([], [], color="red", lw=1.5),
+            "structure": Line2D([], [], color="black", lw=4),
+        }
+    fig.legend(list(legend_handles.values()), list(legend_handles.keys()), loc="lower center", markerscale=4,
+               ncol=len(legend_handles), fontsize=9, frameon=False, bbox_to_anchor=(0.5, -0.02))
+    fig.suptitle("Crack patterns at the end of the run (realisation 0 of each velocity; "
+                 "the sheet is pushed from the left)", fontsize=12)
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    return _save(fig, path)
+
+
+def read_sheet_geometry(sheet_path, config: Mapping) -> tuple[np.ndarray, float]:
+    """The element table ``(E, 2)`` of a sheet file and the x of its structure-facing face (m).
+
+    The face is where the scene puts the structure: the largest x of the face
+    nodes (:func:`icelattice.scene.build_scene`).
+    """
+    from icelattice.sheet import ROLE_FACE
+    from icelattice.sheet_io import read_sheet
+
+    try:
+        sheet = read_sheet(sheet_path)
+    except (OSError, KeyError) as exc:
+        raise ValueError(f"sheet file {str(sheet_path)!r} cannot be read: {exc}") from None
+    face = sheet.positions_m[sheet.role == ROLE_FACE]
+    face_x = float(face[:, 0].max()) if face.size else float(sheet.positions_m[:, 0].max())
+    return np.asarray(sheet.elements), face_x
+
+
+def crack_panel(velocity_m_s: float, run_dir, sheet_path, config: Mapping, *,
+                status: str = "ok", realisation: int = 0) -> dict:
+    """The gallery panel of one run: its final snapshot, the elements broken by then, the structure."""
+    run_dir = Path(run_dir)
+    snap_file, breaks_file = run_dir / "snapshots.parquet", run_dir / "breaks.parquet"
+    head = f"realisation {realisation}"
+    if not snap_file.exists():
+        return {"velocity_m_s": velocity_m_s, "title": head,
+                "message": f"no snapshot written (run status: {status})"}
+    snaps = read_parquet_checked(snap_file, ("snapshot", "time_s", "node", "x_m", "y_m"))
+    if snaps.empty:
+        return {"velocity_m_s": velocity_m_s, "title": head,
+                "message": f"no snapshot written (run status: {status})"}
+    last = snaps[snaps["snapshot"] == snaps["snapshot"].max()].sort_values("node")
+    t = float(last["time_s"].iloc[0])
+    elements, face_x = read_sheet_geometry(sheet_path, config)
+    n_nodes = int(last["node"].max()) + 1
+    pos = np.full((n_nodes, 2), np.nan)
+    pos[last["node"].to_numpy(dtype=np.int64)] = last[["x_m", "y_m"]].to_numpy(dtype=float)
+    broken = np.zeros(len(elements), dtype=bool)
+    if breaks_file.exists():
+        br = read_parquet_checked(breaks_file, ("time_s", "element"))
+        hit = br.loc[br["time_s"] <= t * (1 + 1e-12) + 1e-12, "element"].to_numpy(dtype=np.int64)
+        broken[hit[(hit >= 0) & (hit < len(elements))]] = True
+    try:
+        from icelattice.plotting import structure_segments_from_config
+
+        segments = structure_segments_from_config(dict(config), face_x, float(config["sheet"]["width_m"]))
+    except ImportError:
+        segments = structure_segments(config, face_x)
+    title = f"{head}, t = {t:.3g} s, {int(broken.sum())} of {len(elements)} elements broken"
+    if status != "ok":
+        title += f" (run status: {status})"
+    return {"velocity_m_s": velocity_m_s, "title": title, "positions_m": pos, "elements": elements,
+            "broken_mask": broken, "structure_segments": segments}
+
+
+# --------------------------------------------------------------------------- all of them
+
+def make_study_plots(config: Mapping, results_dir, out_dir, *, sheets_dir=None) -> list[Path]:
+    """Read ``results_dir/{summary,history_bands}.parquet`` and write every study plot into ``out_dir``.
+
+    The gallery takes realisation 0 of each velocity: its run folder is the
+    summary's ``run_dir`` (relative to ``results_dir``), its sheet file
+    ``sheets_dir/<batch folder>/r00000.parquet`` (``sheets_dir`` defaults to
+    ``results_dir/sheets``). Returns the written paths, named as
+    :data:`icelattice.study.PLOT_FILES`.
+    """
+    results_dir, out_dir = Path(results_dir), Path(out_dir)
+    sheets_dir = Path(sheets_dir) if sheets_dir is not None else results_dir / "sheets"
+    summary = read_parquet_checked(results_dir / "summary.parquet", SUMMARY_REQUIRED + ("run_dir",))
+    bands = read_parquet_checked(results_dir / "history_bands.parquet", HISTORY_BAND_COLUMNS)
+    out = [
+        plot_peak_force(summary, out_dir / PLOT_FILES["peak_force"]),
+        plot_time_of_peak(summary, out_dir / PLOT_FILES["time_of_peak"]),
+        plot_force_histories(bands, out_dir / PLOT_FILES["force_histories"]),
+        plot_convergence(summary, out_dir / PLOT_FILES["convergence"]),
+    ]
+    panels = []
+    for v in sorted(summary["velocity_m_s"].unique()):
+        rows = summary[summary["velocity_m_s"] == v].sort_values("realisation")
+        r = rows.iloc[0]
+        run_dir = Path(r["run_dir"])
+        if not run_dir.is_absolute():
+            run_dir = results_dir / run_dir
+        sheet = sheets_dir / run_dir.parent.name / f"{run_dir.name}.parquet"
+        panels.append(crack_panel(float(v), run_dir, sheet, config, status=str(r["status"]),
+                                  realisation=int(r["realisation"])))
+    out.append(plot_crack_gallery(panels, out_dir / PLOT_FILES["crack_patterns"]))
+    return out
