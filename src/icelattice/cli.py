@@ -1,0 +1,224 @@
+"""The ``icelattice`` command line.
+
+    icelattice run --config FILE --velocity V --seed N --out DIR [--set key=value ...]
+    icelattice run --sheet FILE --config FILE --velocity V --out DIR
+    icelattice sample --config FILE --seed N --out FILE
+    icelattice sample --config FILE --velocity-index VI --first R0 --count N --out DIR
+    icelattice run-batch --config FILE --velocity-index VI --sheets DIR --out DIR
+    icelattice plot DIR [--times T ...]
+    icelattice aggregate ... / icelattice study-plots ...   (see cli_study)
+
+Bad input is reported in one line naming the key, value and allowed range,
+with exit status 2 and no traceback (``--debug`` shows one).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import __version__
+from .config import ConfigError, config_hash, load_config
+
+
+def _config_args(p):
+    p.add_argument("--config", metavar="FILE", default=None,
+                   help="YAML configuration (default: the paper study's defaults)")
+    p.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
+                   help="override a config key, e.g. --set solver.alpha=0 (repeatable)")
+
+
+def _velocity(cfg, args) -> float:
+    if args.velocity is not None:
+        v = float(args.velocity)
+    else:
+        v = float(cfg["study"]["velocities_m_s"][0])
+    if not (0.0 < v <= 50.0):
+        raise ConfigError(f"--velocity = {v!r} is invalid: allowed a number in (0, 50] m/s")
+    return v
+
+
+def cmd_run(args) -> int:
+    from .run import run_realisation
+    from .sampling import sample_sheet
+    from .sheet_io import read_sheet, write_sheet
+
+    cfg = load_config(args.config, args.overrides)
+    v = _velocity(cfg, args)
+    out = Path(args.out)
+    if args.sheet:
+        sheet = read_sheet(args.sheet)
+        seed = int(sheet.meta.get("seed", args.seed if args.seed is not None else 0))
+    else:
+        seed = int(args.seed if args.seed is not None else cfg["study"]["seed"])
+        if seed < 0:
+            raise ConfigError(f"--seed = {seed} is invalid: allowed an integer >= 0")
+        sheet = sample_sheet(cfg, seed)
+    write_sheet(sheet, out / "sheet.parquet", {"seed": seed, "config_hash": config_hash(cfg)})
+    row = run_realisation(cfg, sheet, v, out, realisation=args.realisation, seed=seed,
+                          progress=not args.quiet, raise_errors=args.debug)
+    print(f"{out}: status {row['status']}, peak force {row['peak_force_N'] / 1e6:.4f} MN at "
+          f"{row['time_of_peak_s']:.3f} s, {row['n_broken']} broken, {row['n_steps']} steps in "
+          f"{row['runtime_s']:.2f} s" + (f" ({row['reason']})" if row["status"] != "ok" else ""))
+    return 0 if row["status"] == "ok" else 1
+
+
+def cmd_sample(args) -> int:
+    from .sampling import sample_sheet
+    from .sheet_io import write_sheet
+    from .study import realisation_seed, sheet_file_name
+
+    cfg = load_config(args.config, args.overrides)
+    h = config_hash(cfg)
+    if args.velocity_index is None:
+        seed = int(args.seed if args.seed is not None else cfg["study"]["seed"])
+        write_sheet(sample_sheet(cfg, seed), args.out, {"seed": seed, "config_hash": h})
+        return 0
+    vi = args.velocity_index
+    nv = len(cfg["study"]["velocities_m_s"])
+    if not (0 <= vi < nv):
+        raise ConfigError(f"--velocity-index = {vi} is invalid: allowed 0..{nv - 1} "
+                          f"(study.velocities_m_s has {nv} entries)")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for ri in range(args.first, args.first + args.count):
+        seed = realisation_seed(cfg["study"]["seed"], vi, ri)
+        write_sheet(sample_sheet(cfg, seed), out / sheet_file_name(ri),
+                    {"seed": seed, "config_hash": h, "velocity_index": vi, "realisation": ri})
+    return 0
+
+
+def cmd_run_batch(args) -> int:
+    from .parquet_io import read_parquet_checked, read_parquet_metadata, write_parquet_atomic
+    from .run import run_realisation, summary_frame, summary_row
+    from .sheet_io import read_sheet
+    from .study import run_dir_name
+
+    cfg = load_config(args.config, args.overrides)
+    h = config_hash(cfg)
+    vi = args.velocity_index
+    velocities = cfg["study"]["velocities_m_s"]
+    if not (0 <= vi < len(velocities)):
+        raise ConfigError(f"--velocity-index = {vi} is invalid: allowed 0..{len(velocities) - 1}")
+    v = float(velocities[vi])
+    sheets = sorted(Path(args.sheets).glob("r*.parquet"))
+    if not sheets:
+        raise ValueError(f"no sheet files r*.parquet in {args.sheets!r}")
+    out = Path(args.out)
+    rows = []
+    for path in sheets:
+        meta = read_parquet_metadata(path)
+        ri, seed = int(meta["realisation"]), int(meta["seed"])
+        run_dir = out / run_dir_name(ri)
+        done = run_dir / "summary.parquet"
+        if done.exists():  # finished earlier (resumed batch): reuse if it is the same run
+            try:
+                old = read_parquet_checked(done, ("status", "seed"))
+                if read_parquet_metadata(done).get("config_hash") == h and int(old["seed"][0]) == seed:
+                    rows.append(old.iloc[0].to_dict())
+                    continue
+            except ValueError:
+                pass
+        try:
+            sheet = read_sheet(path)
+        except ValueError as exc:
+            rows.append(summary_row(None, velocity_m_s=v, realisation=ri, seed=seed, config=cfg,
+                                    sheet=None, status="failed", reason=str(exc)))
+            continue
+        rows.append(run_realisation(cfg, sheet, v, run_dir, realisation=ri, seed=seed,
+                                    progress=False, raise_errors=args.debug))
+        r = rows[-1]
+        print(f"v={v:g} realisation {ri}: {r['status']}, peak {r['peak_force_N'] / 1e6:.4f} MN "
+              f"at {r['time_of_peak_s']:.3f} s, {r['n_steps']} steps in {r['runtime_s']:.2f} s",
+              flush=True)
+    write_parquet_atomic(summary_frame(rows), out / "summary.parquet",
+                         {"config_hash": h, "velocity_index": vi, "config": cfg})
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from .plotting import plot_run
+    from .sheet_io import read_sheet
+
+    run_dir = Path(args.run_dir)
+    sheet_path = Path(args.sheet) if args.sheet else run_dir / "sheet.parquet"
+    if not sheet_path.exists():
+        raise ValueError(f"no sheet file {str(sheet_path)!r}; give --sheet FILE")
+    for p in plot_run(run_dir, read_sheet(sheet_path), times_s=args.times, out_dir=args.out):
+        print(p)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .cli_study import add_study_commands
+
+    parser = argparse.ArgumentParser(
+        prog="icelattice",
+        description="Breakable 2D lattice model of ice-structure interaction "
+                    "(Dorival, Metrikine & Simone, OMAE 2008) and its Monte-Carlo study.")
+    parser.add_argument("--version", action="version", version=f"icelattice {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("run", help="simulate one realisation and write its run folder")
+    _config_args(p)
+    p.add_argument("--velocity", type=float, default=None, metavar="V",
+                   help="ice velocity, m/s (default: the first of study.velocities_m_s)")
+    p.add_argument("--seed", type=int, default=None, metavar="N",
+                   help="seed of the random sheet (default: study.seed)")
+    p.add_argument("--sheet", default=None, metavar="FILE", help="run this sheet file instead")
+    p.add_argument("--realisation", type=int, default=0, help="realisation index to record")
+    p.add_argument("--out", required=True, metavar="DIR", help="run folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("sample", help="sample random sheets into Parquet files")
+    _config_args(p)
+    p.add_argument("--seed", type=int, default=None, help="seed of one sheet (with --out FILE)")
+    p.add_argument("--velocity-index", type=int, default=None,
+                   help="study velocity index: sample realisations --first..+--count into DIR")
+    p.add_argument("--first", type=int, default=0)
+    p.add_argument("--count", type=int, default=1)
+    p.add_argument("--out", required=True, help="sheet file, or folder with --velocity-index")
+    p.set_defaults(func=cmd_sample)
+
+    p = sub.add_parser("run-batch", help="simulate every sheet of a batch folder")
+    _config_args(p)
+    p.add_argument("--velocity-index", type=int, required=True)
+    p.add_argument("--sheets", required=True, metavar="DIR")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.set_defaults(func=cmd_run_batch)
+
+    p = sub.add_parser("plot", help="force history and crack-pattern PNGs of a run folder")
+    p.add_argument("run_dir", metavar="DIR")
+    p.add_argument("--sheet", default=None, metavar="FILE", help="default: DIR/sheet.parquet")
+    p.add_argument("--times", type=float, nargs="+", default=None, metavar="T",
+                   help="crack patterns at the stored snapshots nearest these times, s")
+    p.add_argument("--out", default=None, metavar="DIR", help="default: the run folder")
+    p.set_defaults(func=cmd_plot)
+
+    add_study_commands(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    debug = getattr(args, "debug", False)
+    try:
+        return int(args.func(args) or 0)
+    except (ConfigError, ValueError, FileNotFoundError) as exc:
+        if debug:
+            raise
+        print(f"icelattice {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"icelattice {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

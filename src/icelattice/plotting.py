@@ -1,0 +1,145 @@
+"""Pictures of one run: the force history (paper Fig. 5) and crack patterns (Figs. 6-9).
+
+Matplotlib with the Agg backend; every figure has a title, axis labels with
+units and a legend, so it reads without a caption.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
+
+from .contact.structure import make_structure  # noqa: E402
+from .parquet_io import read_parquet_checked, read_parquet_metadata  # noqa: E402
+from .sheet import ROLE_FACE  # noqa: E402
+
+
+def draw_crack_pattern(ax, positions_m, elements, broken_mask, structure_segments=None, *,
+                       intact_color="0.35", broken_color="tab:red", lw=0.4):
+    """Draw a lattice state on ``ax``.
+
+    positions_m : (N, 2) node positions (m); elements : (E, 2) node indices;
+    broken_mask : (E,) bool, True for broken elements (drawn as red marks at
+    their midpoints); structure_segments : (S, 2, 2) segment end points (m),
+    drawn as a thick black line.
+    """
+    positions_m = np.asarray(positions_m)
+    elements = np.asarray(elements)
+    broken_mask = np.asarray(broken_mask, dtype=bool)
+    seg = positions_m[elements]
+    ax.add_collection(LineCollection(seg[~broken_mask], colors=intact_color, linewidths=lw,
+                                     label="intact elements"))
+    if broken_mask.any():
+        mid = seg[broken_mask].mean(axis=1)
+        ax.plot(mid[:, 0], mid[:, 1], ".", color=broken_color, ms=2.0,
+                label=f"broken elements ({int(broken_mask.sum())})")
+    if structure_segments is not None:
+        for k, s in enumerate(np.asarray(structure_segments)):
+            ax.plot(s[:, 0], s[:, 1], "-", color="black", lw=3,
+                    label="structure" if k == 0 else None)
+    lo = positions_m.min(axis=0)
+    hi = positions_m.max(axis=0)
+    pad = 0.05 * max(hi - lo) + 1.0
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+
+
+def structure_segments_from_config(config: dict, face_x_m: float, width_m: float) -> np.ndarray:
+    """The structure's segments (S, 2, 2) for a config and a sheet's face position."""
+    st, lo = config["structure"], config["loading"]
+    return make_structure(st["kind"], face_x_m=face_x_m, width_m=width_m, gap_m=lo["gap_m"],
+                          structure_width_m=st["width_m"], center_y_m=st["center_y_m"],
+                          angle_deg=st["angle_deg"]).segments_m
+
+
+def plot_force_history(history, path, *, title="Contact force on the structure"):
+    """Normal and tangential contact force against time (paper Fig. 5), PNG."""
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    ax.plot(history["time_s"], history["force_normal_N"] / 1e6, lw=1.0, label="normal force")
+    ax.plot(history["time_s"], history["force_tangential_N"] / 1e6, lw=0.8,
+            label="tangential (friction) force")
+    i = int(np.nanargmax(history["force_normal_N"].to_numpy()))
+    ax.plot(history["time_s"].iloc[i], history["force_normal_N"].iloc[i] / 1e6, "v",
+            color="tab:red", label=f"recorded peak {history['force_normal_N'].iloc[i] / 1e6:.3f} MN "
+                                   f"at {history['time_s'].iloc[i]:.2f} s")
+    ax2 = ax.twinx()
+    ax2.plot(history["time_s"], history["n_broken"], color="0.5", lw=0.8, ls="--",
+             label="broken elements")
+    ax2.set_ylabel("broken elements")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("force (MN)")
+    ax.set_title(title)
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def _save(fig, path):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=130)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def plot_run(run_dir, sheet, *, times_s=None, out_dir=None) -> list[Path]:
+    """Force history and crack-pattern PNGs of a run folder.
+
+    sheet : the run's :class:`~icelattice.sheet.Sheet` (elements and face).
+    times_s : snapshot times to draw (the nearest stored snapshots); default:
+    every stored snapshot, the peak included. Returns the written paths.
+    """
+    run_dir = Path(run_dir)
+    out_dir = Path(out_dir) if out_dir is not None else run_dir
+    hist = read_parquet_checked(run_dir / "history.parquet", ("time_s", "force_normal_N",
+                                                              "force_tangential_N", "n_broken"))
+    snaps = read_parquet_checked(run_dir / "snapshots.parquet",
+                                 ("snapshot", "time_s", "node", "x_m", "y_m", "is_peak"))
+    breaks = read_parquet_checked(run_dir / "breaks.parquet", ("time_s", "element"))
+    meta = read_parquet_metadata(run_dir / "history.parquet")
+    config = meta.get("config")
+    v = meta.get("velocity_m_s")
+    written = []
+    label = f" (v = {v:g} m/s)" if v is not None else ""
+    p = out_dir / "force_history.png"
+    plot_force_history(hist, p, title="Contact force on the structure" + label)
+    written.append(p)
+    face = sheet.positions_m[sheet.role == ROLE_FACE]
+    face_x = float(face[:, 0].max()) if face.size else float(sheet.positions_m[:, 0].max())
+    segs = structure_segments_from_config(config, face_x, sheet.width_m) if config else None
+    stored = snaps.groupby("snapshot").first()[["time_s", "is_peak"]]
+    if times_s is None:
+        chosen = list(stored.index)
+    else:
+        chosen = sorted({int((stored["time_s"] - t).abs().idxmin()) for t in times_s})
+    for q in chosen:
+        t = float(stored.loc[q, "time_s"])
+        pos = snaps.loc[snaps["snapshot"] == q].sort_values("node")[["x_m", "y_m"]].to_numpy()
+        if pos.shape[0] != sheet.n_nodes:
+            raise ValueError(f"{run_dir / 'snapshots.parquet'}: snapshot {q} has {pos.shape[0]} "
+                             f"nodes, the sheet {sheet.n_nodes}")
+        broken = np.zeros(sheet.n_elements, dtype=bool)
+        broken[breaks.loc[breaks["time_s"] <= t + 1e-12, "element"].to_numpy(dtype=np.int64)] = True
+        fig, ax = plt.subplots(figsize=(9, 5.6))
+        draw_crack_pattern(ax, pos, sheet.elements, broken, segs)
+        peak = " (peak force)" if bool(stored.loc[q, "is_peak"]) else ""
+        ax.set_title(f"Crack pattern at t = {t:.3f} s{peak}{label}")
+        ax.legend(loc="upper left", fontsize=8)
+        fig.tight_layout()
+        name = f"crack_pattern_peak.png" if peak else f"crack_pattern_t{t:09.4f}s.png"
+        _save(fig, out_dir / name)
+        written.append(out_dir / name)
+    return written
