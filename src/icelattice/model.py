@@ -82,6 +82,7 @@ class Model:
         self.predictor = None
         self.g = np.zeros((n, 2))
         self._zero_a = np.zeros((n, 2))
+        self.all_nodes = np.ones(n, dtype=bool)
         # structure contact
         st = scene.structure
         self.segments = np.ascontiguousarray(st.segments_m)
@@ -99,6 +100,11 @@ class Model:
         self.cand_x_ref = sh.positions_m.copy()
         self.contact_out = np.zeros(6)
         self.f_fric = np.zeros((n, 2))
+        self.f_applied = None
+        if scene.applied_force_N is not None:
+            self.f_applied = np.ascontiguousarray(scene.applied_force_N, dtype=np.float64)
+            if self.f_applied.shape != (n, 2):
+                raise ValueError(f"scene.applied_force_N must have shape ({n}, 2)")
         # crack lips
         boundary = self._boundary_nodes(sh)
         self.lips = LipContacts(n, sh.elements, boundary, scene.lip_distance_factor,
@@ -223,6 +229,8 @@ class Model:
             terms.n_lip_contacts = nact
         if self.n_cand and self.scene.mu_structure > 0.0:
             f += self.f_fric
+        if self.f_applied is not None:
+            f += self.f_applied
         return terms
 
     @property

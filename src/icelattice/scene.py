@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .contact.structure import Structure, make_structure
 from .material import regular_stiffness
 from .sheet import ROLE_FACE, Sheet
@@ -23,7 +25,9 @@ class Scene:
     dt_s : time step (s) = dt_factor * T_crit;
     t_crit_s : ``h sqrt(rho/E)`` (eq. 20);
     k_regular_N_m, c_regular_N_s_m : nominal element constants, used for
-    crack-lip springs.
+    crack-lip springs;
+    contact_enabled, lips_enabled : model the structure contact / crack lips
+    (both on for the paper's scene; tests of the bare lattice switch them off).
     """
 
     sheet: Sheet
@@ -50,6 +54,8 @@ class Scene:
     n_snapshots: int = 6
     contact_enabled: bool = True
     lips_enabled: bool = True
+    #: constant applied nodal forces (N, 2), N, or None; their work counts as external work
+    applied_force_N: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
 
 

@@ -13,7 +13,8 @@ columns"), each from its own mechanism:
 - fracture: strain energy held by elements when they broke;
 - impact: kinetic energy removed where contact removes normal velocity;
 - external work: work of the reactions on the prescribed edge
-  (``R = -F`` on its nodes, trapezoid over each step's displacement);
+  (``R = -F`` on its nodes, trapezoid over each step's displacement) and of
+  constant applied forces, if the scene has any;
 - residual: ``initial energy + work - everything above``: what the integrator
   itself dissipated (alpha > 0) or gained.
 
@@ -191,6 +192,8 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
             # reactions of the prescribed edge at the new state (a = 0 there)
             acc["work"] += 0.5 * (masked_dot(reaction_old, dxs, model.pushed)
                                   - masked_dot(s.f, dxs, model.pushed))
+            if model.f_applied is not None:
+                acc["work"] += masked_dot(model.f_applied, dxs, model.movable)
             np.negative(s.f, out=reaction_old)
             x_old[:] = s.x
             p_damp_old = terms.damping_W
