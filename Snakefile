@@ -1,0 +1,45 @@
+# icelattice: Monte-Carlo velocity study of ice-structure interaction
+# (Dorival, Metrikine & Simone, OMAE 2008), run as a Snakemake workflow.
+#
+#   snakemake -j2                                  # the paper study, config/config.yaml
+#   snakemake -j2 --configfile config/smoke.yaml   # a tiny study (seconds)
+#   snakemake -j2 --config 'study={realisations: 10}'   # any key, on top of the config
+#   snakemake --workflow-profile workflow/profiles/slurm   # on a SLURM cluster
+#   snakemake --report report.html                 # the plots with their captions
+#
+# Jobs (v{vi}_b{b}: velocity index vi, batch b of study.batch_size realisations):
+#   study_config          results/config.yaml, the resolved config every job reads
+#   sample  v{vi}_b{b}    results/sheets/v{vi}_b{b}/r{ri:05d}.parquet
+#   simulate v{vi}_b{b}   results/runs/v{vi}_b{b}/{summary.parquet, r{ri:05d}/...}
+#   aggregate             results/{summary,statistics,history_bands}.parquet
+#   plots                 results/plots/*.png
+# Logs in results/logs/, benchmarks in results/benchmarks/.
+
+import os
+
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+configfile: os.path.join(workflow.basedir, "config", "config.yaml")
+
+
+report: "workflow/report/workflow.rst"
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/sample.smk"
+include: "workflow/rules/simulate.smk"
+include: "workflow/rules/aggregate.smk"
+include: "workflow/rules/plots.smk"
+# Speed-versus-accuracy trade-off study (config/tradeoff.yaml): its rules go in
+# workflow/rules/tradeoff.smk, included here, with a `tradeoff` target rule.
+# include: "workflow/rules/tradeoff.smk"
+
+
+rule all:
+    """The paper's velocity study: study tables and plots."""
+    default_target: True
+    input:
+        study_targets(),

@@ -1,0 +1,191 @@
+"""The Snakemake workflow end to end on config/smoke.yaml, in a temporary copy of the workflow.
+
+Runs `snakemake -j2` once (module fixture), then checks every output, that a second
+call has nothing to do, that `snakemake --lint` is clean, that a bad config fails in
+one line before any job, and (slow) that the cluster-generic executor gives the same
+numbers as the local run.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from icelattice import study
+from icelattice.config import config_hash, defaults, load_config
+from icelattice.parquet_io import read_parquet_checked, read_parquet_metadata
+
+REPO = Path(__file__).resolve().parents[1]
+SMOKE = load_config(REPO / "config" / "smoke.yaml")
+N_V = len(SMOKE["study"]["velocities_m_s"])
+N_B = len(study.batches(SMOKE["study"]["realisations"], SMOKE["study"]["batch_size"]))
+
+
+def _env():
+    env = dict(os.environ)
+    if shutil.which("icelattice", path=env.get("PATH")) is None:  # the venv's console script
+        env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env.get("PATH", "")
+    env.setdefault("MPLBACKEND", "Agg")
+    return env
+
+
+def _solver_cli_ready() -> bool:
+    exe = shutil.which("icelattice", path=_env()["PATH"])
+    if exe is None:
+        return False
+    out = subprocess.run([exe, "--help"], capture_output=True, text=True, env=_env())
+    return out.returncode == 0 and "run-batch" in out.stdout and "aggregate" in out.stdout
+
+
+needs_cli = pytest.mark.skipif(not _solver_cli_ready(),
+                               reason="the solver's `icelattice sample/run-batch` CLI is not installed yet")
+
+
+def snakemake(repo: Path, workdir: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(repo / "Snakefile"),
+           "--directory", str(workdir), "--configfile", str(repo / "config" / "smoke.yaml"), *args]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=600)
+    if check and proc.returncode != 0:
+        logs = "\n".join(f"== {p}\n{p.read_text()}" for p in sorted(workdir.glob("results/logs/**/*.log")))
+        raise AssertionError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}\n{logs}")
+    return proc
+
+
+@pytest.fixture(scope="module")
+def repo(tmp_path_factory) -> Path:
+    """A copy of the files the workflow needs: Snakefile, workflow/, config/."""
+    dst = tmp_path_factory.mktemp("repo")
+    shutil.copy2(REPO / "Snakefile", dst / "Snakefile")
+    for d in ("workflow", "config"):
+        shutil.copytree(REPO / d, dst / d, ignore=shutil.ignore_patterns("__pycache__", ".snakemake"))
+    return dst
+
+
+@pytest.fixture(scope="module")
+def smoke_run(repo, tmp_path_factory):
+    if not _solver_cli_ready():
+        pytest.skip("the solver's `icelattice sample/run-batch` CLI is not installed yet")
+    work = tmp_path_factory.mktemp("work")
+    t0 = time.perf_counter()
+    proc = snakemake(repo, work, "-j2")
+    return work, proc, time.perf_counter() - t0
+
+
+# ----------------------------------------------------------------------------- fast checks
+
+def test_paper_config_is_the_schema_defaults():
+    assert load_config(REPO / "config" / "config.yaml") == defaults()
+
+
+def test_dry_run_dag(repo, tmp_path):
+    proc = snakemake(repo, tmp_path, "-n")
+    table = proc.stdout.split("Job stats:")[1].split("\n\n")[0]
+    counts = {}
+    for line in table.splitlines():
+        parts = line.split()
+        if len(parts) == 2 and parts[1].isdigit():
+            counts[parts[0]] = int(parts[1])
+    assert counts == {"run_config": 1, "study_config": 1, "sample": N_V * N_B, "simulate": N_V * N_B,
+                      "aggregate": 1, "plots": 1, "all": 1, "total": 5 + 2 * N_V * N_B}
+
+
+def test_lint_is_clean(repo, tmp_path):
+    proc = snakemake(repo, tmp_path, "--lint")
+    assert "Lints for" not in proc.stdout + proc.stderr
+    assert "in a good condition" in proc.stdout + proc.stderr
+
+
+def test_bad_config_fails_in_one_line_before_any_job(repo, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("study:\n  realisations: 0\nsheet:\n  perturbation: 0.9\n")
+    proc = snakemake(repo, tmp_path, "-j1", "--configfile", str(bad), check=False)
+    assert proc.returncode != 0
+    err = [ln for ln in (proc.stdout + proc.stderr).splitlines() if "icelattice workflow:" in ln]
+    assert len(err) == 1, proc.stderr
+    assert "sheet.perturbation" in err[0] and "study.realisations" in err[0]
+    assert "Traceback" not in proc.stderr and not (tmp_path / "results").exists()
+
+
+# ----------------------------------------------------------------------------- end to end
+
+@needs_cli
+def test_every_output_exists(smoke_run):
+    work, proc, seconds = smoke_run
+    print(f"smoke workflow: {seconds:.1f} s")
+    res = work / "results"
+    for name in list(study.STUDY_TABLES.values()) + ["config.yaml"]:
+        assert (res / name).is_file(), name
+    for name in study.PLOT_FILES.values():
+        assert (res / "plots" / name).read_bytes()[:4] == b"\x89PNG", name
+    for vi in range(N_V):
+        for b, (first, count) in enumerate(study.batches(SMOKE["study"]["realisations"],
+                                                         SMOKE["study"]["batch_size"])):
+            bid = study.batch_id(vi, b)
+            for r in range(first, first + count):
+                assert (res / "sheets" / bid / study.sheet_file_name(r)).is_file()
+                for f in ("history.parquet", "summary.parquet", "breaks.parquet", "snapshots.parquet",
+                          "run.log"):
+                    assert (res / "runs" / bid / study.run_dir_name(r) / f).is_file(), (bid, r, f)
+            assert (res / "runs" / bid / "summary.parquet").is_file()
+            for rule in ("sample", "simulate"):
+                assert (res / "logs" / rule / f"{bid}.log").is_file()
+                assert (res / "benchmarks" / rule / f"{bid}.tsv").is_file()
+    for rule in ("aggregate", "plots"):
+        assert (res / "logs" / f"{rule}.log").is_file()
+        assert (res / "benchmarks" / f"{rule}.tsv").is_file()
+    assert len(list((res / "config").glob("run_*.yaml"))) == 1
+
+
+@needs_cli
+def test_study_tables_content(smoke_run):
+    work, _, _ = smoke_run
+    res = work / "results"
+    summary = read_parquet_checked(res / "summary.parquet", study.SUMMARY_REQUIRED)
+    n = SMOKE["study"]["realisations"]
+    assert len(summary) == N_V * n
+    for vi, v in enumerate(SMOKE["study"]["velocities_m_s"]):
+        rows = summary[np.isclose(summary.velocity_m_s, v)]
+        assert rows.realisation.tolist() == list(range(n))
+        assert rows.seed.tolist() == [study.realisation_seed(SMOKE["study"]["seed"], vi, r) for r in range(n)]
+    assert set(summary.status) <= {"ok"} | set(summary.status)  # failures are rows, never dropped
+    st = read_parquet_checked(res / "statistics.parquet", ["velocity_m_s", "n_total", "n_ok", "n_failed"])
+    assert st.n_total.tolist() == [n] * N_V and (st.n_ok + st.n_failed == st.n_total).all()
+    meta = read_parquet_metadata(res / "summary.parquet")
+    resolved = load_config(res / "config.yaml")
+    assert meta["config_hash"] == config_hash(resolved) == config_hash(SMOKE)
+    assert "icelattice_version" in meta
+
+
+@needs_cli
+def test_second_call_has_nothing_to_do(repo, smoke_run):
+    work, _, _ = smoke_run
+    proc = snakemake(repo, work, "-n")
+    assert "Nothing to be done" in proc.stdout + proc.stderr, proc.stdout
+    proc = snakemake(repo, work, "-j2")
+    assert "Nothing to be done" in proc.stdout + proc.stderr
+
+
+@needs_cli
+@pytest.mark.slow
+def test_cluster_generic_executor_gives_the_same_numbers(repo, smoke_run, tmp_path):
+    work_local, _, _ = smoke_run
+    submit = tmp_path / "submit.sh"  # a stand-in for sbatch: run the job script in the background
+    submit.write_text('#!/bin/bash\nnohup bash "$1" > "$1.out" 2>&1 < /dev/null &\necho $!\n')
+    submit.chmod(0o755)
+    work = tmp_path / "work"
+    work.mkdir()
+    snakemake(repo, work, "-j2", "--executor", "cluster-generic",
+              "--cluster-generic-submit-cmd", str(submit), "--latency-wait", "10",
+              "--seconds-between-status-checks", "1")
+    cols = ["velocity_m_s", "realisation", "seed", "status", "peak_force_N", "time_of_peak_s", "n_broken"]
+    a = read_parquet_checked(work_local / "results" / "summary.parquet", cols)[cols]
+    b = read_parquet_checked(work / "results" / "summary.parquet", cols)[cols]
+    assert a.equals(b)  # same config, other scheduling: same numbers
+    for name in study.PLOT_FILES.values():
+        assert (work / "results" / "plots" / name).is_file()

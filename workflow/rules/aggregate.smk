@@ -1,0 +1,24 @@
+# Join the batch summaries into the study tables: results/summary.parquet (one row
+# per realisation), results/statistics.parquet (per velocity), and
+# results/history_bands.parquet (force-history median and 5-95 % band per velocity).
+
+
+rule aggregate:
+    """Study summary, per-velocity statistics and force-history bands."""
+    input:
+        cfg=STUDY_CONFIG,
+        runs=all_run_dirs,
+    output:
+        **study_tables(),
+    log:
+        "results/logs/aggregate.log",
+    benchmark:
+        "results/benchmarks/aggregate.tsv"
+    threads: 1
+    conda:
+        "../envs/icelattice.yaml"
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    shell:
+        "icelattice aggregate --config {input.cfg} --out-dir results {input.runs} > {log} 2>&1"

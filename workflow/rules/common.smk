@@ -1,0 +1,164 @@
+# Shared set-up of the study workflow: the configuration, checked before any job,
+# and the helper functions the rules use for their wildcards, inputs and resources.
+#
+# The config Snakemake assembled (config/config.yaml, then any --configfile and
+# --config on top) is resolved through icelattice.config.resolve_config: schema
+# defaults filled in, every key validated. A bad key or value stops the workflow
+# with a one-line message, before any job runs.
+#
+# Two files carry the config to the jobs:
+# - results/config/run_<hash>.yaml, written by the run_config job, is what the
+#   sample and simulate jobs read: the part of the config that determines a
+#   realisation's numbers (icelattice.config.physics_config plus
+#   study.velocities_m_s), named by its hash. A change there gives a new file and
+#   every batch reruns; study keys that do not change the numbers (realisations,
+#   batch_size, ...) leave it alone, so adding realisations runs only the new or
+#   changed batches (params first/n).
+# - results/config.yaml, written by the study_config job, is the whole resolved
+#   config, read by aggregate and plots; rewritten (and those rerun) whenever the
+#   config changes.
+
+import json
+import sys
+
+from icelattice import __version__ as ICELATTICE_VERSION
+from icelattice import study as icestudy
+from icelattice.config import ConfigError, config_hash, physics_config, resolve_config
+
+
+def _resolve_or_exit(raw):
+    try:
+        return resolve_config(raw)
+    except ConfigError as exc:
+        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+        sys.exit("icelattice workflow: " + "; ".join(lines).replace(":;", ":"))
+
+
+CFG = _resolve_or_exit(config)
+STUDY = CFG["study"]
+VELOCITIES = list(STUDY["velocities_m_s"])
+BATCHES = icestudy.batches(STUDY["realisations"], STUDY["batch_size"])
+CONFIG_HASH = config_hash(CFG)
+CONFIG_JSON = json.dumps(CFG, sort_keys=True)
+PHYSICS_HASH = config_hash(physics_config(CFG))
+_RUN_CFG = physics_config(CFG)
+_RUN_CFG["study"] = {"seed": STUDY["seed"], "velocities_m_s": VELOCITIES}
+RUN_CONFIG_JSON = json.dumps(_RUN_CFG, sort_keys=True)
+RUN_HASH = config_hash(_RUN_CFG)
+RUN_CONFIG = f"results/config/run_{RUN_HASH}.yaml"
+
+STUDY_CONFIG = "results/config.yaml"
+RESULTS = "results"
+
+
+wildcard_constraints:
+    vi=r"\d+",
+    b=r"\d+",
+    runhash=r"[0-9a-f]{16}",
+
+
+# ---------------------------------------------------------------- wildcards -> batch
+
+
+def batch_slice(wildcards):
+    """(first, count) of batch {b}; a clear error for a batch the config does not have."""
+    b = int(wildcards.b)
+    vi = int(wildcards.vi)
+    if not (0 <= vi < len(VELOCITIES)) or not (0 <= b < len(BATCHES)):
+        raise WorkflowError(
+            f"job v{vi}_b{b} is outside the study: {len(VELOCITIES)} velocities, "
+            f"{len(BATCHES)} batches of study.batch_size = {STUDY['batch_size']}"
+        )
+    return BATCHES[b]
+
+
+def batch_first(wildcards):
+    return batch_slice(wildcards)[0]
+
+
+def batch_count(wildcards):
+    return batch_slice(wildcards)[1]
+
+
+def physics_key(wildcards):
+    """Hash of everything that determines a batch's numbers (the rerun trigger of its jobs)."""
+    first, count = batch_slice(wildcards)
+    vi = int(wildcards.vi)
+    return config_hash(
+        {
+            "physics": PHYSICS_HASH,
+            "velocity_index": vi,
+            "velocity_m_s": VELOCITIES[vi],
+            "first": first,
+            "count": count,
+        }
+    )
+
+
+# ---------------------------------------------------------------- paths
+
+
+def sheet_dir(vi, b):
+    return f"{RESULTS}/sheets/{icestudy.batch_id(vi, b)}"
+
+
+def run_dir(vi, b):
+    return f"{RESULTS}/runs/{icestudy.batch_id(vi, b)}"
+
+
+def all_run_dirs(wildcards=None):
+    return [run_dir(vi, b) for vi in range(len(VELOCITIES)) for b in range(len(BATCHES))]
+
+
+def gallery_run_dirs(wildcards=None):
+    """The batch folders holding realisation 0 of each velocity (the crack-pattern gallery)."""
+    return [run_dir(vi, icestudy.batch_of(0, STUDY["batch_size"])) for vi in range(len(VELOCITIES))]
+
+
+def gallery_sheet_dirs(wildcards=None):
+    return [sheet_dir(vi, icestudy.batch_of(0, STUDY["batch_size"])) for vi in range(len(VELOCITIES))]
+
+
+def study_tables():
+    return {k: f"{RESULTS}/{v}" for k, v in icestudy.STUDY_TABLES.items()}
+
+
+def study_plots():
+    return {k: f"{RESULTS}/plots/{v}" for k, v in icestudy.PLOT_FILES.items()}
+
+
+def study_targets():
+    return list(study_tables().values()) + list(study_plots().values())
+
+
+# ---------------------------------------------------------------- resources
+# mem_mb and runtime (minutes) per job; a profile's set-resources overrides them.
+
+
+def simulate_runtime_min(wildcards):
+    return int(5 + batch_count(wildcards) * STUDY["runtime_min_per_realisation"])
+
+
+def sample_runtime_min(wildcards):
+    return int(5 + batch_count(wildcards))
+
+
+# ---------------------------------------------------------------- the resolved config
+
+
+def write_study_config(config_json, path, log_path, expected_hash=None):
+    """What the study_config and run_config jobs do: a config as YAML, atomically, and a log line."""
+    cfg = json.loads(config_json)
+    if expected_hash is not None and expected_hash != config_hash(cfg):
+        raise WorkflowError(
+            f"{path} is not the run config of the current configuration "
+            f"(that is {RUN_CONFIG}); request the study targets instead"
+        )
+    icestudy.write_config_atomic(cfg, path)
+    with open(log_path, "w") as fh:
+        print(f"icelattice {ICELATTICE_VERSION}, config hash {config_hash(cfg)} -> {path}", file=fh)
+
+
+localrules:
+    study_config,
+    run_config,

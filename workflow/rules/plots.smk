@@ -1,0 +1,61 @@
+# The study's figures, PNG, in the Snakemake report (snakemake --report report.html).
+
+
+rule plots:
+    """Distributions, force-history bands, convergence and crack patterns."""
+    input:
+        cfg=STUDY_CONFIG,
+        summary=study_tables()["summary"],
+        statistics=study_tables()["statistics"],
+        bands=study_tables()["history_bands"],
+        runs=gallery_run_dirs,
+        sheets=gallery_sheet_dirs,
+    output:
+        peak_force=report(
+            study_plots()["peak_force"],
+            caption="../report/peak_force.rst",
+            category="Study",
+            subcategory="Distributions",
+            labels={"figure": "peak force"},
+        ),
+        time_of_peak=report(
+            study_plots()["time_of_peak"],
+            caption="../report/time_of_peak.rst",
+            category="Study",
+            subcategory="Distributions",
+            labels={"figure": "time of peak"},
+        ),
+        force_histories=report(
+            study_plots()["force_histories"],
+            caption="../report/force_histories.rst",
+            category="Study",
+            subcategory="Force histories",
+            labels={"figure": "force histories"},
+        ),
+        convergence=report(
+            study_plots()["convergence"],
+            caption="../report/convergence.rst",
+            category="Study",
+            subcategory="Convergence",
+            labels={"figure": "convergence"},
+        ),
+        crack_patterns=report(
+            study_plots()["crack_patterns"],
+            caption="../report/crack_patterns.rst",
+            category="Study",
+            subcategory="Crack patterns",
+            labels={"figure": "crack patterns"},
+        ),
+    log:
+        "results/logs/plots.log",
+    benchmark:
+        "results/benchmarks/plots.tsv"
+    threads: 1
+    conda:
+        "../envs/icelattice.yaml"
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    shell:
+        "export MPLBACKEND=Agg; "
+        "icelattice study-plots --config {input.cfg} --results results --out results/plots > {log} 2>&1"
