@@ -181,7 +181,7 @@ def plot_force_histories(bands: pd.DataFrame, path, paper: pd.DataFrame | None =
     ax.set_ylim(bottom=0)
     ax.set_title("Ice force on the structure over time: median (line) and 5-95 % band per velocity",
                  fontsize=11)
-    ax.legend(handles=handles, loc="upper right", fontsize=8.5, framealpha=0.9)
+    ax.legend(handles=handles, loc="best", fontsize=8.5, framealpha=0.9)
     return _save(fig, path)
 
 
@@ -196,7 +196,7 @@ def plot_convergence(summary: pd.DataFrame, path, paper: pd.DataFrame | None = P
     ncols = min(len(vs), 3) or 1
     nrows = max(1, math.ceil(len(vs) / ncols))
     fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.4 * nrows), sharex=True,
-                             sharey=True, squeeze=False)
+                             sharey=True, squeeze=False, layout="constrained")
     for k, v in enumerate(vs):
         ax = axes.flat[k]
         c = conv[conv["velocity_m_s"] == v]
@@ -220,15 +220,20 @@ def plot_convergence(summary: pd.DataFrame, path, paper: pd.DataFrame | None = P
         ax.set_title(f"v = {v:g} m/s" + (f" ({n_fail} failed, left out)" if n_fail else ""), fontsize=10)
         ax.legend(fontsize=7, loc="best", framealpha=0.9)
         ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
-        ax.set_ylim(bottom=0)
     for ax in axes.flat[len(vs):]:
         ax.set_visible(False)
+    # one y range for all panels (shared): from 0 to the largest mean, CI bound or paper value
+    tops = [conv[c].to_numpy(dtype=float) / 1e6 for c in ("mean", "ci95_high")]
+    if paper is not None:
+        sel = np.array([np.isclose(v, vs).any() for v in paper["velocity_m_s"]], dtype=bool)
+        tops.append(paper.loc[sel, "peak_force_N"].to_numpy(dtype=float) / 1e6)
+    top = np.concatenate([t[np.isfinite(t)] for t in tops] + [np.array([0.0])]).max()
+    axes.flat[0].set_ylim(0, 1.1 * top if top > 0 else 1.0)
     for ax in axes[-1, :]:
         ax.set_xlabel("number of realisations n")
     for ax in axes[:, 0]:
         ax.set_ylabel("mean peak force (MN)")
     fig.suptitle("Convergence of the mean peak ice force with the number of realisations", fontsize=12)
-    fig.tight_layout()
     return _save(fig, path)
 
 
@@ -284,7 +289,8 @@ def plot_crack_gallery(panels: Sequence[Mapping], path) -> Path:
     n = max(len(panels), 1)
     ncols = min(n, 2)
     nrows = math.ceil(n / ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(6.4 * ncols, 4.4 * nrows), squeeze=False)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(6.4 * ncols, 4.4 * nrows + 0.8), squeeze=False,
+                             layout="constrained")
     legend_handles = None
     for k, p in enumerate(panels):
         ax = axes.flat[k]
@@ -313,11 +319,10 @@ def plot_crack_gallery(panels: Sequence[Mapping], path) -> Path:
             "broken element": Line2D([], [], color="red", lw=1.5),
             "structure": Line2D([], [], color="black", lw=4),
         }
-    fig.legend(list(legend_handles.values()), list(legend_handles.keys()), loc="lower center", markerscale=4,
-               ncol=len(legend_handles), fontsize=9, frameon=False, bbox_to_anchor=(0.5, -0.02))
+    fig.legend(list(legend_handles.values()), list(legend_handles.keys()), loc="outside lower center",
+               markerscale=4, ncol=len(legend_handles), fontsize=9, frameon=False)
     fig.suptitle("Crack patterns at the end of the run (realisation 0 of each velocity; "
                  "the sheet is pushed from the left)", fontsize=12)
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
     return _save(fig, path)
 
 
