@@ -109,7 +109,7 @@ class Model:
         boundary = self._boundary_nodes(sh)
         self.lips = LipContacts(n, sh.elements, boundary, scene.lip_distance_factor,
                                 sh.spacing_m, scene.lip_skin_m, scene.k_lip_N_m,
-                                scene.c_lip_N_s_m, scene.mu_ice)
+                                scene.c_lip_N_s_m, scene.mu_ice, sh.mass_kg, scene.dt_s)
         self.lips_enabled = scene.lips_enabled
         self.breaks: list[tuple] = []  # (step, time, element ids, (k, 2) midpoints at the break)
         self.refresh_candidates(sh.positions_m, force=True)

@@ -15,8 +15,8 @@ columns"), each from its own mechanism:
 - external work: work of the reactions on the prescribed edge
   (``R = -F`` on its nodes, trapezoid over each step's displacement) and of
   constant applied forces, if the scene has any;
-- residual: ``initial energy + work - everything above``: what the integrator
-  itself dissipated (alpha > 0) or gained.
+- residual: ``everything above - (initial energy + work)``: the energy the
+  integrator itself added, negative where it dissipated (alpha > 0).
 
 A run that produces NaN, or whose mechanical energy grows beyond the energy
 put in, stops with :class:`SimulationDiverged` naming the step, time and reason.
@@ -165,8 +165,8 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
 
     def record(row, step, fnorm, ftan, nc):
         ke_now = kinetic_energy(s.v, model.mass)
-        resid = e0 + acc["work"] - (ke_now + terms.strain_J + acc["damp"] + acc["fric"]
-                                    + acc["frac"] + acc["impact"])
+        resid = (ke_now + terms.strain_J + acc["damp"] + acc["fric"] + acc["frac"]
+                 + acc["impact"]) - (e0 + acc["work"])
         hist[row] = (s.t, step, (s.x[model.pushed, 0].mean() - x_edge0) if model.pushed.any()
                      else 0.0, fnorm, ftan, max_pen, nc, model.n_broken, terms.n_lip_contacts,
                      ke_now, terms.strain_J, acc["damp"], acc["fric"], acc["frac"], acc["impact"],

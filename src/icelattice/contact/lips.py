@@ -12,7 +12,10 @@ Contact distance of a pair: ``f * h`` for nodes that were never joined, and
 element's rest length; the lips of an element crushed in compression touch
 again only when they come closer than they were when it broke. So a break
 never puts energy into a lip spring: the element's stored energy is counted
-as fracture energy once, and a lip starts from zero force.
+as fracture energy once, and a lip starts from zero force. Likewise a pair
+that is already closer than its contact distance when it is first seen (a node
+that has just become a candidate inside a crushed zone) takes its current
+distance as contact distance: contact starts at zero force, never with a jump.
 
 Model only what the scene requires: the search is not run before the first
 break, and then only over *lip candidates* — nodes that lost an element, and
@@ -132,13 +135,19 @@ def build_pairs(x, cand, n_cand, cutoff, skin, d_free, contact_len, adj_ptr, adj
 
 
 @njit(cache=True)
-def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, v_reg, f):
+def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f):
     """Add crack-lip forces to ``f`` (N, 2).
 
     Returns (potential_J, dashpot_power_W, friction_power_W, n_active): the
     stored energy ``k_lip (d - r)^2 / 2`` of the pairs in contact and the
-    power dissipated by their dashpots and friction. ``v_reg`` (m/s)
-    regularises sign() of the relative tangential velocity.
+    power dissipated by their dashpots and friction.
+
+    Friction is Coulomb's ``mu F_n`` against the relative tangential velocity
+    ``vt``, capped at the force that would stop the relative slip within one
+    step, ``m_red |vt| / dt`` (``m_red`` the pair's reduced mass): the lips
+    then stick instead of chattering, and the explicitly applied friction can
+    only remove energy (a smooth sign() would act as a stiff dashpot that an
+    explicit update amplifies).
     """
     pot = 0.0
     dpow = 0.0
@@ -176,12 +185,10 @@ def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, v_reg, f):
             tx = -ny
             ty = nx
             vt = dvx * tx + dvy * ty
-            s = vt / v_reg
-            if s > 1.0:
-                s = 1.0
-            elif s < -1.0:
-                s = -1.0
-            ft = mu * fn * s
+            m_red = mass[i] * mass[j] / (mass[i] + mass[j])
+            ft = min(mu * fn, m_red * abs(vt) / dt)
+            if vt < 0.0:
+                ft = -ft
             f[i, 0] += ft * tx
             f[i, 1] += ft * ty
             f[j, 0] -= ft * tx
@@ -207,12 +214,13 @@ class LipContacts:
 
     Parameters are SI: ``factor`` the lip distance factor f, ``spacing`` h (m),
     ``skin`` (m), ``k_lip`` (N/m), ``c_lip`` (N s/m), ``mu`` ice-ice friction,
-    ``v_reg`` (m/s). ``boundary`` (N,) bool marks the free boundary nodes that
-    become candidates once anything has broken.
+    ``mass`` (N,) node masses (kg), ``dt`` the time step (s). ``boundary``
+    (N,) bool marks the free boundary nodes that become candidates once
+    anything has broken.
     """
 
     def __init__(self, n_nodes, elements, boundary, factor, spacing, skin, k_lip, c_lip, mu,
-                 v_reg=1e-4):
+                 mass, dt):
         self.elements = elements
         self.factor = float(factor)
         self.d_free = self.factor * float(spacing)
@@ -222,7 +230,8 @@ class LipContacts:
         self.k_lip = float(k_lip)
         self.c_lip = float(c_lip)
         self.mu = float(mu)
-        self.v_reg = float(v_reg)
+        self.mass = mass
+        self.dt = float(dt)
         self.adj_ptr, self.adj = node_element_adjacency(n_nodes, elements)
         self.is_cand = np.asarray(boundary, dtype=bool).copy()
         self.cand = np.empty(n_nodes, dtype=np.int64)
@@ -257,10 +266,12 @@ class LipContacts:
                     self.adj_ptr, self.adj, self.elements, alive, self.pairs, self.pair_d,
                     self.pairs.shape[0])
         lip_forces(x, x, self.pairs, self.pair_d, 0, self.k_lip, self.c_lip, self.mu,
-                   self.v_reg, np.zeros_like(x))
+                   self.mass, self.dt, np.zeros_like(x))
         max_displacement2(x, self.x_ref, self.cand, 0)
 
     def _rebuild(self, x, alive):
+        old_keys = self._keys(self.pairs[: self.n_pairs])
+        old_d = self.pair_d[: self.n_pairs].copy()
         idx = np.flatnonzero(self.is_cand)
         self.n_cand = idx.size
         self.cand[: idx.size] = idx
@@ -273,9 +284,31 @@ class LipContacts:
             self.pairs = np.empty((2 * self.pairs.shape[0], 2), dtype=np.int64)
             self.pair_d = np.empty(self.pairs.shape[0])
         self.n_pairs = n
+        self._carry_contact_distances(x, old_keys, old_d)
         self.x_ref[:] = x
         self.n_builds += 1
         self._dirty = False
+
+    def _keys(self, pairs):
+        return pairs[:, 0].astype(np.int64) * self.adj_ptr.shape[0] + pairs[:, 1]
+
+    def _carry_contact_distances(self, x, old_keys, old_d):
+        """Keep the contact distance of pairs already listed; clamp first-seen overlaps."""
+        if self.n_pairs == 0:
+            return
+        pairs = self.pairs[: self.n_pairs]
+        d = self.pair_d[: self.n_pairs]
+        keys = self._keys(pairs)
+        order = np.argsort(old_keys)
+        pos = np.searchsorted(old_keys[order], keys)
+        pos = np.minimum(pos, max(order.size - 1, 0))
+        known = (order.size > 0) & (old_keys[order][pos] == keys) if order.size else np.zeros(keys.size, bool)
+        if np.any(known):
+            d[known] = old_d[order][pos[known]]
+        fresh = ~known
+        if np.any(fresh):
+            r = np.hypot(*(x[pairs[fresh, 1]] - x[pairs[fresh, 0]]).T)
+            d[fresh] = np.minimum(d[fresh], r)
 
     def forces(self, x, v, alive, f):
         """Add lip forces to f; returns (potential_J, dashpot_W, friction_W, n_active)."""
@@ -284,4 +317,4 @@ class LipContacts:
         if self._dirty or max_displacement2(x, self.x_ref, self.cand, self.n_cand) > (0.5 * self.skin) ** 2:
             self._rebuild(x, alive)
         return lip_forces(x, v, self.pairs, self.pair_d, self.n_pairs, self.k_lip, self.c_lip,
-                          self.mu, self.v_reg, f)
+                          self.mu, self.mass, self.dt, f)
