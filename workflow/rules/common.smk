@@ -19,6 +19,8 @@
 #   config changes.
 
 import json
+import os
+import shlex
 import sys
 
 from icelattice import __version__ as ICELATTICE_VERSION
@@ -46,6 +48,14 @@ _RUN_CFG["study"] = {"seed": STUDY["seed"], "velocities_m_s": VELOCITIES}
 RUN_CONFIG_JSON = json.dumps(_RUN_CFG, sort_keys=True)
 RUN_HASH = config_hash(_RUN_CFG)
 RUN_CONFIG = f"results/config/run_{RUN_HASH}.yaml"
+
+# Jobs call `icelattice` from PATH: the active environment or the rule's conda env.
+# As a last resort (a venv that is not activated), the folder of the Python running
+# Snakemake, appended so that it never shadows either.
+shell.prefix(
+    "set -euo pipefail; "
+    f'export PATH="$PATH":{shlex.quote(os.path.dirname(sys.executable))}; '
+)
 
 STUDY_CONFIG = "results/config.yaml"
 RESULTS = "results"
