@@ -47,7 +47,7 @@ def read_yaml(text: str):
 
 
 def _coerce_numbers(node_schema: Mapping, value: Any) -> Any:
-    """Turn numeric strings (``"1e7"`` from a YAML 1.1 reader) into numbers where the schema wants one."""
+    """Turn numeric strings (``"1e7"`` from a YAML 1.1 reader, ``"5"`` from Snakemake's ``--config``) into numbers where the schema wants one."""
     if isinstance(value, dict):
         props = node_schema.get("properties", {})
         return {k: _coerce_numbers(props.get(k, {}), v) for k, v in value.items()}
@@ -55,11 +55,17 @@ def _coerce_numbers(node_schema: Mapping, value: Any) -> Any:
         return [_coerce_numbers(node_schema.get("items", {}), v) for v in value]
     types = node_schema.get("type")
     types = types if isinstance(types, list) else [types]
-    if isinstance(value, str) and "number" in types:
-        try:
-            return float(value)
-        except ValueError:
-            return value
+    if isinstance(value, str):
+        text = value.strip()
+        if "integer" in types and re.fullmatch(r"[-+]?\d+", text):
+            return int(text)
+        if "number" in types:
+            try:
+                return float(text)
+            except ValueError:
+                return value
+        if "boolean" in types and text.lower() in ("true", "false"):
+            return text.lower() == "true"
     return value
 
 
