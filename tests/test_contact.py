@@ -155,8 +155,10 @@ def test_block_slides_above_the_friction_limit(integrator, alpha):
     a_fit = 2.0 * np.polyfit(t[sel], y[sel], 2)[0]
     assert a_fit == pytest.approx(a_exact, rel=0.01), f"sliding acceleration {a_fit:.4g} m/s^2"
     # y(t) = a (t - t0)^2 / 2 with a start delay t0 of at most 4 steps (free step, catch as
-    # sticking, switch to slip)
-    assert 0.5 * a_exact * (t[-1] - 4 * DT) ** 2 <= y[-1] <= 0.5 * a_exact * t[-1] ** 2
+    # sticking, switch to slip); friction acts from the multiplier of the previous step, so
+    # the first step may slide without it: at most (mu N / M) dt t of extra travel
+    lag = (MU * PRESS / BLOCK_M) * DT * t[-1]
+    assert 0.5 * a_exact * (t[-1] - 4 * DT) ** 2 <= y[-1] <= 0.5 * a_exact * t[-1] ** 2 + lag
     tail = h.iloc[10:]
     np.testing.assert_allclose(tail.force_normal_N, BLOCK_N * PRESS, rtol=1e-9)
     nrm, tan = wall_frame(s)

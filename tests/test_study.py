@@ -346,7 +346,16 @@ def test_study_plots_write_every_png(tmp_path, monkeypatch):
                                            "x_m": pos[:, 0], "y_m": pos[:, 1]}), run / "snapshots.parquet", {})
         write_parquet_atomic(pd.DataFrame({"time_s": [0.5], "step": [5], "element": [3], "i": [3],
                                            "j": [4], "x_m": [0.5], "y_m": [1.0]}), run / "breaks.parquet", {})
-    monkeypatch.setattr(study_plots, "read_sheet_geometry", lambda path, config: (elements, 2.0))
+    from icelattice.plotting import structure_segments_for_sheet
+    from icelattice.sheet import ROLE_FACE, ROLE_FREE, Sheet
+    from icelattice.sheet_io import write_sheet
+
+    role = np.where(pos[:, 0] == 2.0, ROLE_FACE, ROLE_FREE)
+    e = len(elements)
+    sheet = Sheet(pos, np.ones(9), role, elements, np.ones(e), np.zeros(e), np.ones(e),
+                  np.full(e, 0.01), np.zeros(e, bool), 2.0, 2.0, 1.0)
+    for vi in range(2):
+        write_sheet(sheet, out / "sheets" / study.batch_id(vi, 0) / "r00000.parquet")
     drawn = []
 
     def draw(ax, positions_m, elements_, broken_mask, structure_segments):
@@ -354,7 +363,8 @@ def test_study_plots_write_every_png(tmp_path, monkeypatch):
         ax.plot(positions_m[:, 0], positions_m[:, 1], ".")
 
     monkeypatch.setitem(sys.modules, "icelattice.plotting",
-                        types.SimpleNamespace(draw_crack_pattern=draw))
+                        types.SimpleNamespace(draw_crack_pattern=draw,
+                                              structure_segments_for_sheet=structure_segments_for_sheet))
     plots = tmp_path / "plots"
     assert cli_study.main(["study-plots", "--results", str(out), "--out", str(plots)] + flags) == 0
     assert sorted(os.listdir(plots)) == sorted(study.PLOT_FILES.values())
@@ -365,10 +375,13 @@ def test_study_plots_write_every_png(tmp_path, monkeypatch):
 
 def test_structure_segments_follow_the_config():
     from icelattice.config import resolve_config
-    from icelattice.study_plots import structure_segments
+    from icelattice.plotting import structure_segments_for_sheet
+    from icelattice.sampling import sample_sheet
 
     cfg = resolve_config({"loading": {"gap_m": 0.5}})
-    seg = structure_segments(cfg, 70.0)
+    sheet = sample_sheet(cfg, 1)
+    seg = structure_segments_for_sheet(cfg, sheet)
     assert seg.shape == (1, 2, 2) and np.allclose(seg[0, :, 0], 70.5)
+    assert seg[0, :, 1].min() < 0.0 and seg[0, :, 1].max() > 40.0  # spans the sheet
     cfg = resolve_config({"structure": {"kind": "indenter", "width_m": 10.0, "center_y_m": 15.0}})
-    assert np.allclose(structure_segments(cfg, 70.0)[0], [[70.0, 10.0], [70.0, 20.0]])
+    assert np.allclose(structure_segments_for_sheet(cfg, sheet)[0], [[70.0, 10.0], [70.0, 20.0]])

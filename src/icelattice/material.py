@@ -169,7 +169,8 @@ def sample_material(lattice: Lattice, positions_m: np.ndarray, rng: np.random.Ge
                     youngs_modulus_Pa: float, calibration: str, density_kg_m3: float,
                     thickness_m: float, damping_ratio: float, critical_strain: float,
                     weak_fraction: float, weak_factor: float, cov_stiffness: float,
-                    cov_damping: float, cov_strength: float) -> dict:
+                    cov_damping: float, cov_strength: float,
+                    weak_cluster_radius_m: float = 0.0) -> dict:
     """Draw the random element properties of one sheet (paper, section 2.3).
 
     Nominal values, element by element:
@@ -188,8 +189,9 @@ def sample_material(lattice: Lattice, positions_m: np.ndarray, rng: np.random.Ge
     nominal value, parent std ``cov * nominal``, truncated to ``nominal (1 +-
     w)``, ``w = min(3 cov, 0.95)``), in that order, and exactly
     ``round(weak_fraction * E)`` distinct elements (``rng.choice`` without
-    replacement) are made weak, their dl_lim multiplied by ``weak_factor``.
-    The draw order is fixed and every draw vectorised, so the same generator
+    replacement) are made weak, their dl_lim multiplied by ``weak_factor``;
+    with ``weak_cluster_radius_m > 0`` they are drawn as weak *clusters*
+    instead (:func:`weak_clusters`). The draw order is fixed and every draw vectorised, so the same generator
     state gives the same arrays bit for bit.
 
     Parameters
@@ -217,6 +219,9 @@ def sample_material(lattice: Lattice, positions_m: np.ndarray, rng: np.random.Ge
         Factor on the weak elements' dl_lim, in (0, 1].
     cov_stiffness, cov_damping, cov_strength : float
         Coefficients of variation of k, c, dl_lim, in [0, 1].
+    weak_cluster_radius_m : float
+        0: weak elements independent of each other; > 0: weak clusters of
+        this radius, m (the paper's "several weak clusters", section 2.3).
 
     Returns
     -------
@@ -253,8 +258,48 @@ def sample_material(lattice: Lattice, positions_m: np.ndarray, rng: np.random.Ge
     c = truncated_gaussian(c_nom, covs["cov_damping"], rng, name="material.cov_damping")
     dl_lim = truncated_gaussian(dl_nom, covs["cov_strength"], rng, name="material.cov_strength")
     n_weak = int(round(f_weak * n_el))
-    weak_idx = rng.choice(n_el, size=n_weak, replace=False)
+    radius = _number("material.weak_cluster_radius_m", weak_cluster_radius_m, 0.0, math.inf,
+                     hi_open=True)
     weak = np.zeros(n_el, dtype=bool)
-    weak[weak_idx] = True
+    if radius > 0.0:
+        weak[weak_clusters(0.5 * (pos[elements[:, 0]] + pos[elements[:, 1]]), n_weak,
+                           radius, rng)] = True
+    else:
+        weak[rng.choice(n_el, size=n_weak, replace=False)] = True
     dl_lim[weak] *= a_weak
     return {"k_N_m": k, "c_N_s_m": c, "l0_m": l0, "dl_lim_m": dl_lim, "weak": weak}
+
+
+def weak_clusters(midpoints_m: np.ndarray, n_weak: int, radius_m: float,
+                  rng: np.random.Generator) -> np.ndarray:
+    """Indices of exactly ``n_weak`` elements grouped in discs of ``radius_m``.
+
+    Cluster centres are drawn uniformly over the elements' bounding box, one
+    after the other; each makes the not-yet-weak elements whose midpoint
+    (``midpoints_m``, (E, 2), m) lies within ``radius_m`` weak. The last
+    cluster keeps only its elements nearest to its centre, so the count is
+    exact. Deterministic for a given generator state.
+    """
+    from scipy.spatial import cKDTree
+
+    if n_weak <= 0:
+        return np.zeros(0, dtype=np.int64)
+    lo = midpoints_m.min(axis=0)
+    hi = midpoints_m.max(axis=0)
+    tree = cKDTree(midpoints_m)
+    taken = np.zeros(midpoints_m.shape[0], dtype=bool)
+    chosen: list[np.ndarray] = []
+    count = 0
+    while count < n_weak:
+        centre = lo + (hi - lo) * rng.random(2)
+        idx = np.asarray(tree.query_ball_point(centre, radius_m), dtype=np.int64)
+        idx = idx[~taken[idx]]
+        if idx.size == 0:
+            continue
+        if count + idx.size > n_weak:
+            d = np.hypot(*(midpoints_m[idx] - centre).T)
+            idx = idx[np.argsort(d, kind="stable")[: n_weak - count]]
+        taken[idx] = True
+        chosen.append(idx)
+        count += idx.size
+    return np.sort(np.concatenate(chosen))

@@ -100,6 +100,8 @@ class Model:
         self.cand_x_ref = sh.positions_m.copy()
         self.contact_out = np.zeros(6)
         self.f_fric = np.zeros((n, 2))
+        self.f_broken = np.zeros((n, 2))
+        self.has_broken_force = False
         self.f_applied = None
         if scene.applied_force_N is not None:
             self.f_applied = np.ascontiguousarray(scene.applied_force_N, dtype=np.float64)
@@ -111,6 +113,8 @@ class Model:
                                 sh.spacing_m, scene.lip_skin_m, scene.k_lip_N_m,
                                 scene.c_lip_N_s_m, scene.mu_ice, sh.mass_kg, scene.dt_s)
         self.lips_enabled = scene.lips_enabled
+        if self.lips_enabled:
+            self.lips.activate_if_fragmented()
         self.breaks: list[tuple] = []  # (step, time, element ids, (k, 2) midpoints at the break)
         self.refresh_candidates(sh.positions_m, force=True)
         self._warm_up()
@@ -182,7 +186,8 @@ class Model:
         return self.contact_out
 
     # -- forces -------------------------------------------------------------
-    def total_force(self, x, v, f, step=-1, t=0.0, allow_break=True, terms=None, a=None):
+    def total_force(self, x, v, f, step=-1, t=0.0, allow_break=True, terms=None, a=None,
+                    lips=True):
         """f = element + lip + structure-friction forces at (x, v); returns ForceTerms.
 
         With ``allow_break`` the failure rule is applied (and recorded); Newton
@@ -214,6 +219,7 @@ class Model:
         terms.damping_W = dp
         terms.fracture_J = fe
         terms.n_new_breaks = nb
+        self.has_broken_force = False
         if nb:
             idx = np.flatnonzero(self.break_flags)
             self.break_flags[idx] = 0
@@ -221,7 +227,8 @@ class Model:
             xj = x[self.elements[idx, 1]]
             self.breaks.append((step, t, idx, 0.5 * (xi + xj)))
             self.lips.add_broken(idx, self.l0[idx], np.hypot(*(xj - xi).T))
-        if self.lips_enabled:
+            self._broken_force(x, v, idx)
+        if self.lips_enabled and lips:
             pot, ldp, lfp, nact = self.lips.forces(x, v, self.alive, f)
             terms.strain_J += pot
             terms.damping_W += ldp
@@ -232,6 +239,21 @@ class Model:
         if self.f_applied is not None:
             f += self.f_applied
         return terms
+
+    def _broken_force(self, x, v, idx):
+        """``f_broken`` (N, 2): the force the elements ``idx`` exerted at (x, v) just before
+        they broke. The step that ended in this state was integrated with them intact, so
+        the integrators and the energy books use it to close that step consistently."""
+        self.f_broken[:] = 0.0
+        el = self.elements[idx]
+        d = x[el[:, 1]] - x[el[:, 0]]
+        length = np.hypot(d[:, 0], d[:, 1])
+        u = d / length[:, None]
+        dv = np.einsum("ij,ij->i", v[el[:, 1]] - v[el[:, 0]], u)
+        s = self.k[idx] * (length - self.l0[idx]) + self.c[idx] * dv
+        np.add.at(self.f_broken, el[:, 0], s[:, None] * u)
+        np.add.at(self.f_broken, el[:, 1], -s[:, None] * u)
+        self.has_broken_force = True
 
     @property
     def n_broken(self) -> int:

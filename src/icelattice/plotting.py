@@ -15,9 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
-from .contact.structure import make_structure  # noqa: E402
 from .parquet_io import read_parquet_checked, read_parquet_metadata  # noqa: E402
-from .sheet import ROLE_FACE  # noqa: E402
 
 
 def draw_crack_pattern(ax, positions_m, elements, broken_mask, structure_segments=None, *,
@@ -53,12 +51,26 @@ def draw_crack_pattern(ax, positions_m, elements, broken_mask, structure_segment
     ax.set_ylabel("y (m)")
 
 
-def structure_segments_from_config(config: dict, face_x_m: float, width_m: float) -> np.ndarray:
-    """The structure's segments (S, 2, 2) for a config and a sheet's face position."""
-    st, lo = config["structure"], config["loading"]
-    return make_structure(st["kind"], face_x_m=face_x_m, width_m=width_m, gap_m=lo["gap_m"],
-                          structure_width_m=st["width_m"], center_y_m=st["center_y_m"],
-                          angle_deg=st["angle_deg"]).segments_m
+def structure_segments_for_sheet(config: dict, sheet) -> np.ndarray:
+    """The structure's segments (S, 2, 2), m, placed as the scene places it, cut for drawing.
+
+    Uses :func:`icelattice.scene.structure_for_sheet` (the same placement the
+    simulation used) and trims infinite-looking walls to the sheet's extent
+    plus 10 %.
+    """
+    from .scene import structure_for_sheet
+
+    segs = structure_for_sheet(config, sheet).segments_m.copy()
+    w = sheet.width_m
+    lo, hi = -0.1 * w, 1.1 * w
+    for s in segs:
+        d = s[1] - s[0]
+        if abs(d[1]) > 1e-12:
+            t0, t1 = sorted(((lo - s[0, 1]) / d[1], (hi - s[0, 1]) / d[1]))
+            t0, t1 = max(t0, 0.0), min(t1, 1.0)
+            if t1 > t0:
+                s[:] = [s[0] + t0 * d, s[0] + t1 * d]
+    return segs
 
 
 def plot_force_history(history, path, *, title="Contact force on the structure"):
@@ -117,9 +129,7 @@ def plot_run(run_dir, sheet, *, times_s=None, out_dir=None) -> list[Path]:
     p = out_dir / "force_history.png"
     plot_force_history(hist, p, title="Contact force on the structure" + label)
     written.append(p)
-    face = sheet.positions_m[sheet.role == ROLE_FACE]
-    face_x = float(face[:, 0].max()) if face.size else float(sheet.positions_m[:, 0].max())
-    segs = structure_segments_from_config(config, face_x, sheet.width_m) if config else None
+    segs = structure_segments_for_sheet(config, sheet) if config else None
     stored = snaps.groupby("snapshot").first()[["time_s", "is_peak"]]
     if times_s is None:
         chosen = list(stored.index)

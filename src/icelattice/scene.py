@@ -64,16 +64,24 @@ def critical_time(spacing_m: float, density_kg_m3: float, youngs_modulus_Pa: flo
     return spacing_m * math.sqrt(density_kg_m3 / youngs_modulus_Pa)
 
 
+def structure_for_sheet(config: dict, sheet: Sheet) -> Structure:
+    """The configured structure, placed ``loading.gap_m`` from the sheet's nearest face node."""
+    st, lo = config["structure"], config["loading"]
+    face = sheet.positions_m[sheet.role == ROLE_FACE]
+    if face.size == 0:  # a sheet without a face role: its right-most nodes
+        face = sheet.positions_m[sheet.positions_m[:, 0] >= sheet.positions_m[:, 0].max() - 1e-9]
+    return make_structure(st["kind"], face_x_m=float(face[:, 0].max()), width_m=sheet.width_m,
+                          gap_m=lo["gap_m"], structure_width_m=st["width_m"],
+                          center_y_m=st["center_y_m"], angle_deg=st["angle_deg"],
+                          face_points_m=face)
+
+
 def build_scene(config: dict, sheet: Sheet, velocity_m_s: float) -> Scene:
     """Scene of ``sheet`` pushed at ``velocity_m_s`` against the configured structure."""
     sh, mat, con, st, lo, so = (config[k] for k in
                                 ("sheet", "material", "contact", "structure", "loading", "solver"))
     h = sheet.spacing_m
-    face = sheet.positions_m[sheet.role == ROLE_FACE]
-    face_x = float(face[:, 0].max()) if face.size else float(sheet.positions_m[:, 0].max())
-    structure = make_structure(st["kind"], face_x_m=face_x, width_m=sheet.width_m,
-                               gap_m=lo["gap_m"], structure_width_m=st["width_m"],
-                               center_y_m=st["center_y_m"], angle_deg=st["angle_deg"])
+    structure = structure_for_sheet(config, sheet)
     t_crit = critical_time(h, mat["density_kg_m3"], mat["youngs_modulus_Pa"])
     if lo["end_time_s"] is not None:
         end_time = float(lo["end_time_s"])

@@ -32,7 +32,7 @@ import numpy as np
 import pandas as pd
 
 from .integrators.explicit import Explicit
-from .integrators.hht import HHT
+from .integrators.hht import HHT, SolverDivergence
 from .integrators.kernels import kinetic_energy, masked_dot
 from .model import ForceTerms, Model, State
 from .scene import Scene
@@ -181,7 +181,13 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     step = 0
     try:
         for step in range(1, n_steps + 1):
-            terms = integ.step(s, step, terms)
+            try:
+                terms = integ.step(s, step, terms)
+            except SolverDivergence as exc:
+                finite = bool(np.isfinite(s.x).all() and np.isfinite(s.v).all()
+                              and np.isfinite(s.a).all())
+                raise SimulationDiverged(step, s.t + dt, "non-finite state (NaN or inf)" if not finite
+                                         else f"the implicit solve failed: {exc}") from None
             # energy books for the step just taken
             acc["damp"] += (0.5 * (p_damp_old + terms.damping_W) * dt
                             if scene.integrator != "explicit" else terms.damping_W * dt)
@@ -189,9 +195,12 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
             acc["frac"] += terms.fracture_J
             dxs = s.x - x_old
             acc["fric"] -= masked_dot(model.f_fric, dxs, model.movable)
-            # reactions of the prescribed edge at the new state (a = 0 there)
+            # reactions of the prescribed edge at the new state (a = 0 there); the step
+            # was integrated with the elements that broke at its end still intact
             acc["work"] += 0.5 * (masked_dot(reaction_old, dxs, model.pushed)
                                   - masked_dot(s.f, dxs, model.pushed))
+            if model.has_broken_force:
+                acc["work"] -= 0.5 * masked_dot(model.f_broken, dxs, model.pushed)
             if model.f_applied is not None:
                 acc["work"] += masked_dot(model.f_applied, dxs, model.movable)
             np.negative(s.f, out=reaction_old)

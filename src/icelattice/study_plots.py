@@ -239,34 +239,6 @@ def plot_convergence(summary: pd.DataFrame, path, paper: pd.DataFrame | None = P
 
 # --------------------------------------------------------------------------- crack patterns
 
-def structure_segments(config: Mapping, face_x_m: float) -> np.ndarray:
-    """Segments ``(S, 2, 2)`` of the rigid structure for drawing, from the config.
-
-    The same placement as :func:`icelattice.contact.structure.make_structure`,
-    cut to the sheet's extent for drawing: the structure stands at
-    ``x = face_x_m + loading.gap_m`` facing the sheet ``[0, L] x [0, W]``; a
-    ``wall`` spans the whole width, an ``indenter`` is ``structure.width_m``
-    wide around ``structure.center_y_m`` (default W/2), an ``inclined`` wall
-    passes through that point at ``structure.angle_deg`` from the y axis
-    (direction ``(sin a, cos a)``: positive angles lean its top away).
-    """
-    st, sh = config["structure"], config["sheet"]
-    w = float(sh["width_m"])
-    x0 = float(face_x_m) + float(config["loading"]["gap_m"])
-    cy = st.get("center_y_m")
-    cy = 0.5 * w if cy is None else float(cy)
-    if st["kind"] == "indenter":
-        half = 0.5 * float(st["width_m"])
-        return np.array([[[x0, cy - half], [x0, cy + half]]])
-    if st["kind"] == "inclined":
-        a = math.radians(float(st.get("angle_deg", 0.0)))
-        half = 0.55 * w / max(math.cos(a), 1e-3)
-        d = np.array([math.sin(a), math.cos(a)])
-        p = np.array([x0, cy])
-        return np.array([[p - half * d, p + half * d]])
-    return np.array([[[x0, -0.05 * w], [x0, 1.05 * w]]])
-
-
 def _draw_crack_pattern():
     try:
         from icelattice.plotting import draw_crack_pattern
@@ -326,22 +298,14 @@ def plot_crack_gallery(panels: Sequence[Mapping], path) -> Path:
     return _save(fig, path)
 
 
-def read_sheet_geometry(sheet_path, config: Mapping) -> tuple[np.ndarray, float]:
-    """The element table ``(E, 2)`` of a sheet file and the x of its structure-facing face (m).
-
-    The face is where the scene puts the structure: the largest x of the face
-    nodes (:func:`icelattice.scene.build_scene`).
-    """
-    from icelattice.sheet import ROLE_FACE
+def read_sheet_checked(sheet_path):
+    """A sheet file, with a clear error if it cannot be read."""
     from icelattice.sheet_io import read_sheet
 
     try:
-        sheet = read_sheet(sheet_path)
+        return read_sheet(sheet_path)
     except (OSError, KeyError) as exc:
         raise ValueError(f"sheet file {str(sheet_path)!r} cannot be read: {exc}") from None
-    face = sheet.positions_m[sheet.role == ROLE_FACE]
-    face_x = float(face[:, 0].max()) if face.size else float(sheet.positions_m[:, 0].max())
-    return np.asarray(sheet.elements), face_x
 
 
 def crack_panel(velocity_m_s: float, run_dir, sheet_path, config: Mapping, *,
@@ -359,7 +323,8 @@ def crack_panel(velocity_m_s: float, run_dir, sheet_path, config: Mapping, *,
                 "message": f"no snapshot written (run status: {status})"}
     last = snaps[snaps["snapshot"] == snaps["snapshot"].max()].sort_values("node")
     t = float(last["time_s"].iloc[0])
-    elements, face_x = read_sheet_geometry(sheet_path, config)
+    sheet = read_sheet_checked(sheet_path)
+    elements = np.asarray(sheet.elements)
     n_nodes = int(last["node"].max()) + 1
     pos = np.full((n_nodes, 2), np.nan)
     pos[last["node"].to_numpy(dtype=np.int64)] = last[["x_m", "y_m"]].to_numpy(dtype=float)
@@ -368,12 +333,9 @@ def crack_panel(velocity_m_s: float, run_dir, sheet_path, config: Mapping, *,
         br = read_parquet_checked(breaks_file, ("time_s", "element"))
         hit = br.loc[br["time_s"] <= t * (1 + 1e-12) + 1e-12, "element"].to_numpy(dtype=np.int64)
         broken[hit[(hit >= 0) & (hit < len(elements))]] = True
-    try:
-        from icelattice.plotting import structure_segments_from_config
+    from icelattice.plotting import structure_segments_for_sheet
 
-        segments = structure_segments_from_config(dict(config), face_x, float(config["sheet"]["width_m"]))
-    except ImportError:
-        segments = structure_segments(config, face_x)
+    segments = structure_segments_for_sheet(dict(config), sheet)
     title = f"{head}, t = {t:.3g} s, {int(broken.sum())} of {len(elements)} elements broken"
     if status != "ok":
         title += f" (run status: {status})"

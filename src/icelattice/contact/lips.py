@@ -244,6 +244,21 @@ class LipContacts:
         self.n_builds = 0
         self._dirty = True
 
+    def activate_if_fragmented(self):
+        """Search from the start if the sheet already is in pieces (a pre-cracked sheet):
+        every node of a piece other than the largest becomes a candidate."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        n = self.is_cand.size
+        e = self.elements
+        graph = coo_matrix((np.ones(e.shape[0]), (e[:, 0], e[:, 1])), shape=(n, n))
+        n_comp, labels = connected_components(graph, directed=False)
+        if n_comp > 1:
+            self.is_cand |= labels != np.argmax(np.bincount(labels))
+            self.active = True
+            self._dirty = True
+
     def add_broken(self, broken_elements, l0, length_at_break):
         """Register newly broken elements (their nodes become lip candidates).
 

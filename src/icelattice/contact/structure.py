@@ -52,38 +52,52 @@ def _segment(p0, p1, ice_side_point) -> tuple[np.ndarray, np.ndarray]:
 
 def make_structure(kind: str, *, face_x_m: float, width_m: float, gap_m: float = 0.0,
                    structure_width_m: float | None = None, center_y_m: float | None = None,
-                   angle_deg: float = 0.0) -> Structure:
+                   angle_deg: float = 0.0, face_points_m: np.ndarray | None = None) -> Structure:
     """The paper's plane wall, a narrow indenter or an inclined wall.
 
-    The structure stands at ``x = face_x_m + gap_m`` facing the sheet (which
-    occupies ``x < face_x_m``, ``0 <= y <= width_m``).
+    The sheet occupies ``x <= face_x_m``, ``0 <= y <= width_m``; its face
+    nodes are ``face_points_m`` (K, 2) (default: the face's two corners). The
+    structure is placed so that the face node nearest to it has exactly
+    ``gap_m`` to travel along the push direction +x (no node starts behind it):
 
-    - ``wall``: a vertical segment spanning the sheet's width with margins
-      (the paper's plane rigid structure);
+    - ``wall``: a vertical line spanning the sheet's width with margins (the
+      paper's plane rigid structure);
     - ``indenter``: a vertical segment of ``structure_width_m`` centred at
-      ``center_y_m`` (default the sheet centre);
-    - ``inclined``: a plane wall through ``(face_x + gap, center_y)`` rotated
-      by ``angle_deg`` from the y axis (positive: its top leans away).
+      ``center_y_m`` (default the sheet centre); only the face nodes in front
+      of it set its position;
+    - ``inclined``: a plane wall turned by ``angle_deg`` from the y axis about
+      ``center_y_m`` (positive: its top leans away from the sheet).
     """
-    xw = face_x_m + gap_m
     yc = 0.5 * width_m if center_y_m is None else center_y_m
+    if face_points_m is None:
+        face_points_m = np.array([[face_x_m, 0.0], [face_x_m, width_m]])
+    face = np.asarray(face_points_m, dtype=float).reshape(-1, 2)
     inside = (face_x_m - width_m - 1.0, yc)
     if kind == "wall":
         span = 1.5 * width_m + 10.0
-        seg, n = _segment((xw, yc - span), (xw, yc + span), inside)
+        d = np.array([0.0, 1.0])
     elif kind == "indenter":
         if structure_width_m is None:
             raise ValueError("structure.width_m is required for structure.kind 'indenter'")
-        half = 0.5 * structure_width_m
-        seg, n = _segment((xw, yc - half), (xw, yc + half), inside)
+        span = 0.5 * structure_width_m
+        d = np.array([0.0, 1.0])
+        front = face[np.abs(face[:, 1] - yc) <= span]
+        if front.size:
+            face = front
     elif kind == "inclined":
         a = np.radians(angle_deg)
         span = (1.5 * width_m + 10.0) / max(np.cos(a), 0.2)
         d = np.array([np.sin(a), np.cos(a)])
-        c = np.array([xw, yc])
-        seg, n = _segment(c - span * d, c + span * d, inside)
     else:
         raise ValueError(f"structure.kind must be one of 'wall', 'indenter', 'inclined', got {kind!r}")
+    n = np.array([-d[1], d[0]])  # normal pointing into the ice (towards -x)
+    if n[0] > 0:
+        n = -n
+    c0 = np.array([face_x_m, yc])
+    # shift the line along n so that the nearest face node has gap_m to travel along +x
+    shift = float(np.min((face - c0) @ n)) - gap_m * (-n[0])
+    c = c0 + shift * n
+    seg, n = _segment(c - span * d, c + span * d, inside)
     return Structure(seg[None, :, :].copy(), n[None, :].copy(), kind)
 
 
@@ -204,18 +218,21 @@ def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n
                 a[i, 0] -= an * nx
                 a[i, 1] -= an * ny
             seg[i] = s
+            # tangential impulse of the catch is bounded by mu x the normal impulse
             vt = -v[i, 0] * ny + v[i, 1] * nx
-            if mu > 0.0:
-                # caught sticking; a tangential pull beyond mu N frees it next step
+            dvt = mu * max(-vn, 0.0)
+            if abs(vt) <= dvt and mu > 0.0:
                 state[i] = STICK
-                stickloss += 0.5 * mass[i] * vt * vt
-                v[i, 0] += vt * ny
-                v[i, 1] -= vt * nx
+                new_vt = 0.0
                 a[i, 0] = 0.0
                 a[i, 1] = 0.0
             else:
                 state[i] = SLIP
                 slip_sign[i] = 1.0 if vt >= 0.0 else -1.0
+                new_vt = vt - slip_sign[i] * dvt
+            stickloss += 0.5 * mass[i] * (vt * vt - new_vt * new_vt)
+            v[i, 0] += (vt - new_vt) * ny
+            v[i, 1] -= (vt - new_vt) * nx
             # its multiplier is unknown until the next step: estimate from f
             lam_n[i] = max(-(f[i, 0] * nx + f[i, 1] * ny), 0.0)
             fn_tot += lam_n[i]
@@ -231,7 +248,9 @@ def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n
         ln = lx * nx + ly * ny
         lt = lx * tx + ly * ty
         if state[i] == SLIP:
-            lt = -mu * lam_n[i] * slip_sign[i]
+            # Coulomb (12): |lambda_t| = mu lambda_n with the new multiplier; this is
+            # also the friction applied during the next step
+            lt = -mu * max(ln, 0.0) * slip_sign[i]
         if ln < 0.0:
             state[i] = FREE  # the structure would have to pull: release (9)
             lam_n[i] = 0.0
@@ -242,8 +261,11 @@ def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n
         nc += 1
         if state[i] == STICK:
             if abs(lt) > mu * ln:
+                # the stick force would leave the friction cone: slip from now on,
+                # and the force transmitted is the Coulomb force on the cone
                 state[i] = SLIP
                 slip_sign[i] = 1.0 if lt < 0.0 else -1.0
+                ft_tot += lt + mu * ln * slip_sign[i]
         else:
             vt = v[i, 0] * tx + v[i, 1] * ty
             if mu > 0.0 and vt * slip_sign[i] < 0.0:

@@ -47,6 +47,7 @@ properties:
       critical_strain: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.01, description: "dl_lim / l0 of a normal element"}
       weak_fraction: {type: number, minimum: 0, maximum: 1, default: 0.10}
       weak_factor: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.1, description: "dl_lim reduction of weak elements"}
+      weak_cluster_radius_m: {type: number, minimum: 0, maximum: 100000, default: 0.0, description: "0: weak elements independent; > 0: weak clusters of this radius, m"}
       cov_stiffness: {type: number, minimum: 0, maximum: 1, default: 0.1}
       cov_damping: {type: number, minimum: 0, maximum: 1, default: 0.1}
       cov_strength: {type: number, minimum: 0, maximum: 1, default: 0.1}

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .kernels import axpby, explicit_accel
+from .kernels import add_into, axpby, explicit_accel
 
 
 class UnstableTimeStep(ValueError):
@@ -95,6 +95,15 @@ class Explicit:
         s.t += dt
         m.friction(m.f_fric)
         terms = m.total_force(s.x, self.vh, s.f, step=step_index, t=s.t, terms=terms)
+        if m.has_broken_force:
+            # elements that broke at x_{n+1} still act in the closing half-kick of this
+            # step (they were intact over it); the next step starts without them
+            add_into(s.f, m.f_broken)
+            explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+            axpby(1.0, self.vh, 0.5 * dt, s.a, s.v)
+            s.f -= m.f_broken
+            explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+            return terms
         explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
         axpby(1.0, self.vh, 0.5 * dt, s.a, s.v)
         return terms

@@ -13,8 +13,8 @@
   consistent tangent (geometric stiffness included) to ``newton_tol``.
 
 Crack-lip forces are not in the matrix (their pairs change); they enter the
-``n+1`` side evaluated at the predicted state (one solve) or at each Newton
-iterate. Linear systems: projected block-Jacobi CG warm-started from the
+``n+1`` side evaluated at the predicted state, in both variants (Newton holds
+them there, as their capped friction is not differentiable). Linear systems: projected block-Jacobi CG warm-started from the
 extrapolated acceleration (:mod:`icelattice.linsolve`); at dt ~ T_crit/10 the
 matrix is mass-dominated and CG needs a handful of iterations.
 """
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..forces import linearised_forces
 from ..linsolve import pcg, project
 from .kernels import add_into, axpby, newmark_correct, newmark_predict, residual_hht
 
@@ -106,6 +107,8 @@ class HHT:
                 m.lips.forces(self.xt, self.vp, m.alive, self.fl)
                 add_into(self.b, self.fl)
             add_into(self.b, m.f_fric)
+            if m.f_applied is not None:
+                add_into(self.b, m.f_applied)
             axpby(1.0 - al, self.b, al, self.f_old, self.b)
             # warm start: linear extrapolation of the acceleration
             axpby(2.0, s.a, -1.0, self.a_prev, self.da)
@@ -115,10 +118,17 @@ class HHT:
             newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
         else:
             self.a_prev[:] = s.a
+            # lip forces (non-smooth: capped friction, contact onset) are held at the
+            # predicted state during the iterations, so the residual Newton solves is smooth
+            self.fl[:] = 0.0
+            if m.lips_enabled and m.lips.active:
+                axpby(1.0, s.v, dt, s.a, self.vp)
+                m.lips.forces(self.xt, self.vp, m.alive, self.fl)
             scale = 0.0
             for it in range(self.newton_max_iter + 1):
                 newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
-                m.total_force(s.x, s.v, s.f, allow_break=False, terms=terms)
+                m.total_force(s.x, s.v, s.f, allow_break=False, terms=terms, lips=False)
+                add_into(s.f, self.fl)
                 residual_hht(m.mass, s.a, al, s.f, self.f_old, self.r)
                 project(self.r, m.ctype, m.cnorm)
                 rn = float(np.sqrt(np.sum(self.r * self.r)))
@@ -136,7 +146,21 @@ class HHT:
                 self.newton_iterations += 1
         s.t += dt
         # exact forces at the new state, failure rule applied; assembles the next matrix
-        return m.total_force(s.x, s.v, s.f, step=step_index, t=s.t, terms=terms, a=s.a)
+        terms = m.total_force(s.x, s.v, s.f, step=step_index, t=s.t, terms=terms, a=s.a)
+        if m.has_broken_force:
+            # elements broken at the new state no longer push: take their (1 - alpha)
+            # share out of a_{n+1}, so the next predictor does not carry them on, and
+            # redo the next step's linearised force, which depends on a
+            for d in range(2):
+                s.a[:, d] -= (1.0 - al) * m.f_broken[:, d] / m.mass
+            project(s.a, m.ctype, m.cnorm)
+            if m.predictor is not None:
+                c_x, c_v = m.predictor
+                axpby(c_x[0], s.v, c_x[1], s.a, self.xt)  # predictor increment dx
+                axpby(1.0, s.v, c_v, s.a, self.vt)  # velocity predictor
+                linearised_forces(m.elements, m.k, m.c, m.l0, m.alive, m.u, m.length,
+                                  self.xt, self.vt, m.g)
+        return terms
 
     def after_contact(self, s):
         """Nothing to do: the matrix was assembled with the exact forces of the new state."""
