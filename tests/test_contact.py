@@ -511,7 +511,7 @@ def test_lip_forces_never_pull():
     for v_sep, vt, pushes in cases:
         v = np.array([[0.0, 0.0], [v_sep, vt]])
         f = np.zeros((2, 2))
-        pot, dpow, fpow, nact = lip_forces(x, v, pairs, pair_d, 1, k, c, mu, mass, dt, f)
+        pot, dpow, fpow, nact = lip_forces(x, v, pairs, pair_d, 1, k, c, mu, mass, dt, f, np.zeros_like(f))
         assert nact == 1 and pot == pytest.approx(0.5 * k * 0.01**2)
         np.testing.assert_allclose(f[0] + f[1], 0.0, atol=1e-9)  # action = reaction
         if pushes:
@@ -527,7 +527,7 @@ def test_lip_forces_never_pull():
     # out of reach: nothing
     f = np.zeros((2, 2))
     x_far = np.array([[0.0, 0.0], [1.01, 0.0]])
-    assert lip_forces(x_far, np.zeros((2, 2)), pairs, pair_d, 1, k, c, mu, mass, dt, f)[3] == 0
+    assert lip_forces(x_far, np.zeros((2, 2)), pairs, pair_d, 1, k, c, mu, mass, dt, f, np.zeros_like(f))[3] == 0
     np.testing.assert_array_equal(f, 0.0)
 
 
@@ -561,7 +561,10 @@ def test_friction_between_fragments_takes_mu_times_the_normal_impulse():
             assert np.all(fric == 0.0)
         else:
             assert fric[-1] > 0.0
-            assert np.all(np.diff(fric) >= 0.0)
+            # booked as the work of the friction the integrator applied: while the lips stick,
+            # that force follows the elastic micro-oscillation and its work over one step is
+            # not sign-definite (bounded by mu F x the micro-slip); the total still only grows
+            assert np.diff(fric).min() >= -1e-3 * fric[-1]
             assert fric[len(fric) // 4] < fric[-1]  # grows while the fragments slide
     assert abs(ratio[0.0]) < 0.05, ratio
     assert ratio[0.1] - ratio[0.0] == pytest.approx(0.1, rel=0.15), ratio

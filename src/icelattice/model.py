@@ -101,6 +101,10 @@ class Model:
         self.contact_out = np.zeros(6)
         self.f_fric = np.zeros((n, 2))
         self.f_broken = np.zeros((n, 2))
+        # friction (structure + lips) in the last exact evaluation, and the friction the
+        # integrator actually applied over the last step (for the energy books)
+        self.friction_state = np.zeros((n, 2))
+        self.friction_applied = np.zeros((n, 2))
         self.has_broken_force = False
         self.f_applied = None
         if scene.applied_force_N is not None:
@@ -228,14 +232,16 @@ class Model:
             self.breaks.append((step, t, idx, 0.5 * (xi + xj)))
             self.lips.add_broken(idx, self.l0[idx], np.hypot(*(xj - xi).T))
             self._broken_force(x, v, idx)
+        self.friction_state[:] = 0.0  # all friction forces at (x, v)
         if self.lips_enabled and lips:
-            pot, ldp, lfp, nact = self.lips.forces(x, v, self.alive, f)
+            pot, ldp, lfp, nact = self.lips.forces(x, v, self.alive, f, self.friction_state)
             terms.strain_J += pot
             terms.damping_W += ldp
             terms.lip_friction_W = lfp
             terms.n_lip_contacts = nact
         if self.n_cand and self.scene.mu_structure > 0.0:
             f += self.f_fric
+            self.friction_state += self.f_fric
         if self.f_applied is not None:
             f += self.f_applied
         return terms

@@ -8,8 +8,9 @@ columns"), each from its own mechanism:
 - kinetic ``sum m v^2/2``; strain: intact elements plus lip springs;
 - damping: time integral of the dashpot power ``sum c (dv.u)^2`` (trapezoid,
   midpoint for the explicit scheme);
-- friction: work of structure friction on the slipping nodes, lip friction
-  power, and the kinetic energy removed when a slipping node sticks;
+- friction: minus the work of the friction forces (structure friction of the
+  slipping nodes, crack-lip friction) as the integrator applied them over each
+  step, and the kinetic energy removed when a contact node is caught sticking;
 - fracture: strain energy held by elements when they broke;
 - impact: kinetic energy removed where contact removes normal velocity;
 - external work: work of the reactions on the prescribed edge
@@ -143,7 +144,6 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     e0 = ke + terms.strain_J
     acc = dict(damp=0.0, fric=0.0, frac=terms.fracture_J, impact=0.0, work=0.0)
     p_damp_old = terms.damping_W
-    p_lipfric_old = terms.lip_friction_W
     reaction_old = -s.f  # only the pushed rows are used
     x_old = s.x.copy()
     peak_force, peak_time, peak_step = 0.0, 0.0, 0
@@ -191,10 +191,10 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
             # energy books for the step just taken
             acc["damp"] += (0.5 * (p_damp_old + terms.damping_W) * dt
                             if scene.integrator != "explicit" else terms.damping_W * dt)
-            acc["fric"] += 0.5 * (p_lipfric_old + terms.lip_friction_W) * dt
             acc["frac"] += terms.fracture_J
             dxs = s.x - x_old
-            acc["fric"] -= masked_dot(model.f_fric, dxs, model.movable)
+            # work of the friction forces (structure and lips) the integrator applied
+            acc["fric"] -= masked_dot(model.friction_applied, dxs, model.all_nodes)
             # reactions of the prescribed edge at the new state (a = 0 there); the step
             # was integrated with the elements that broke at its end still intact
             acc["work"] += 0.5 * (masked_dot(reaction_old, dxs, model.pushed)
@@ -206,7 +206,6 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
             np.negative(s.f, out=reaction_old)
             x_old[:] = s.x
             p_damp_old = terms.damping_W
-            p_lipfric_old = terms.lip_friction_W
             # structure contact: multipliers, active sets, new contacts
             model.refresh_candidates(s.x)
             out = model.update_contacts(s)

@@ -135,8 +135,8 @@ def build_pairs(x, cand, n_cand, cutoff, skin, d_free, contact_len, adj_ptr, adj
 
 
 @njit(cache=True)
-def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f):
-    """Add crack-lip forces to ``f`` (N, 2).
+def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f, ff):
+    """Add crack-lip forces to ``f`` (N, 2), and their friction part also to ``ff`` (N, 2).
 
     Returns (potential_J, dashpot_power_W, friction_power_W, n_active): the
     stored energy ``k_lip (d - r)^2 / 2`` of the pairs in contact and the
@@ -193,6 +193,10 @@ def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f):
             f[i, 1] += ft * ty
             f[j, 0] -= ft * tx
             f[j, 1] -= ft * ty
+            ff[i, 0] += ft * tx
+            ff[i, 1] += ft * ty
+            ff[j, 0] -= ft * tx
+            ff[j, 1] -= ft * ty
             fpow += ft * vt
     return pot, dpow, fpow, nact
 
@@ -281,7 +285,7 @@ class LipContacts:
                     self.adj_ptr, self.adj, self.elements, alive, self.pairs, self.pair_d,
                     self.pairs.shape[0])
         lip_forces(x, x, self.pairs, self.pair_d, 0, self.k_lip, self.c_lip, self.mu,
-                   self.mass, self.dt, np.zeros_like(x))
+                   self.mass, self.dt, np.zeros_like(x), np.zeros_like(x))
         max_displacement2(x, self.x_ref, self.cand, 0)
 
     def _rebuild(self, x, alive):
@@ -325,11 +329,12 @@ class LipContacts:
             r = np.hypot(*(x[pairs[fresh, 1]] - x[pairs[fresh, 0]]).T)
             d[fresh] = np.minimum(d[fresh], r)
 
-    def forces(self, x, v, alive, f):
-        """Add lip forces to f; returns (potential_J, dashpot_W, friction_W, n_active)."""
+    def forces(self, x, v, alive, f, ff):
+        """Add lip forces to f and their friction part to ff (both (N, 2));
+        returns (potential_J, dashpot_W, friction_W, n_active)."""
         if not self.active:
             return 0.0, 0.0, 0.0, 0
         if self._dirty or max_displacement2(x, self.x_ref, self.cand, self.n_cand) > (0.5 * self.skin) ** 2:
             self._rebuild(x, alive)
         return lip_forces(x, v, self.pairs, self.pair_d, self.n_pairs, self.k_lip, self.c_lip,
-                          self.mu, self.mass, self.dt, f)
+                          self.mu, self.mass, self.dt, f, ff)

@@ -94,7 +94,9 @@ class Explicit:
         axpby(1.0, s.x, dt, self.vh, s.x)
         s.t += dt
         m.friction(m.f_fric)
+        m.friction_applied[:] = m.friction_state  # friction of x_n: its half of this step
         terms = m.total_force(s.x, self.vh, s.f, step=step_index, t=s.t, terms=terms)
+        axpby(0.5, m.friction_applied, 0.5, m.friction_state, m.friction_applied)
         if m.has_broken_force:
             # elements that broke at x_{n+1} still act in the closing half-kick of this
             # step (they were intact over it); the next step starts without them

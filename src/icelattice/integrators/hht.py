@@ -51,7 +51,7 @@ class HHT:
         n = model.n
         self.xt, self.vt, self.b, self.fl, self.vp = (np.zeros((n, 2)) for _ in range(5))
         self.f_old, self.r, self.z, self.p, self.q = (np.zeros((n, 2)) for _ in range(5))
-        self.da, self.a_prev = np.zeros((n, 2)), np.zeros((n, 2))
+        self.da, self.a_prev, self.ffl = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2))
         self.dx_unused = np.zeros((n, 2))
         self.dinv = np.zeros((n, 3))
         self.cg_iterations = 0
@@ -96,7 +96,11 @@ class HHT:
         newmark_predict(s.x, s.v, s.a, dt, self.beta, self.gamma, self.xt, self.vt,
                         self.dx_unused)
         self.f_old[:] = s.f  # F_n (exact, incl. lips and friction at n)
+        # friction applied over the step: alpha x friction at n + (1 - alpha) x friction of
+        # the n+1 side (structure friction of the new multipliers, lips at the predictor)
+        axpby(al, m.friction_state, 0.0, m.friction_state, m.friction_applied)
         m.friction(m.f_fric)
+        self.ffl[:] = 0.0
         if not self.newton:
             # b = (1-alpha)[F0_n - K_n xt - C_n vt + lips(xt) + friction] + alpha F_n,
             # with the element part (m.g) from the previous exact evaluation
@@ -104,7 +108,7 @@ class HHT:
             if m.lips_enabled and m.lips.active:
                 self.fl[:] = 0.0
                 axpby(1.0, s.v, dt, s.a, self.vp)  # velocity predictor v + dt a
-                m.lips.forces(self.xt, self.vp, m.alive, self.fl)
+                m.lips.forces(self.xt, self.vp, m.alive, self.fl, self.ffl)
                 add_into(self.b, self.fl)
             add_into(self.b, m.f_fric)
             if m.f_applied is not None:
@@ -123,7 +127,7 @@ class HHT:
             self.fl[:] = 0.0
             if m.lips_enabled and m.lips.active:
                 axpby(1.0, s.v, dt, s.a, self.vp)
-                m.lips.forces(self.xt, self.vp, m.alive, self.fl)
+                m.lips.forces(self.xt, self.vp, m.alive, self.fl, self.ffl)
             scale = 0.0
             for it in range(self.newton_max_iter + 1):
                 newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
@@ -144,6 +148,8 @@ class HHT:
                 self._solve(self.b, self.da)
                 add_into(s.a, self.da)
                 self.newton_iterations += 1
+        add_into(self.ffl, m.f_fric)
+        axpby(1.0 - al, self.ffl, 1.0, m.friction_applied, m.friction_applied)
         s.t += dt
         # exact forces at the new state, failure rule applied; assembles the next matrix
         terms = m.total_force(s.x, s.v, s.f, step=step_index, t=s.t, terms=terms, a=s.a)
