@@ -46,7 +46,7 @@ class Scene:
     integrator: str = "hht"
     alpha: float = 0.1
     record_every: int = 10
-    cg_tol: float = 1e-10
+    cg_tol: float = 1e-8
     cg_max_iter: int = 500
     newton_tol: float = 1e-8
     newton_max_iter: int = 20
