@@ -17,6 +17,7 @@ from .assembly import SystemMatrix
 from .contact import structure as cs
 from .contact.lips import LipContacts
 from .forces import element_forces, element_forces_assemble
+from .integrators.kernels import max_displacement2
 from .scene import Scene
 from .sheet import ROLE_PUSHED
 
@@ -148,10 +149,8 @@ class Model:
         if not self.contact_enabled:
             self.n_cand = 0
             return
-        if not force:
-            d = x - self.cand_x_ref
-            if np.max(np.einsum("ij,ij->i", d, d)) < (0.5 * self.cand_margin) ** 2:
-                return
+        if not force and max_displacement2(x, self.cand_x_ref) < (0.5 * self.cand_margin) ** 2:
+            return
         old = self.cand[: self.n_cand].copy()
         self.n_cand = cs.find_candidates(x, self.movable, self.segments, self.normals,
                                          self.cand_margin, self.cand)

@@ -146,6 +146,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     p_damp_old = terms.damping_W
     reaction_old = -s.f  # only the pushed rows are used
     x_old = s.x.copy()
+    dxs = np.zeros_like(s.x)  # displacement over the step, m
     peak_force, peak_time, peak_step = 0.0, 0.0, 0
     max_pen = 0.0
     snap_steps = set()
@@ -192,7 +193,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
             acc["damp"] += (0.5 * (p_damp_old + terms.damping_W) * dt
                             if scene.integrator != "explicit" else terms.damping_W * dt)
             acc["frac"] += terms.fracture_J
-            dxs = s.x - x_old
+            np.subtract(s.x, x_old, out=dxs)
             # work of the friction forces (structure and lips) the integrator applied
             acc["fric"] -= masked_dot(model.friction_applied, dxs, model.all_nodes)
             # reactions of the prescribed edge at the new state (a = 0 there); the step

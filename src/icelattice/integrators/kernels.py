@@ -87,3 +87,16 @@ def residual_hht(mass, a, alpha, f_new, f_old, r):
     for i in range(a.shape[0]):
         for d in range(2):
             r[i, d] = (1.0 - alpha) * f_new[i, d] + alpha * f_old[i, d] - mass[i] * a[i, d]
+
+
+@njit(cache=True)
+def max_displacement2(x, x_ref):
+    """Largest squared distance between the rows of x and x_ref (N, 2)."""
+    m = 0.0
+    for i in range(x.shape[0]):
+        dx = x[i, 0] - x_ref[i, 0]
+        dy = x[i, 1] - x_ref[i, 1]
+        d = dx * dx + dy * dy
+        if d > m:
+            m = d
+    return m
