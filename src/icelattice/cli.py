@@ -14,14 +14,25 @@ with exit status 2 and no traceback (``--debug`` shows one).
 from __future__ import annotations
 
 import argparse
+import os
+import re
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 from . import __version__
 from .config import ConfigError, config_hash, load_config
 
 
+def _debug_arg(p):
+    # also accepted after the subcommand; SUPPRESS keeps the top-level value otherwise
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="show tracebacks (also: run-batch lets a failing realisation stop the batch)")
+
+
 def _config_args(p):
+    _debug_arg(p)
     p.add_argument("--config", metavar="FILE", default=None,
                    help="YAML configuration (default: the paper study's defaults)")
     p.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
@@ -79,20 +90,68 @@ def cmd_sample(args) -> int:
     if not (0 <= vi < nv):
         raise ConfigError(f"--velocity-index = {vi} is invalid: allowed 0..{nv - 1} "
                           f"(study.velocities_m_s has {nv} entries)")
+    if args.first < 0 or args.count < 1:
+        raise ConfigError(f"--first = {args.first}, --count = {args.count} are invalid: allowed "
+                          f"--first >= 0 and --count >= 1")
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    for ri in range(args.first, args.first + args.count):
-        seed = realisation_seed(cfg["study"]["seed"], vi, ri)
-        write_sheet(sample_sheet(cfg, seed), out / sheet_file_name(ri),
-                    {"seed": seed, "config_hash": h, "velocity_index": vi, "realisation": ri})
+    # A new folder appears only when complete: the sheets go into a temporary sibling that is
+    # renamed at the end, so a killed job leaves no half-filled folder under the final name.
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for stale in out.parent.glob(f".{out.name}.tmp-*"):
+        shutil.rmtree(stale, ignore_errors=True)
+    fresh = not out.exists() or (out.is_dir() and not any(out.iterdir()))
+    target = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-")) if fresh else out
+    try:
+        for ri in range(args.first, args.first + args.count):
+            seed = realisation_seed(cfg["study"]["seed"], vi, ri)
+            write_sheet(sample_sheet(cfg, seed), target / sheet_file_name(ri),
+                        {"seed": seed, "config_hash": h, "velocity_index": vi, "realisation": ri})
+        if fresh:
+            os.replace(target, out)  # onto a missing or empty folder: atomic
+    except BaseException:
+        if fresh:
+            shutil.rmtree(target, ignore_errors=True)
+        raise
     return 0
 
 
-def cmd_run_batch(args) -> int:
-    from .parquet_io import read_parquet_checked, read_parquet_metadata, write_parquet_atomic
-    from .run import run_realisation, summary_frame, summary_row
+def _batch_sheets(sheets_dir: str) -> list[tuple[int, Path]]:
+    """(realisation, path) of the ``r{ri:05d}.parquet`` files of a batch's sheet folder, in order."""
+    folder = Path(sheets_dir)
+    if not folder.is_dir():
+        raise ValueError(f"sheet folder {sheets_dir!r} does not exist")
+    out = []
+    for path in sorted(folder.glob("r*.parquet")):
+        m = re.fullmatch(r"r(\d+)\.parquet", path.name)
+        if m is None:
+            raise ValueError(f"sheet file {str(path)!r}: the name must be r<realisation>.parquet")
+        out.append((int(m.group(1)), path))
+    if not out:
+        raise ValueError(f"no sheet files r*.parquet in {sheets_dir!r}")
+    return out
+
+
+def _read_batch_sheet(path: Path, *, realisation: int, seed: int):
+    """The sheet of one realisation, checked against the seed the config gives it."""
+    from .parquet_io import read_parquet_metadata
     from .sheet_io import read_sheet
-    from .study import run_dir_name
+
+    meta = read_parquet_metadata(path)
+    if "realisation" in meta and int(meta["realisation"]) != realisation:
+        raise ValueError(f"sheet file {str(path)!r} holds realisation {meta['realisation']}, "
+                         f"its name says {realisation}")
+    if "seed" in meta and int(meta["seed"]) != seed:
+        raise ValueError(f"sheet file {str(path)!r} was sampled with seed {meta['seed']}, but this "
+                         f"config gives realisation {realisation} the seed {seed} "
+                         f"(study.seed, velocity index, realisation index)")
+    return read_sheet(path)
+
+
+def cmd_run_batch(args) -> int:
+    from .parquet_io import write_parquet_atomic
+    from .run import (clear_run_dir, code_fingerprint, injected_fault, remove_stale_temp_files,
+                      reusable_summary, run_realisation, summary_frame, summary_row)
+    from .study import realisation_seed, run_dir_name
 
     cfg = load_config(args.config, args.overrides)
     h = config_hash(cfg)
@@ -101,38 +160,38 @@ def cmd_run_batch(args) -> int:
     if not (0 <= vi < len(velocities)):
         raise ConfigError(f"--velocity-index = {vi} is invalid: allowed 0..{len(velocities) - 1}")
     v = float(velocities[vi])
-    sheets = sorted(Path(args.sheets).glob("r*.parquet"))
-    if not sheets:
-        raise ValueError(f"no sheet files r*.parquet in {args.sheets!r}")
+    sheets = _batch_sheets(args.sheets)
     out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temp_files(out)
+    (out / "summary.parquet").unlink(missing_ok=True)  # written again, last, when all rows are in
     rows = []
-    for path in sheets:
-        meta = read_parquet_metadata(path)
-        ri, seed = int(meta["realisation"]), int(meta["seed"])
+    for ri, path in sheets:
+        seed = realisation_seed(cfg["study"]["seed"], vi, ri)
         run_dir = out / run_dir_name(ri)
-        done = run_dir / "summary.parquet"
-        if done.exists():  # finished earlier (resumed batch): reuse if it is the same run
-            try:
-                old = read_parquet_checked(done, ("status", "seed"))
-                if read_parquet_metadata(done).get("config_hash") == h and int(old["seed"][0]) == seed:
-                    rows.append(old.iloc[0].to_dict())
-                    continue
-            except ValueError:
-                pass
+        fault = injected_fault(vi, ri)
+        old = None if (fault or args.no_reuse) else reusable_summary(run_dir, config_hash_=h, seed=seed)
+        if old is not None:  # finished by an earlier, interrupted job: same config, seed and code
+            rows.append(old)
+            print(f"v={v:g} realisation {ri}: {old['status']} (finished earlier, reused)", flush=True)
+            continue
         try:
-            sheet = read_sheet(path)
+            sheet = _read_batch_sheet(path, realisation=ri, seed=seed)
         except ValueError as exc:
+            clear_run_dir(run_dir)  # no stale files of an earlier run next to a failed row
             rows.append(summary_row(None, velocity_m_s=v, realisation=ri, seed=seed, config=cfg,
-                                    sheet=None, status="failed", reason=str(exc)))
+                                    sheet=None, status="failed", reason=f"bad sheet file: {exc}"))
+            print(f"v={v:g} realisation {ri}: failed ({rows[-1]['reason']})", flush=True)
             continue
         rows.append(run_realisation(cfg, sheet, v, run_dir, realisation=ri, seed=seed,
-                                    progress=False, raise_errors=args.debug))
+                                    progress=False, raise_errors=args.debug, fault=fault))
         r = rows[-1]
         print(f"v={v:g} realisation {ri}: {r['status']}, peak {r['peak_force_N'] / 1e6:.4f} MN "
-              f"at {r['time_of_peak_s']:.3f} s, {r['n_steps']} steps in {r['runtime_s']:.2f} s",
-              flush=True)
+              f"at {r['time_of_peak_s']:.3f} s, {r['n_steps']} steps in {r['runtime_s']:.2f} s"
+              + (f" ({r['reason']})" if r["status"] != "ok" else ""), flush=True)
     write_parquet_atomic(summary_frame(rows), out / "summary.parquet",
-                         {"config_hash": h, "velocity_index": vi, "config": cfg})
+                         {"config_hash": h, "velocity_index": vi, "seed": cfg["study"]["seed"],
+                          "icelattice_code": code_fingerprint(), "config": cfg})
     return 0
 
 
@@ -144,7 +203,14 @@ def cmd_plot(args) -> int:
     sheet_path = Path(args.sheet) if args.sheet else run_dir / "sheet.parquet"
     if not sheet_path.exists():
         raise ValueError(f"no sheet file {str(sheet_path)!r}; give --sheet FILE")
+    from .cli_study import stamp_png
+    from .parquet_io import read_parquet_metadata
+
+    meta = read_parquet_metadata(run_dir / "history.parquet") if (run_dir / "history.parquet").exists() else {}
+    prov = {k: meta[k] for k in ("icelattice_version", "icelattice_code", "config_hash", "seed",
+                                 "realisation", "velocity_m_s") if k in meta}
     for p in plot_run(run_dir, read_sheet(sheet_path), times_s=args.times, out_dir=args.out):
+        stamp_png(p, prov)
         print(p)
     return 0
 
@@ -187,9 +253,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--velocity-index", type=int, required=True)
     p.add_argument("--sheets", required=True, metavar="DIR")
     p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--no-reuse", action="store_true",
+                   help="run every realisation again, even those an interrupted job finished "
+                        "(by default a realisation folder with the same config hash, seed, "
+                        "package version and code is reused)")
     p.set_defaults(func=cmd_run_batch)
 
     p = sub.add_parser("plot", help="force history and crack-pattern PNGs of a run folder")
+    _debug_arg(p)
     p.add_argument("run_dir", metavar="DIR")
     p.add_argument("--sheet", default=None, metavar="FILE", help="default: DIR/sheet.parquet")
     p.add_argument("--times", type=float, nargs="+", default=None, metavar="T",
@@ -208,6 +279,8 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     debug = getattr(args, "debug", False)
+    args.debug = debug
+    previous = _terminate_as_interrupt()
     try:
         return int(args.func(args) or 0)
     except (ConfigError, ValueError, FileNotFoundError) as exc:
@@ -216,8 +289,36 @@ def main(argv=None) -> int:
         print(f"icelattice {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        if debug:
+            raise
         print(f"icelattice {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # anything else: still one line, the traceback with --debug
+        if debug:
+            raise
+        print(f"icelattice {args.command}: error: {type(exc).__name__}: {exc} "
+              f"(rerun with --debug for the traceback)", file=sys.stderr)
+        return 1
+    finally:
+        if previous is not None:
+            import signal
+
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _terminate_as_interrupt():
+    """SIGTERM (how schedulers and Snakemake stop a job) unwinds like Ctrl-C, so that atomic
+    writers remove their temporary files; a second signal is not delayed."""
+    import signal
+
+    def handler(signum, frame):
+        signal.signal(signum, signal.SIG_DFL)
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)  # the previous handler, restored after
+    except (ValueError, OSError):  # not the main thread (e.g. called from a test runner thread)
+        return None
 
 
 if __name__ == "__main__":

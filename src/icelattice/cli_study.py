@@ -24,6 +24,8 @@ from icelattice.config import ConfigError, config_hash, load_config
 
 
 def _config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="show tracebacks")
     p.add_argument("--config", metavar="FILE", default=None,
                    help="YAML configuration (default: the paper study's defaults)")
     p.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
@@ -41,7 +43,8 @@ def add_study_commands(subparsers) -> None:
     _config_args(p)
     p.add_argument("--out-dir", required=True, metavar="DIR", help="folder of the study tables")
     p.add_argument("batch_dirs", nargs="+", metavar="RUNDIR",
-                   help="batch run folders written by 'icelattice run-batch'")
+                   help="batch run folders written by 'icelattice run-batch' (or their "
+                        "summary.parquet files)")
     p.set_defaults(func=cmd_aggregate)
 
     p = subparsers.add_parser(
@@ -64,8 +67,39 @@ def _fail(cmd: str, message: str) -> int:
 
 def _provenance(cfg: dict) -> dict:
     from icelattice import __version__
+    from icelattice.run import code_fingerprint
 
-    return {"icelattice_version": __version__, "config_hash": config_hash(cfg), "config": cfg}
+    return {"icelattice_version": __version__, "icelattice_code": code_fingerprint(),
+            "config_hash": config_hash(cfg), "seed": cfg["study"]["seed"], "config": cfg}
+
+
+def stamp_png(path, metadata: dict) -> None:
+    """Add ``metadata`` (version, config hash, seed, ...) as text chunks to a PNG, atomically."""
+    import json
+    import tempfile
+
+    from PIL import Image, PngImagePlugin
+
+    path = Path(path)
+    if path.suffix.lower() != ".png" or not metadata:
+        return
+    with Image.open(path) as im:
+        im.load()
+        info = PngImagePlugin.PngInfo()
+        for k, v in (getattr(im, "text", None) or {}).items():
+            if k not in metadata:
+                info.add_text(k, v)
+        for k, v in metadata.items():
+            info.add_text(k, v if isinstance(v, str) else json.dumps(v, sort_keys=True))
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                im.save(fh, format="PNG", pnginfo=info)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
 
 
 def cmd_aggregate(args: argparse.Namespace) -> int:
@@ -79,7 +113,8 @@ def cmd_aggregate(args: argparse.Namespace) -> int:
         return _fail("aggregate", str(exc))
     out_dir = Path(args.out_dir)
     try:
-        summary = study.aggregate([Path(d) / "summary.parquet" for d in args.batch_dirs],
+        summary = study.aggregate([Path(d) if Path(d).suffix == ".parquet" else Path(d) / "summary.parquet"
+                                   for d in args.batch_dirs],
                                   expected_realisations=cfg["study"]["realisations"],
                                   velocities_m_s=cfg["study"]["velocities_m_s"])
         stats = study.statistics(summary)
@@ -92,9 +127,12 @@ def cmd_aggregate(args: argparse.Namespace) -> int:
     n = {"summary": len(summary), "statistics": len(stats), "history_bands": len(bands)}
     for name, df in (("summary", summary), ("statistics", stats), ("history_bands", bands)):
         write_parquet_atomic(df, out_dir / study.STUDY_TABLES[name], meta | {"table": name})
-    n_fail = int((summary["status"] != "ok").sum())
+    failed = summary[summary["status"] != "ok"]
     print(f"icelattice aggregate: {n['summary']} realisations at {n['statistics']} velocities "
-          f"({n_fail} failed) -> {out_dir}", file=sys.stderr)
+          f"({len(failed)} failed, left out of the statistics) -> {out_dir}", file=sys.stderr)
+    for r in failed.itertuples(index=False):
+        print(f"  v={r.velocity_m_s:g} m/s realisation {r.realisation}: {r.status}: {getattr(r, 'reason', '')}",
+              file=sys.stderr)
     return 0
 
 
@@ -108,6 +146,10 @@ def cmd_study_plots(args: argparse.Namespace) -> int:
 
     try:
         paths = make_study_plots(cfg, args.results, args.out, sheets_dir=args.sheets)
+        meta = _provenance(cfg)
+        meta.pop("config")
+        for p in paths:
+            stamp_png(p, meta)
     except (ValueError, RuntimeError) as exc:
         return _fail("study-plots", str(exc))
     print(f"icelattice study-plots: wrote {len(paths)} plots -> {args.out}", file=sys.stderr)

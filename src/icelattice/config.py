@@ -55,6 +55,8 @@ def _coerce_numbers(node_schema: Mapping, value: Any) -> Any:
         return [_coerce_numbers(node_schema.get("items", {}), v) for v in value]
     types = node_schema.get("type")
     types = types if isinstance(types, list) else [types]
+    if "integer" in types and isinstance(value, float) and value.is_integer():
+        return int(value)  # 3.0 -> 3: one value, one config hash
     if isinstance(value, str):
         text = value.strip()
         if "integer" in types and re.fullmatch(r"[-+]?\d+", text):
@@ -99,6 +101,8 @@ def defaults() -> dict:
 
 def _allowed(err) -> str:
     s = err.schema
+    if err.validator == "minItems":
+        return f"a list of at least {s['minItems']} item(s)"
     if "enum" in s:
         return "one of " + ", ".join(repr(v) for v in s["enum"])
     lo = s.get("minimum", s.get("exclusiveMinimum"))
@@ -127,7 +131,7 @@ def _format_error(err) -> str:
         return (f"unknown config key(s) {', '.join(repr(e) for e in extra)} {where}; "
                 f"allowed keys: {', '.join(known)}")
     if err.validator == "minItems":
-        return f"config key '{key}' = {err.instance!r} must not be empty ({_allowed(err)})"
+        return f"config key '{key}' = {err.instance!r} must not be empty: allowed {_allowed(err)}"
     return f"config key '{key}' = {err.instance!r} is invalid: allowed {_allowed(err)}"
 
 
@@ -135,9 +139,24 @@ def validate(config: Mapping) -> None:
     """Raise :class:`ConfigError` listing every schema violation, key by key."""
     validator = Draft202012Validator(schema())
     errors = sorted(validator.iter_errors(config), key=lambda e: list(map(str, e.absolute_path)))
-    if errors:
-        raise ConfigError("invalid configuration:\n  " + "\n  ".join(_format_error(e) for e in errors))
+    messages = [_format_error(e) for e in errors]
+    bad_keys = {".".join(str(p) for p in e.absolute_path) for e in errors}
+    messages += [m for key, m in _non_finite(config) if key not in bad_keys]
+    if messages:
+        raise ConfigError("invalid configuration:\n  " + "\n  ".join(messages))
     _check_consistency(config)
+
+
+def _non_finite(value, path=()) -> list[tuple[str, str]]:
+    """(key, message) of every NaN or infinity: they pass JSON-schema ranges (NaN compares false)."""
+    if isinstance(value, dict):
+        return [m for k, v in value.items() for m in _non_finite(v, path + (str(k),))]
+    if isinstance(value, list):
+        return [m for i, v in enumerate(value) for m in _non_finite(v, path + (str(i),))]
+    if isinstance(value, float) and not math.isfinite(value):
+        key = ".".join(path)
+        return [(key, f"config key '{key}' = {value!r} is invalid: allowed a finite number")]
+    return []
 
 
 def _check_consistency(cfg: Mapping) -> None:
@@ -147,17 +166,28 @@ def _check_consistency(cfg: Mapping) -> None:
         if sh[key] < sh["spacing_m"]:
             raise ConfigError(f"config key 'sheet.{key}' = {sh[key]!r} must be at least "
                               f"sheet.spacing_m = {sh['spacing_m']!r} (one lattice cell)")
-    if st["kind"] == "indenter":
+    kind = st["kind"]
+    if kind == "indenter":
         if st["width_m"] is None:
             raise ConfigError("config key 'structure.width_m' is required for structure.kind 'indenter'")
+    elif st["width_m"] is not None:
+        raise ConfigError(f"config key 'structure.width_m' = {st['width_m']!r} applies to "
+                          f"structure.kind 'indenter' only (structure.kind is {kind!r}): allowed null")
+    if kind != "inclined" and st["angle_deg"] != 0:
+        raise ConfigError(f"config key 'structure.angle_deg' = {st['angle_deg']!r} applies to "
+                          f"structure.kind 'inclined' only (structure.kind is {kind!r}): allowed 0")
     if st["center_y_m"] is not None and not (0.0 <= st["center_y_m"] <= sh["width_m"]):
         raise ConfigError(f"config key 'structure.center_y_m' = {st['center_y_m']!r}: the structure "
                           f"must face the sheet, allowed [0, {sh['width_m']:g}] (sheet.width_m)")
-    if st["kind"] == "indenter" and st["width_m"] is not None and st["width_m"] > 10 * sh["width_m"]:
+    if kind == "indenter" and st["width_m"] > 10 * sh["width_m"]:
         raise ConfigError(f"config key 'structure.width_m' = {st['width_m']!r} is allowed up to "
                           f"10 x sheet.width_m = {10 * sh['width_m']:g}")
     if lo["end_time_s"] is not None and not math.isfinite(lo["end_time_s"]):
         raise ConfigError("config key 'loading.end_time_s' must be finite")
+    if lo["end_time_s"] is None and lo["gap_m"] >= lo["displacement_m"]:
+        raise ConfigError(f"config key 'loading.gap_m' = {lo['gap_m']!r}: the pushed edge moves only "
+                          f"loading.displacement_m = {lo['displacement_m']!r} m, so the ice never "
+                          f"reaches the structure; allowed [0, {lo['displacement_m']:g})")
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:

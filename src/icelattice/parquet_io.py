@@ -10,7 +10,9 @@ decodes it again.
 
 :func:`read_parquet_checked` is the reading side: a missing, truncated or
 corrupt file, or one that lacks a required column, raises a ``ValueError`` that
-names the file, instead of a pyarrow traceback.
+names the file, instead of a pyarrow traceback. Every data page is written with
+a CRC checksum that is verified when read, so damaged bytes inside a file are an
+error too, never silently wrong numbers.
 """
 from __future__ import annotations
 
@@ -76,7 +78,7 @@ def write_parquet_atomic(df: pd.DataFrame, path: str | os.PathLike,
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
-            pq.write_table(table, fh)
+            pq.write_table(table, fh, write_page_checksum=True)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -95,8 +97,8 @@ def _open(path: Path) -> pq.ParquetFile:
     if path.is_dir():
         raise ValueError(f"Parquet file {str(path)!r} is a directory, not a file")
     try:
-        return pq.ParquetFile(path)
-    except (pa.ArrowException, OSError) as exc:
+        return pq.ParquetFile(path, page_checksum_verification=True)
+    except (pa.ArrowException, OSError, ValueError) as exc:  # ValueError: e.g. undecodable bytes
         raise ValueError(f"Parquet file {str(path)!r} is truncated or corrupt: {exc}") from None
 
 
@@ -137,5 +139,5 @@ def read_parquet_checked(path: str | os.PathLike,
                          f"{', '.join(missing)}; it has: {', '.join(present) or '(none)'}")
     try:
         return pf.read().to_pandas()
-    except (pa.ArrowException, OSError) as exc:
+    except (pa.ArrowException, OSError, ValueError) as exc:  # ValueError: e.g. undecodable bytes
         raise ValueError(f"Parquet file {str(path)!r} is truncated or corrupt: {exc}") from None

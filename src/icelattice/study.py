@@ -114,7 +114,12 @@ def write_config_atomic(config: Mapping, path: str | os.PathLike) -> Path:
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    from icelattice import __version__
+    from icelattice.config import config_hash
+
+    seed = (config.get("study") or {}).get("seed")
     text = ("# icelattice study configuration, resolved (defaults filled in); written by the workflow\n"
+            f"# icelattice {__version__}, config hash {config_hash(config)}, study seed {seed}\n"
             + yaml.safe_dump(dict(config), sort_keys=False, default_flow_style=None))
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:

@@ -7,7 +7,7 @@ rule aggregate:
     """Study summary, per-velocity statistics and force-history bands."""
     input:
         cfg=STUDY_CONFIG,
-        runs=all_run_dirs,
+        runs=all_batch_summaries,
     output:
         **study_tables(),
     log:

@@ -8,7 +8,7 @@ rule plots:
         summary=study_tables()["summary"],
         statistics=study_tables()["statistics"],
         bands=study_tables()["history_bands"],
-        runs=gallery_run_dirs,
+        runs=gallery_batch_summaries,
         sheets=gallery_sheet_dirs,
     output:
         peak_force=report(
