@@ -51,10 +51,25 @@ def machine_line() -> str:
             f"numpy {numpy.__version__} scipy {scipy.__version__} numba {numba.__version__}")
 
 
+def source_line() -> str:
+    """The git commit of the working tree and whether src/ has uncommitted changes."""
+    import subprocess
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root,
+                              capture_output=True, text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "src"], cwd=root,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "source: unknown (no git)"
+    return f"source: commit {head or '?'}" + (" + uncommitted changes in src/" if dirty else "")
+
+
 def header(title: str) -> None:
     print("=" * 78)
     print(title)
     print(machine_line())
+    print(source_line())
     print(NOISE_NOTE)
     print("=" * 78, flush=True)
 

@@ -227,6 +227,38 @@ def part_b(cfg, sheet, repeats, quick):
             runs[f"{integ} {'on' if on else 'off'}"] = [
                 bu.profile_run(scenes[(integ, on)], n_steps)[0] for _ in range(3)]
     print(bu.breakdown_table(runs))
+
+    # the CG tolerance: the knob that sets the PCG's iteration count (speed for accuracy)
+    t_def = float(cfg["solver"]["cg_tol"])
+    tols = tuple(sorted({1e-6, 1e-8, 1e-10, t_def}))
+    tscenes = {t: bu.scene_for(cfg, sheet, 0.5, integrator="hht", contact=True,
+                               overrides=[f"solver.cg_tol={t!r}"]) for t in tols}
+    tsum = {t: [] for t in tols}
+
+    def ttask(t):
+        def run():
+            r, c = bu.run_simulation(tscenes[t], n_steps=n_steps)
+            tsum[t].append(r)
+            return r.summary["time_per_step_s"], c / r.summary["n_steps"]
+        return run
+    tres = bu.interleave({t: ttask(t) for t in tols}, max(3, repeats // 2))
+    ref = tsum[t_def][-1]
+    rows = []
+    for t in tols:
+        r = tsum[t][-1]
+        f_ref = ref.history["force_normal_N"].to_numpy()
+        f_t = r.history["force_normal_N"].to_numpy()
+        dev = float(np.max(np.abs(f_t - f_ref)) / max(np.max(np.abs(f_ref)), 1e-30))
+        rows.append([f"{t:g}" + (" (default)" if t == t_def else ""),
+                     1e6 * bu.median(bu.col(tres[t], 0)),
+                     1e6 * bu.median(bu.col(tres[t], 1)),
+                     bu.median(bu.col(tres[t], 1)) / bu.median(bu.col(tres[t_def], 1)),
+                     r.summary["solver_iterations_per_step"], r.summary["n_broken"],
+                     r.summary["peak_force_N"] / 1e6, dev])
+    print(f"    solver.cg_tol (HHT, contact on, {n_steps} steps, {max(3, repeats // 2)} "
+          f"interleaved runs):")
+    print(bu.table(rows, ["cg_tol", "wall us/step", "cpu us/step", "x default (cpu)",
+                          "CG it/step", "broken", "peak MN", "max |dF| / max F vs default"]))
     return med, cpu
 
 
@@ -392,7 +424,22 @@ def _ours(scene):
     return model, integ, s
 
 
+def unbreakable(sheet):
+    """A copy of ``sheet`` whose elements never break (dl_lim = inf): the failure check
+    still runs every step, it just never fires."""
+    from icelattice.sheet import Sheet
+    return Sheet(positions_m=sheet.positions_m, mass_kg=sheet.mass_kg, role=sheet.role,
+                 elements=sheet.elements, k_N_m=sheet.k_N_m, c_N_s_m=sheet.c_N_s_m,
+                 l0_m=sheet.l0_m, dl_lim_m=np.full(sheet.n_elements, np.inf),
+                 weak=sheet.weak, length_m=sheet.length_m, width_m=sheet.width_m,
+                 spacing_m=sheet.spacing_m, thickness_m=sheet.thickness_m,
+                 meta=dict(sheet.meta))
+
+
 def part_c(cfg, sheet, repeats, quick):
+    # no breaks here, so that both implementations run the very same scheme (what an
+    # integrator does right after a break is a modelling choice that keeps evolving)
+    sheet = unbreakable(sheet)
     sc = bu.scene_for(cfg, sheet, 0.5, integrator="hht", contact=False)
     n_steps = 60 if quick else 200
     pushed = Model(sc, implicit=True).pushed
@@ -442,7 +489,8 @@ def part_c(cfg, sheet, repeats, quick):
     cpu = {kk: bu.median(bu.col(vv, 1)) for kk, vv in res.items()}
     mb = np_models["bincount"]
     print(f"\n(c) straightforward numpy + scipy.sparse one-solve HHT step vs ours "
-          f"(contact and lips off, v = 0.5 m/s, {n_steps} steps per run, {repeats} runs)")
+          f"(contact and lips off, unbreakable copy of the sheet, v = 0.5 m/s, {n_steps} steps "
+          f"per run, {repeats} runs, cg_tol {sc.cg_tol:g})")
     print(f"    same trajectory: max |x_numpy - x_ours| = {dev:.1e} of the largest displacement "
           f"after {n_steps} steps; broken: ours {nb_ours}, numpy {nb_np}; CG it/step: ours "
           f"{it_ours:.2f} (block Jacobi), scipy {mb.cg_iterations / n_steps:.2f} (point Jacobi)")
