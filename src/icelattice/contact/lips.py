@@ -20,13 +20,16 @@ distance as contact distance: contact starts at zero force, never with a jump.
 Model only what the scene requires: the search is not run before the first
 break, and then only over *lip candidates* — nodes that lost an element, and
 the sheet's free boundary — using a cell list and a Verlet pair list with a
-skin, rebuilt only when a candidate moved more than half the skin or new
-elements broke. Friction terms are skipped when ``mu_ice = 0``.
+skin, rebuilt when a candidate moved more than half the skin. A new break adds
+its nodes' pairs at once through the lattice topology (two hops), and a full
+rebuild, which also finds lips across moved fragments, follows within
+``full_rebuild_every`` steps. Friction terms are skipped when ``mu_ice = 0``.
 """
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.typed import Dict
 
 
 @njit(cache=True)
@@ -59,13 +62,93 @@ def _joining_element(i, j, adj_ptr, adj, elements):
 
 
 @njit(cache=True)
+def _contact_distance(i, j, r, e, d_free, contact_len, n_nodes, known):
+    """Contact distance of pair (i < j), remembered in ``known`` (key i*N + j -> m).
+
+    First sight: ``contact_len[e]`` for the lips of broken element e, else
+    ``d_free``, lowered to the current distance r if the pair already overlaps
+    (contact starts at zero force).
+    """
+    key = i * n_nodes + j
+    if key in known:
+        return known[key]
+    d = d_free if e < 0 else contact_len[e]
+    if r < d:
+        d = r
+    known[key] = d
+    return d
+
+
+@njit(cache=True)
+def add_local_pairs(x, new_nodes, is_new, is_cand, skin, d_free, contact_len, adj_ptr, adj,
+                    elements, alive, pairs, pair_d, n_pairs, known):
+    """Append the pairs of newly made candidates found through the lattice topology.
+
+    For each new candidate i, the candidates j within two lattice hops
+    (neighbours and their neighbours, through intact or broken elements) that
+    are not bonded to i and lie within their contact distance + skin; a pair of
+    two new candidates is added once (from its smaller node). Returns the new
+    pair count, or -1 if ``pairs`` is full. Pairs farther apart in the lattice
+    (across moved fragments) come with the next full rebuild.
+    """
+    n = x.shape[0]
+    start = n_pairs  # a new candidate has no listed pair yet: dedupe against this call only
+    for q in range(new_nodes.shape[0]):
+        i = new_nodes[q]
+        for p1 in range(adj_ptr[i], adj_ptr[i + 1]):
+            e1 = adj[p1]
+            k = elements[e1, 0] if elements[e1, 1] == i else elements[e1, 1]
+            for hop in range(2):
+                if hop == 0:
+                    lo, hi = 0, 1
+                else:
+                    lo, hi = adj_ptr[k], adj_ptr[k + 1]
+                for p2 in range(lo, hi):
+                    if hop == 0:
+                        j = k
+                    else:
+                        e2 = adj[p2]
+                        j = elements[e2, 0] if elements[e2, 1] == k else elements[e2, 1]
+                    if j == i or not is_cand[j]:
+                        continue
+                    if is_new[j] and j < i:
+                        continue  # added from j
+                    a = min(i, j)
+                    b = max(i, j)
+                    e = _joining_element(a, b, adj_ptr, adj, elements)
+                    if e >= 0 and alive[e] != 0:
+                        continue
+                    dx = x[b, 0] - x[a, 0]
+                    dy = x[b, 1] - x[a, 1]
+                    r = np.sqrt(dx * dx + dy * dy)
+                    d = _contact_distance(a, b, r, e, d_free, contact_len, n, known)
+                    if r >= d + skin:
+                        continue
+                    # skip duplicates from two paths (1 and 2 hops) to the same j
+                    dup = False
+                    for t in range(start, n_pairs):
+                        if pairs[t, 0] == a and pairs[t, 1] == b:
+                            dup = True
+                            break
+                    if dup:
+                        continue
+                    if n_pairs >= pairs.shape[0]:
+                        return -1
+                    pairs[n_pairs, 0] = a
+                    pairs[n_pairs, 1] = b
+                    pair_d[n_pairs] = d
+                    n_pairs += 1
+    return n_pairs
+
+
+@njit(cache=True)
 def build_pairs(x, cand, n_cand, cutoff, skin, d_free, contact_len, adj_ptr, adj, elements,
-                alive, pairs, pair_d, max_pairs):
+                alive, pairs, pair_d, max_pairs, known):
     """Verlet list of candidate pairs within their contact distance plus ``skin``.
 
     Pairs joined by an intact element are skipped; a pair joined by a broken
     element gets ``contact_len[e]``, any other pair ``d_free`` as contact
-    distance (``pair_d``). Cell list over the candidates' bounding box (cells
+    distance (``pair_d``), see :func:`_contact_distance`. Cell list over the candidates' bounding box (cells
     of size ``cutoff`` >= every contact distance + skin): O(n_cand). Returns
     the number of pairs written to ``pairs`` (P, 2), or -1 if ``max_pairs``
     was too small.
@@ -122,7 +205,8 @@ def build_pairs(x, cand, n_cand, cutoff, skin, d_free, contact_len, adj_ptr, adj
                             if e >= 0 and alive[e] != 0:
                                 r = nxt[r]
                                 continue
-                            d = d_free if e < 0 else contact_len[e]
+                            d = _contact_distance(i, j, np.sqrt(r2), e, d_free, contact_len,
+                                                  x.shape[0], known)
                             if r2 < (d + skin) * (d + skin):
                                 if npair >= max_pairs:
                                     return -1
@@ -246,7 +330,18 @@ class LipContacts:
         self.n_pairs = 0
         self.x_ref = np.zeros((n_nodes, 2))
         self.n_builds = 0
+        self.n_local_adds = 0
         self._dirty = True
+        self.is_new = np.zeros(n_nodes, dtype=bool)
+        self._new_nodes: list[np.ndarray] = []
+        self._both_old_pairs: list[np.ndarray] = []
+        self._steps_since_build = 0
+        self._pending_full = False
+        #: after local additions, a full rebuild (which also finds lips across moved
+        #: fragments) follows within this many steps
+        self.full_rebuild_every = 20
+        # contact distance of every pair ever listed, so it survives rebuilds
+        self.known = Dict.empty(key_type=types.int64, value_type=types.float64)
 
     def activate_if_fragmented(self):
         """Search from the start if the sheet already is in pieces (a pre-cracked sheet):
@@ -273,68 +368,105 @@ class LipContacts:
         d = self.factor * np.minimum(l0, length_at_break)
         self.contact_len[broken_elements] = d
         self.cutoff = max(self.cutoff, float(d.max()) + self.skin)
-        nodes = self.elements[broken_elements].ravel()
-        self.is_cand[nodes] = True
+        el = self.elements[broken_elements]
+        was = self.is_cand[el]
+        if not self.active or self._dirty:
+            self._dirty = True  # no list yet (first break): full build
+        else:
+            both = was.all(axis=1)
+            if both.any():
+                self._both_old_pairs.append(el[both])
+            fresh = np.unique(el[~was])
+            if fresh.size:
+                self._new_nodes.append(fresh)
+        self.is_cand[el.ravel()] = True
         self.active = True
-        self._dirty = True
 
     def warm_up(self, x):
         """Dispatch the kernels once on empty input (cache load/compile at set-up)."""
         alive = np.ones(self.elements.shape[0], dtype=np.uint8)
         build_pairs(x, self.cand, 0, self.cutoff, self.skin, self.d_free, self.contact_len,
                     self.adj_ptr, self.adj, self.elements, alive, self.pairs, self.pair_d,
-                    self.pairs.shape[0])
+                    self.pairs.shape[0], self.known)
+        none = np.zeros(0, dtype=np.int64)
+        add_local_pairs(x, none, self.is_new, self.is_cand, self.skin, self.d_free,
+                        self.contact_len, self.adj_ptr, self.adj, self.elements, alive,
+                        self.pairs, self.pair_d, 0, self.known)
         lip_forces(x, x, self.pairs, self.pair_d, 0, self.k_lip, self.c_lip, self.mu,
                    self.mass, self.dt, np.zeros_like(x), np.zeros_like(x))
         max_displacement2(x, self.x_ref, self.cand, 0)
 
+    def _grow(self):
+        self.pairs = np.concatenate([self.pairs, np.empty_like(self.pairs)])
+        self.pair_d = np.concatenate([self.pair_d, np.empty_like(self.pair_d)])
+
     def _rebuild(self, x, alive):
-        old_keys = self._keys(self.pairs[: self.n_pairs])
-        old_d = self.pair_d[: self.n_pairs].copy()
         idx = np.flatnonzero(self.is_cand)
         self.n_cand = idx.size
         self.cand[: idx.size] = idx
         while True:
             n = build_pairs(x, self.cand, self.n_cand, self.cutoff, self.skin, self.d_free,
                             self.contact_len, self.adj_ptr, self.adj, self.elements, alive,
-                            self.pairs, self.pair_d, self.pairs.shape[0])
+                            self.pairs, self.pair_d, self.pairs.shape[0], self.known)
             if n >= 0:
                 break
-            self.pairs = np.empty((2 * self.pairs.shape[0], 2), dtype=np.int64)
-            self.pair_d = np.empty(self.pairs.shape[0])
+            self._grow()
         self.n_pairs = n
-        self._carry_contact_distances(x, old_keys, old_d)
         self.x_ref[:] = x
         self.n_builds += 1
         self._dirty = False
+        self._new_nodes.clear()
+        self._both_old_pairs.clear()
+        self._steps_since_build = 0
 
-    def _keys(self, pairs):
-        return pairs[:, 0].astype(np.int64) * self.adj_ptr.shape[0] + pairs[:, 1]
-
-    def _carry_contact_distances(self, x, old_keys, old_d):
-        """Keep the contact distance of pairs already listed; clamp first-seen overlaps."""
-        if self.n_pairs == 0:
-            return
-        pairs = self.pairs[: self.n_pairs]
-        d = self.pair_d[: self.n_pairs]
-        keys = self._keys(pairs)
-        order = np.argsort(old_keys)
-        pos = np.searchsorted(old_keys[order], keys)
-        pos = np.minimum(pos, max(order.size - 1, 0))
-        known = (order.size > 0) & (old_keys[order][pos] == keys) if order.size else np.zeros(keys.size, bool)
-        if np.any(known):
-            d[known] = old_d[order][pos[known]]
-        fresh = ~known
-        if np.any(fresh):
-            r = np.hypot(*(x[pairs[fresh, 1]] - x[pairs[fresh, 0]]).T)
-            d[fresh] = np.minimum(d[fresh], r)
+    def _add_local(self, x, alive):
+        """New candidates since the last build: their pairs through the lattice topology
+        (and the lips of broken elements whose nodes both were candidates already)."""
+        for el in self._both_old_pairs:
+            for a, b in el:
+                a, b = (a, b) if a < b else (b, a)
+                r = float(np.hypot(*(x[b] - x[a])))
+                e = _joining_element(a, b, self.adj_ptr, self.adj, self.elements)
+                d = _contact_distance(a, b, r, e, self.d_free, self.contact_len, x.shape[0],
+                                      self.known)
+                if r < d + self.skin:
+                    if self.n_pairs >= self.pairs.shape[0]:
+                        self._grow()
+                    self.pairs[self.n_pairs] = (a, b)
+                    self.pair_d[self.n_pairs] = d
+                    self.n_pairs += 1
+        self._both_old_pairs.clear()
+        if self._new_nodes:
+            new = np.unique(np.concatenate(self._new_nodes))
+            self._new_nodes.clear()
+            self.is_new[new] = True
+            while True:
+                n = add_local_pairs(x, new, self.is_new, self.is_cand, self.skin, self.d_free,
+                                    self.contact_len, self.adj_ptr, self.adj, self.elements,
+                                    alive, self.pairs, self.pair_d, self.n_pairs, self.known)
+                if n >= 0:
+                    break
+                self._grow()
+            self.is_new[new] = False
+            self.n_pairs = n
+            # the new candidates join the displacement check from their current position
+            self.cand[self.n_cand: self.n_cand + new.size] = new
+            self.n_cand += new.size
+            self.x_ref[new] = x[new]
+            self._pending_full = True
+        self.n_local_adds += 1
 
     def forces(self, x, v, alive, f, ff):
         """Add lip forces to f and their friction part to ff (both (N, 2));
         returns (potential_J, dashpot_W, friction_W, n_active)."""
         if not self.active:
             return 0.0, 0.0, 0.0, 0
-        if self._dirty or max_displacement2(x, self.x_ref, self.cand, self.n_cand) > (0.5 * self.skin) ** 2:
+        self._steps_since_build += 1
+        if self._dirty or max_displacement2(x, self.x_ref, self.cand, self.n_cand) > (0.5 * self.skin) ** 2 \
+                or (self._pending_full and self._steps_since_build >= self.full_rebuild_every):
+            self._pending_full = False
             self._rebuild(x, alive)
+        elif self._new_nodes or self._both_old_pairs:
+            self._add_local(x, alive)
         return lip_forces(x, v, self.pairs, self.pair_d, self.n_pairs, self.k_lip, self.c_lip,
                           self.mu, self.mass, self.dt, f, ff)
