@@ -34,7 +34,7 @@ import pandas as pd
 
 from .integrators.explicit import Explicit
 from .integrators.hht import HHT, SolverDivergence
-from .integrators.kernels import kinetic_energy, masked_dot
+from .integrators.kernels import kinetic_energy, step_books
 from .model import ForceTerms, Model, State
 from .scene import Scene
 
@@ -146,7 +146,8 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     p_damp_old = terms.damping_W
     reaction_old = -s.f  # only the pushed rows are used
     x_old = s.x.copy()
-    dxs = np.zeros_like(s.x)  # displacement over the step, m
+    has_applied = model.f_applied is not None
+    applied = model.f_applied if has_applied else np.zeros((model.n, 2))
     peak_force, peak_time, peak_step = 0.0, 0.0, 0
     max_pen = 0.0
     snap_steps = set()
@@ -193,19 +194,12 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
             acc["damp"] += (0.5 * (p_damp_old + terms.damping_W) * dt
                             if scene.integrator != "explicit" else terms.damping_W * dt)
             acc["frac"] += terms.fracture_J
-            np.subtract(s.x, x_old, out=dxs)
-            # work of the friction forces (structure and lips) the integrator applied
-            acc["fric"] -= masked_dot(model.friction_applied, dxs, model.all_nodes)
-            # reactions of the prescribed edge at the new state (a = 0 there); the step
-            # was integrated with the elements that broke at its end still intact
-            acc["work"] += 0.5 * (masked_dot(reaction_old, dxs, model.pushed)
-                                  - masked_dot(s.f, dxs, model.pushed))
-            if model.has_broken_force:
-                acc["work"] -= 0.5 * masked_dot(model.f_broken, dxs, model.pushed)
-            if model.f_applied is not None:
-                acc["work"] += masked_dot(model.f_applied, dxs, model.movable)
-            np.negative(s.f, out=reaction_old)
-            x_old[:] = s.x
+            # edge reactions (a = 0 there) and applied forces; friction as applied
+            work, fric = step_books(s.x, x_old, s.f, reaction_old, model.pushed,
+                                    model.friction_applied, model.f_broken,
+                                    model.has_broken_force, applied, has_applied)
+            acc["work"] += work
+            acc["fric"] += fric
             p_damp_old = terms.damping_W
             # structure contact: multipliers, active sets, new contacts
             model.refresh_candidates(s.x)

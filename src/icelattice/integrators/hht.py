@@ -24,7 +24,7 @@ import numpy as np
 
 from ..forces import linearised_forces
 from ..linsolve import pcg, project
-from .kernels import add_into, axpby, newmark_correct, newmark_predict, residual_hht
+from .kernels import add_into, axpby, hht_rhs, newmark_correct, newmark_predict, residual_hht
 
 
 class SolverDivergence(RuntimeError):
@@ -104,20 +104,14 @@ class HHT:
         if not self.newton:
             # b = (1-alpha)[F0_n - K_n xt - C_n vt + lips(xt) + friction] + alpha F_n,
             # with the element part (m.g) from the previous exact evaluation
-            self.b[:] = m.g
+            self.fl[:] = 0.0
             if m.lips_enabled and m.lips.active:
-                self.fl[:] = 0.0
                 axpby(1.0, s.v, dt, s.a, self.vp)  # velocity predictor v + dt a
                 m.lips.forces(self.xt, self.vp, m.alive, self.fl, self.ffl)
-                add_into(self.b, self.fl)
-            add_into(self.b, m.f_fric)
-            if m.f_applied is not None:
-                add_into(self.b, m.f_applied)
-            axpby(1.0 - al, self.b, al, self.f_old, self.b)
-            # warm start: linear extrapolation of the acceleration
-            axpby(2.0, s.a, -1.0, self.a_prev, self.da)
-            self.a_prev[:] = s.a
-            s.a[:] = self.da
+            has_app = m.f_applied is not None
+            # ... and the warm start: linear extrapolation of the acceleration
+            hht_rhs(m.g, self.fl, m.f_fric, m.f_applied if has_app else self.fl, has_app,
+                    self.f_old, al, self.b, s.a, self.a_prev)
             self._solve(self.b, s.a)
             newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
         else:

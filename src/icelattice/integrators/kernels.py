@@ -100,3 +100,51 @@ def max_displacement2(x, x_ref):
         if d > m:
             m = d
     return m
+
+
+@njit(cache=True)
+def step_books(x, x_old, f, reaction_old, pushed, friction_applied, f_broken, has_broken,
+               f_applied, has_applied):
+    """Work terms of the step x_old -> x, in one pass; then x_old = x, reaction_old = -f.
+
+    Returns (work_J, friction_J): the work of the prescribed edge's reactions
+    (trapezoid of ``reaction_old`` and ``-(f + f_broken)``: the step was
+    integrated with the elements that broke at its end still intact) plus
+    that of constant applied forces on the free nodes, and minus the work of
+    the friction forces the integrator applied (the energy friction took).
+    """
+    work = 0.0
+    fric = 0.0
+    for i in range(x.shape[0]):
+        d0 = x[i, 0] - x_old[i, 0]
+        d1 = x[i, 1] - x_old[i, 1]
+        fric -= friction_applied[i, 0] * d0 + friction_applied[i, 1] * d1
+        if pushed[i]:
+            r0 = -f[i, 0]
+            r1 = -f[i, 1]
+            if has_broken:
+                r0 -= f_broken[i, 0]
+                r1 -= f_broken[i, 1]
+            work += 0.5 * ((reaction_old[i, 0] + r0) * d0 + (reaction_old[i, 1] + r1) * d1)
+        elif has_applied:
+            work += f_applied[i, 0] * d0 + f_applied[i, 1] * d1
+        reaction_old[i, 0] = -f[i, 0]
+        reaction_old[i, 1] = -f[i, 1]
+        x_old[i, 0] = x[i, 0]
+        x_old[i, 1] = x[i, 1]
+    return work, fric
+
+
+@njit(cache=True)
+def hht_rhs(g, fl, f_fric, f_applied, has_applied, f_old, alpha, b, a, a_prev):
+    """b = (1 - alpha)(g + fl + f_fric [+ f_applied]) + alpha f_old, the one-solve HHT
+    right-hand side; and the warm start a <- 2 a - a_prev, a_prev <- a (in place)."""
+    for i in range(b.shape[0]):
+        for d in range(2):
+            s = g[i, d] + fl[i, d] + f_fric[i, d]
+            if has_applied:
+                s += f_applied[i, d]
+            b[i, d] = (1.0 - alpha) * s + alpha * f_old[i, d]
+            a_now = a[i, d]
+            a[i, d] = 2.0 * a_now - a_prev[i, d]
+            a_prev[i, d] = a_now
