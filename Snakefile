@@ -33,9 +33,9 @@ include: "workflow/rules/sample.smk"
 include: "workflow/rules/simulate.smk"
 include: "workflow/rules/aggregate.smk"
 include: "workflow/rules/plots.smk"
-# Speed-versus-accuracy trade-off study (config/tradeoff.yaml): its rules go in
-# workflow/rules/tradeoff.smk, included here, with a `tradeoff` target rule.
-# include: "workflow/rules/tradeoff.smk"
+# Speed-versus-accuracy trade-off study (config/tradeoff.yaml): `snakemake -j2 tradeoff`,
+# rules in workflow/rules/tradeoff.smk.
+include: "workflow/rules/tradeoff.smk"
 
 
 rule all:

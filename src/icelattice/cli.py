@@ -269,6 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_plot)
 
     add_study_commands(sub)
+    from .cli_tradeoff import add_tradeoff_commands; add_tradeoff_commands(sub)  # noqa: E702
     return parser
 
 

@@ -94,3 +94,56 @@ properties:
       newton_max_iter: {type: integer, minimum: 1, maximum: 1000, default: 20}
       energy_tolerance: {type: number, exclusiveMinimum: 0, default: 0.5, description: "divergence if energy exceeds work by this fraction of the work (plus a floor)"}
       n_snapshots: {type: integer, minimum: 0, maximum: 1000, default: 6, description: "crack-pattern snapshots per run (plus the peak)"}
+  tradeoff:
+    # Optional, no default: a config without it (the paper study) is unchanged. The
+    # defaults of its keys are the trade-off study of config/tradeoff.yaml
+    # (`snakemake -j2 tradeoff`, icelattice.tradeoff).
+    type: object
+    additionalProperties: false
+    description: "speed-versus-accuracy trade-off study: seeded sheets run over grids of integrator, time step, lattice spacing and solver/contact tolerances"
+    properties:
+      seed: {type: integer, minimum: 0, default: 2008, description: "sheet k of every spacing is sampled with default_rng(realisation_seed(seed, 0, k))"}
+      sheets: {type: integer, minimum: 1, maximum: 1000, default: 2, description: "seeded sheets per spacing; every setting runs on each"}
+      velocity_m_s: {type: number, exclusiveMinimum: 0, maximum: 50, default: 0.5, description: "ice velocity of every run, m/s"}
+      end_time_s: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 2.0, description: "every run stops at this time, s (covering the peak)"}
+      length_m: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 70.0, description: "sheet extent along x for every spacing, m"}
+      width_m: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 40.0, description: "sheet extent along y for every spacing, m"}
+      record_interval_s: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 0.001, description: "a history row about every this many s (solver.record_every = max(1, round(interval / dt)))"}
+      smoothing_s: {type: number, minimum: 0, maximum: 1000, default: 0.05, description: "window of the moving average of the smoothed force-history error, s (0: no smoothed error)"}
+      targets: {type: array, minItems: 1, items: {type: number, exclusiveMinimum: 0, maximum: 1}, default: [0.01, 0.05, 0.2], description: "peak-force error targets of the recommendation table (fractions)"}
+      max_energy_gain: {type: number, minimum: 0, maximum: 100, default: 0.05, description: "a setting that created more than this fraction of the energy put in (on any sheet, at any time) is not recommended"}
+      time_measure: {enum: ["wall", "cpu"], default: "wall", description: "cost of a run in the plots and the table: wall (simulate's set-up + time loop) or cpu (the run's process CPU time; robust when other jobs share the cores)"}
+      reference:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: "the finest setting, run at every spacing; errors are measured against it on the same sheet"
+        properties:
+          integrator: {enum: ["hht", "hht-newton", "explicit"], default: "explicit"}
+          dt_factor: {type: number, exclusiveMinimum: 0, maximum: 100, default: 0.0125, description: "dt = dt_factor x T_crit"}
+      grids:
+        type: object
+        minProperties: 1
+        description: "named grids (names: lower case, digits, _), each the cross product of its axes; spacing_m, integrator and dt_factor are required (checked by icelattice.tradeoff), other axes not given take the base config's value; the union of the grids (duplicates once) is run"
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          properties:
+            spacing_m: {type: array, minItems: 1, items: {type: number, exclusiveMinimum: 0, maximum: 1000}, description: "sheet.spacing_m values, m"}
+            integrator: {type: array, minItems: 1, items: {enum: ["hht", "hht-newton", "explicit"]}}
+            dt_factor: {type: array, minItems: 1, items: {type: number, exclusiveMinimum: 0, maximum: 100}, description: "solver.dt_factor values (dt / T_crit)"}
+            alpha: {type: array, minItems: 1, items: {type: number, minimum: 0, maximum: 0.3333333333333334}}
+            cg_tol: {type: array, minItems: 1, items: {type: number, exclusiveMinimum: 0, maximum: 0.1}}
+            newton_tol: {type: array, minItems: 1, items: {type: number, exclusiveMinimum: 0, maximum: 0.1}}
+            newton_max_iter: {type: array, minItems: 1, items: {type: integer, minimum: 1, maximum: 1000}}
+            lip_stiffness_factor: {type: array, minItems: 1, items: {type: number, exclusiveMinimum: 0, maximum: 100}}
+            search_skin_factor: {type: array, minItems: 1, items: {type: number, exclusiveMinimum: 0, maximum: 2}}
+        default:
+          time_step: {spacing_m: [2.0, 1.0], integrator: ["hht", "hht-newton", "explicit"], dt_factor: [0.2, 0.1, 0.05, 0.025, 0.0125]}
+          time_step_finest: {spacing_m: [0.5], integrator: ["hht", "hht-newton", "explicit"], dt_factor: [0.2, 0.1, 0.05]}
+          time_step_finest_small: {spacing_m: [0.5], integrator: ["hht", "explicit"], dt_factor: [0.025]}
+          large_step: {spacing_m: [2.0, 1.0, 0.5], integrator: ["hht", "hht-newton"], dt_factor: [0.5, 1.0, 2.0, 5.0]}
+          cg_tolerance: {spacing_m: [1.0], integrator: ["hht", "hht-newton"], dt_factor: [0.1], cg_tol: [1.0e-4, 1.0e-6, 1.0e-10]}
+          newton_tolerance: {spacing_m: [1.0], integrator: ["hht-newton"], dt_factor: [0.1], newton_tol: [1.0e-3, 1.0e-5]}
+          lip_stiffness: {spacing_m: [1.0], integrator: ["hht", "explicit"], dt_factor: [0.1], lip_stiffness_factor: [0.3, 3.0]}
+          search_skin: {spacing_m: [1.0], integrator: ["hht", "explicit"], dt_factor: [0.1], search_skin_factor: [0.1, 1.0]}
