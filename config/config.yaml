@@ -29,6 +29,7 @@ material:
   critical_strain: 0.01          # dl_lim / l0 of a normal element
   weak_fraction: 0.1
   weak_factor: 0.1               # dl_lim reduction of weak elements
+  weak_cluster_radius_m: 5.0     # weak elements drawn as clusters of this radius (0: independent)
   cov_stiffness: 0.1             # coefficients of variation of the Gaussian k, c, dl_lim
   cov_damping: 0.1
   cov_strength: 0.1
@@ -36,7 +37,7 @@ material:
 contact:
   mu_structure: 0.02             # ice-structure Coulomb friction
   mu_ice: 0.1                    # ice-ice (crack lips)
-  lip_distance_factor: 1.0       # crack lips interact closer than this x h
+  lip_distance_factor: 0.99      # lips touch at f x h (never joined) or f x min(l0, length at break)
   lip_stiffness_factor: 1.0      # lip spring stiffness / regular element stiffness
   search_skin_factor: 0.3        # Verlet skin, fraction of h
 
@@ -57,7 +58,7 @@ solver:
   alpha: 0.1                     # HHT alpha in [0, 1/3]
   dt_factor: 0.1                 # dt = dt_factor x T_crit, T_crit = h sqrt(rho/E)
   record_every: 10               # history row every this many steps
-  cg_tol: 1.0e-10
+  cg_tol: 1.0e-8
   cg_max_iter: 500
   newton_tol: 1.0e-8
   newton_max_iter: 20

@@ -47,7 +47,7 @@ properties:
       critical_strain: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.01, description: "dl_lim / l0 of a normal element"}
       weak_fraction: {type: number, minimum: 0, maximum: 1, default: 0.10}
       weak_factor: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.1, description: "dl_lim reduction of weak elements"}
-      weak_cluster_radius_m: {type: number, minimum: 0, maximum: 100000, default: 0.0, description: "0: weak elements independent; > 0: weak clusters of this radius, m"}
+      weak_cluster_radius_m: {type: number, minimum: 0, maximum: 100000, default: 5.0, description: "0: weak elements independent; > 0: weak clusters of this radius, m"}
       cov_stiffness: {type: number, minimum: 0, maximum: 1, default: 0.1}
       cov_damping: {type: number, minimum: 0, maximum: 1, default: 0.1}
       cov_strength: {type: number, minimum: 0, maximum: 1, default: 0.1}
@@ -58,7 +58,7 @@ properties:
     properties:
       mu_structure: {type: number, minimum: 0, maximum: 2, default: 0.02}
       mu_ice: {type: number, minimum: 0, maximum: 2, default: 0.1}
-      lip_distance_factor: {type: number, exclusiveMinimum: 0, maximum: 1.5, default: 1.0, description: "crack lips touch closer than f*h (never-joined nodes) or f*min(l0, length at break) (lips of a broken element)"}
+      lip_distance_factor: {type: number, exclusiveMinimum: 0, maximum: 1.5, default: 0.99, description: "crack lips touch closer than f*h (never-joined nodes) or f*min(l0, length at break) (lips of a broken element)"}
       lip_stiffness_factor: {type: number, exclusiveMinimum: 0, maximum: 100, default: 1.0, description: "lip spring stiffness as a multiple of the regular element stiffness"}
       search_skin_factor: {type: number, exclusiveMinimum: 0, maximum: 2, default: 0.3, description: "Verlet skin as a fraction of h"}
   structure:
@@ -88,7 +88,7 @@ properties:
       alpha: {type: number, minimum: 0, maximum: 0.3333333333333334, default: 0.1, description: "HHT alpha, in [0, 1/3]"}
       dt_factor: {type: number, exclusiveMinimum: 0, maximum: 100, default: 0.1, description: "dt = dt_factor * T_crit, T_crit = h sqrt(rho/E)"}
       record_every: {type: integer, minimum: 1, maximum: 1000000, default: 10}
-      cg_tol: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 1.0e-10, description: "relative residual of the linear solve"}
+      cg_tol: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 1.0e-8, description: "relative residual of the linear solve (1e-6 already gives the same peak force to 5 digits)"}
       cg_max_iter: {type: integer, minimum: 1, maximum: 100000, default: 500}
       newton_tol: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 1.0e-8, description: "hht-newton: relative residual force"}
       newton_max_iter: {type: integer, minimum: 1, maximum: 1000, default: 20}
