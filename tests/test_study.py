@@ -327,7 +327,7 @@ def test_cli_aggregate_writes_the_study_tables(tmp_path, capsys):
 
 
 def test_study_plots_write_every_png(tmp_path, monkeypatch):
-    from icelattice import cli_study, study_plots
+    from icelattice import cli_study
     from icelattice.config import resolve_config
 
     sets = ["study.velocities_m_s=[0.2, 0.5]", "study.realisations=3", "study.batch_size=2",

@@ -185,7 +185,7 @@ def cmd_tradeoff_plots(args: argparse.Namespace) -> int:
     """``icelattice tradeoff-plots``: the plots and the recommendation table."""
     from icelattice import tradeoff as to
     from icelattice.parquet_io import read_parquet_checked
-    from icelattice.run import write_text_atomic
+    from icelattice.parquet_io import write_text_atomic
 
     try:
         cfg = _load(args)

@@ -141,3 +141,19 @@ def read_parquet_checked(path: str | os.PathLike,
         return pf.read().to_pandas()
     except (pa.ArrowException, OSError, ValueError) as exc:  # ValueError: e.g. undecodable bytes
         raise ValueError(f"Parquet file {str(path)!r} is truncated or corrupt: {exc}") from None
+
+
+def write_text_atomic(text: str, path: str | os.PathLike) -> Path:
+    """Write ``text`` to ``path`` atomically (temporary file in the same folder, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path

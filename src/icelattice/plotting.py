@@ -149,7 +149,7 @@ def plot_run(run_dir, sheet, *, times_s=None, out_dir=None) -> list[Path]:
         ax.set_title(f"Crack pattern at t = {t:.3f} s{peak}{label}")
         ax.legend(loc="upper left", fontsize=8)
         fig.tight_layout()
-        name = f"crack_pattern_peak.png" if peak else f"crack_pattern_t{t:09.4f}s.png"
+        name = "crack_pattern_peak.png" if peak else f"crack_pattern_t{t:09.4f}s.png"
         _save(fig, out_dir / name)
         written.append(out_dir / name)
     return written

@@ -30,7 +30,6 @@ import hashlib
 import json
 import os
 import re
-import tempfile
 import time
 import traceback
 from functools import lru_cache
@@ -41,7 +40,8 @@ import pandas as pd
 
 from . import __version__
 from .config import config_hash
-from .parquet_io import read_parquet_checked, read_parquet_metadata, write_parquet_atomic
+from .parquet_io import (read_parquet_checked, read_parquet_metadata, write_parquet_atomic,
+                         write_text_atomic)
 from .scene import build_scene
 from .sheet import Sheet
 from .simulate import Result, simulate
@@ -163,21 +163,6 @@ def reusable_summary(run_dir: str | os.PathLike, *, config_hash_: str, seed: int
     except (ValueError, TypeError):
         return None
     return {k: (v.item() if hasattr(v, "item") else v) for k, v in old.iloc[0].to_dict().items()}
-
-
-def write_text_atomic(text: str, path: str | os.PathLike) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 def summary_row(result: Result | None, *, velocity_m_s, realisation, seed, config,

@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as _st
 
-from icelattice.parquet_io import read_parquet_checked
+from icelattice.parquet_io import read_parquet_checked, write_text_atomic
 
 #: Columns every batch (and the study) summary must carry for the study's reductions.
 SUMMARY_REQUIRED = ("velocity_m_s", "realisation", "seed", "peak_force_N", "time_of_peak_s", "status")
@@ -108,7 +108,6 @@ def batch_of(realisation_index: int, batch_size: int) -> int:
 
 def write_config_atomic(config: Mapping, path: str | os.PathLike) -> Path:
     """Write a resolved config as YAML (keys in schema order), atomically (temp file + rename)."""
-    import tempfile
 
     import yaml
 
@@ -121,16 +120,7 @@ def write_config_atomic(config: Mapping, path: str | os.PathLike) -> Path:
     text = ("# icelattice study configuration, resolved (defaults filled in); written by the workflow\n"
             f"# icelattice {__version__}, config hash {config_hash(config)}, study seed {seed}\n"
             + yaml.safe_dump(dict(config), sort_keys=False, default_flow_style=None))
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_text_atomic(text, path)
 
 
 # --------------------------------------------------------------------------- aggregation
