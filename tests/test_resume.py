@@ -40,6 +40,10 @@ def _env():
     return env
 
 
+def _default_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _finished(res: Path) -> set[Path]:
     return set(res.glob("runs/*/r*/summary.parquet"))
 
@@ -95,7 +99,11 @@ def test_killed_workflow_resumes_to_the_same_summary(tmp_path):
     def start(name):
         timings[name] = time.monotonic()
         log = open(tmp_path / f"{name}.log", "w")
-        return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env(), start_new_session=True)
+        # SIGINT as a terminal's Ctrl-C delivers it, even when this test itself runs where
+        # SIGINT is ignored (a background job of a non-interactive shell: Python then
+        # leaves it ignored, and the children inherit that)
+        return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env(),
+                                start_new_session=True, preexec_fn=_default_sigint)
 
     # 1. Ctrl-C once the first realisation is done
     proc = start("sigint")
