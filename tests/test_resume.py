@@ -12,14 +12,13 @@ same resolved config files.
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-import pytest
+from _workflow import copy_workflow
 
 from icelattice import study
 from icelattice.cli import main
@@ -86,11 +85,8 @@ def _reference(work: Path, ref: Path):
 def test_killed_workflow_resumes_to_the_same_summary(tmp_path):
     fingerprint = code_fingerprint.__wrapped__()
     repo, work = tmp_path / "repo", tmp_path / "work"
-    repo.mkdir()
+    copy_workflow(repo)
     work.mkdir()
-    shutil.copy2(REPO / "Snakefile", repo / "Snakefile")
-    for d in ("workflow", "config"):
-        shutil.copytree(REPO / d, repo / d, ignore=shutil.ignore_patterns("__pycache__"))
     cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(repo / "Snakefile"), "--directory", str(work),
            "--configfile", str(SMOKE), "-j2"]
     res = work / "results"

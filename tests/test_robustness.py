@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from _workflow import copy_workflow
 from PIL import Image
 
 from icelattice import __version__, study
@@ -254,11 +255,8 @@ def _env(**extra):
 
 def test_workflow_with_a_diverging_realisation_completes(tmp_path):
     repo, work = tmp_path / "repo", tmp_path / "work"
-    repo.mkdir()
+    copy_workflow(repo)
     work.mkdir()
-    shutil.copy2(REPO / "Snakefile", repo / "Snakefile")
-    for d in ("workflow", "config"):
-        shutil.copytree(REPO / d, repo / d, ignore=shutil.ignore_patterns("__pycache__"))
     cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(repo / "Snakefile"), "--directory", str(work),
            "--configfile", str(SMOKE), "-j2"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600,

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from _workflow import copy_workflow
 
 from icelattice import tradeoff as to
 from icelattice.config import ConfigError, config_hash, defaults, load_config, resolve_config
@@ -279,11 +280,7 @@ def _job_counts(stdout: str) -> dict:
 
 @pytest.fixture(scope="module")
 def repo(tmp_path_factory) -> Path:
-    dst = tmp_path_factory.mktemp("repo")
-    shutil.copy2(REPO / "Snakefile", dst / "Snakefile")
-    for d in ("workflow", "config"):
-        shutil.copytree(REPO / d, dst / d, ignore=shutil.ignore_patterns("__pycache__", ".snakemake"))
-    return dst
+    return copy_workflow(tmp_path_factory.mktemp("repo"))
 
 
 @pytest.fixture(scope="module")

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _workflow import copy_workflow
 
 from icelattice import study
 from icelattice.config import config_hash, defaults, load_config
@@ -43,8 +44,6 @@ def _solver_cli_ready() -> bool:
     return out.returncode == 0 and "run-batch" in out.stdout and "aggregate" in out.stdout
 
 
-needs_cli = pytest.mark.skipif(not _solver_cli_ready(),
-                               reason="the solver's `icelattice sample/run-batch` CLI is not installed yet")
 
 
 def snakemake(repo: Path, workdir: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
@@ -60,17 +59,12 @@ def snakemake(repo: Path, workdir: Path, *args: str, check: bool = True) -> subp
 @pytest.fixture(scope="module")
 def repo(tmp_path_factory) -> Path:
     """A copy of the files the workflow needs: Snakefile, workflow/, config/."""
-    dst = tmp_path_factory.mktemp("repo")
-    shutil.copy2(REPO / "Snakefile", dst / "Snakefile")
-    for d in ("workflow", "config"):
-        shutil.copytree(REPO / d, dst / d, ignore=shutil.ignore_patterns("__pycache__", ".snakemake"))
-    return dst
+    return copy_workflow(tmp_path_factory.mktemp("repo"))
 
 
 @pytest.fixture(scope="module")
 def smoke_run(repo, tmp_path_factory):
-    if not _solver_cli_ready():
-        pytest.skip("the solver's `icelattice sample/run-batch` CLI is not installed yet")
+    assert _solver_cli_ready(), "the `icelattice` CLI (sample, run-batch, aggregate) is not installed"
     work = tmp_path_factory.mktemp("work")
     t0 = time.perf_counter()
     proc = snakemake(repo, work, "-j2")
@@ -114,7 +108,6 @@ def test_bad_config_fails_in_one_line_before_any_job(repo, tmp_path):
 
 # ----------------------------------------------------------------------------- end to end
 
-@needs_cli
 def test_every_output_exists(smoke_run):
     work, proc, seconds = smoke_run
     print(f"smoke workflow: {seconds:.1f} s")
@@ -142,7 +135,6 @@ def test_every_output_exists(smoke_run):
     assert len(list((res / "config").glob("run_*.yaml"))) == 1
 
 
-@needs_cli
 def test_study_tables_content(smoke_run):
     work, _, _ = smoke_run
     res = work / "results"
@@ -162,7 +154,6 @@ def test_study_tables_content(smoke_run):
     assert "icelattice_version" in meta
 
 
-@needs_cli
 def test_second_call_has_nothing_to_do(repo, smoke_run):
     work, _, _ = smoke_run
     proc = snakemake(repo, work, "-n")
@@ -171,7 +162,6 @@ def test_second_call_has_nothing_to_do(repo, smoke_run):
     assert "Nothing to be done" in proc.stdout + proc.stderr
 
 
-@needs_cli
 @pytest.mark.slow
 def test_cluster_generic_executor_gives_the_same_numbers(repo, smoke_run, tmp_path):
     work_local, _, _ = smoke_run
