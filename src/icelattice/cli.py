@@ -6,6 +6,7 @@
     icelattice sample --config FILE --velocity-index VI --first R0 --count N --out DIR
     icelattice run-batch --config FILE --velocity-index VI --sheets DIR --out DIR
     icelattice plot DIR [--times T ...]
+    icelattice warm-cache --config FILE [--out FILE]
     icelattice aggregate ... / icelattice study-plots ...   (see cli_study)
 
 Bad input is reported in one line naming the key, value and allowed range,
@@ -192,6 +193,24 @@ def cmd_run_batch(args) -> int:
     write_parquet_atomic(summary_frame(rows), out / "summary.parquet",
                          {"config_hash": h, "velocity_index": vi, "seed": cfg["study"]["seed"],
                           "icelattice_code": code_fingerprint(), "config": cfg})
+    from .numba_cache import cache_report
+    print(cache_report(), flush=True)
+    return 0
+
+
+def cmd_warm_cache(args) -> int:
+    from .numba_cache import warm_up
+    from .parquet_io import write_text_atomic
+    from .run import code_fingerprint
+
+    cfg = load_config(args.config, args.overrides)
+    stats = warm_up(cfg)
+    line = (f"icelattice {__version__} code {code_fingerprint()}, integrator "
+            f"{cfg['solver']['integrator']}: {stats['loaded']} kernel signatures loaded from "
+            f"numba's cache, {stats['compiled']} compiled")
+    print(line, flush=True)
+    if args.out:
+        write_text_atomic(line + "\n", Path(args.out))
     return 0
 
 
@@ -267,6 +286,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="crack patterns at the stored snapshots nearest these times, s")
     p.add_argument("--out", default=None, metavar="DIR", help="default: the run folder")
     p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("warm-cache", help="compile (or load) the kernels a run of this config "
+                                          "needs into numba's cache, on a tiny sheet")
+    _config_args(p)
+    p.add_argument("--out", default=None, metavar="FILE", help="write the one-line report here")
+    p.set_defaults(func=cmd_warm_cache)
 
     add_study_commands(sub)
     from .cli_tradeoff import add_tradeoff_commands; add_tradeoff_commands(sub)  # noqa: E702

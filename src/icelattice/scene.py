@@ -76,6 +76,14 @@ def structure_for_sheet(config: dict, sheet: Sheet) -> Structure:
                           face_points_m=face)
 
 
+def end_time(config: dict, velocity_m_s: float) -> float:
+    """Simulated time of a run, s: ``loading.end_time_s``, or ``loading.displacement_m / v``."""
+    lo = config["loading"]
+    if lo["end_time_s"] is not None:
+        return float(lo["end_time_s"])
+    return lo["displacement_m"] / float(velocity_m_s)
+
+
 def build_scene(config: dict, sheet: Sheet, velocity_m_s: float) -> Scene:
     """Scene of ``sheet`` pushed at ``velocity_m_s`` against the configured structure."""
     sh, mat, con, st, lo, so = (config[k] for k in
@@ -83,17 +91,13 @@ def build_scene(config: dict, sheet: Sheet, velocity_m_s: float) -> Scene:
     h = sheet.spacing_m
     structure = structure_for_sheet(config, sheet)
     t_crit = critical_time(h, mat["density_kg_m3"], mat["youngs_modulus_Pa"])
-    if lo["end_time_s"] is not None:
-        end_time = float(lo["end_time_s"])
-    else:
-        end_time = lo["displacement_m"] / velocity_m_s
     k_reg = regular_stiffness(mat["youngs_modulus_Pa"], mat["calibration"], sheet.thickness_m)
     # the nominal element dashpot of icelattice.material: damping ratio of two regular nodes
     mu_red = 0.5 * mat["density_kg_m3"] * sheet.thickness_m * (math.sqrt(3.0) / 2.0) * h * h
     c_reg = 2.0 * mat["damping_ratio"] * math.sqrt(k_reg * mu_red)
     return Scene(
         sheet=sheet, structure=structure, velocity_m_s=float(velocity_m_s),
-        end_time_s=end_time, dt_s=so["dt_factor"] * t_crit, t_crit_s=t_crit,
+        end_time_s=end_time(config, velocity_m_s), dt_s=so["dt_factor"] * t_crit, t_crit_s=t_crit,
         initial_motion=lo["initial_motion"], mu_structure=con["mu_structure"],
         mu_ice=con["mu_ice"], lip_distance_factor=con["lip_distance_factor"],
         lip_skin_m=con["search_skin_factor"] * h,

@@ -29,6 +29,8 @@ import sys
 from icelattice import __version__ as ICELATTICE_VERSION
 from icelattice import study as icestudy
 from icelattice.config import ConfigError, config_hash, physics_config, resolve_config
+from icelattice.run import code_fingerprint
+from icelattice.scene import end_time
 
 
 def _resolve_or_exit(raw):
@@ -185,6 +187,7 @@ shell.prefix(
 )
 
 STUDY_CONFIG = "results/config.yaml"
+NUMBA_CACHE_STAMP = "results/config/numba_cache.txt"
 
 
 wildcard_constraints:
@@ -290,6 +293,16 @@ def simulate_runtime_min(wildcards):
 
 def sample_runtime_min(wildcards):
     return int(5 + batch_count(wildcards))
+
+
+def batch_priority(wildcards):
+    """Scheduling priority of job v{vi}_b{b}: its simulated time (realisations x end time, s).
+
+    Ready jobs start longest first (a longest-processing-time order), so the slow
+    low-velocity batches do not run alone at the end of a study on a few cores.
+    """
+    vi = int(wildcards.vi)
+    return int(round(batch_count(wildcards) * end_time(CFG, VELOCITIES[vi])))
 
 
 # ---------------------------------------------------------------- the resolved config

@@ -44,6 +44,7 @@ rule sample:
     benchmark:
         "results/benchmarks/sample/v{vi}_b{b}.tsv"
     threads: 1
+    priority: batch_priority
     conda:
         "../envs/icelattice.yaml"
     resources:

@@ -1,0 +1,76 @@
+"""Study jobs: every job loads numba's cache instead of compiling, and the slow batches start first.
+
+- After ``icelattice warm-cache`` (the workflow's warm_cache rule), a ``run-batch``
+  job on sheets read from their Parquet files, as the study runs them, compiles no
+  kernel. The test uses its own, empty NUMBA_CACHE_DIR, so it cannot pass on a
+  cache the rest of the suite already filled: the warm-up has to compile every
+  signature a study job needs (read-only arrays from Parquet included).
+- The default study is 3 jobs of 10 realisations per velocity, and each job's
+  scheduling priority is its simulated time, so the ready jobs start longest first.
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from icelattice.config import load_config
+from icelattice.scene import end_time
+
+REPO = Path(__file__).resolve().parents[1]
+SMOKE = REPO / "config" / "smoke.yaml"
+
+
+def _cli(*args, env):
+    exe = shutil.which("icelattice", path=env["PATH"])
+    assert exe is not None, "the icelattice console script is not installed"
+    proc = subprocess.run([exe, *args], capture_output=True, text=True, env=env, timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return proc.stdout
+
+
+@pytest.mark.slow
+def test_a_job_after_the_warm_up_compiles_nothing(tmp_path):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba_cache"), MPLBACKEND="Agg")
+    env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env.get("PATH", "")
+    _cli("sample", "--config", str(SMOKE), "--velocity-index", "1", "--first", "0", "--count", "2",
+         "--out", str(tmp_path / "sheets"), env=env)
+    warm = _cli("warm-cache", "--config", str(SMOKE), "--out", str(tmp_path / "warm.txt"), env=env)
+    compiled = int(re.search(r"(\d+) compiled", warm).group(1))
+    assert compiled > 0, f"an empty cache must be filled by the warm-up: {warm}"
+    out = _cli("run-batch", "--config", str(SMOKE), "--velocity-index", "1",
+               "--sheets", str(tmp_path / "sheets"), "--out", str(tmp_path / "runs"), env=env)
+    report = [ln for ln in out.splitlines() if ln.startswith("numba cache:")]
+    assert len(report) == 1, out
+    m = re.match(r"numba cache: (\d+) kernel signatures loaded, (\d+) compiled", report[0])
+    assert m and int(m.group(1)) > 0 and int(m.group(2)) == 0, report[0]
+
+
+def test_default_study_jobs_and_their_priorities(tmp_path):
+    from _workflow import copy_workflow
+
+    repo = copy_workflow(tmp_path / "wf")
+    env = dict(os.environ)
+    env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env.get("PATH", "")
+    proc = subprocess.run([sys.executable, "-m", "snakemake", "-n", "-j2", "--snakefile",
+                           str(repo / "Snakefile"), "--directory", str(tmp_path / "work")],
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    text = proc.stdout + proc.stderr
+    cfg = load_config(REPO / "config" / "config.yaml")
+    n_v = len(cfg["study"]["velocities_m_s"])
+    n_b = -(-cfg["study"]["realisations"] // cfg["study"]["batch_size"])
+    assert cfg["study"]["batch_size"] == 10 and n_b == 3
+    assert re.search(rf"^simulate\s+{n_v * n_b}$", text, re.M), text
+    assert re.search(r"^warm_cache\s+1$", text, re.M), text
+    # each simulate job's priority is its simulated time: batch count x end time, s
+    jobs = re.findall(r"rule simulate:.*?wildcards: vi=(\d+), b=(\d+).*?priority: (\d+)", text, re.S)
+    assert len(jobs) == n_v * n_b
+    for vi, b, prio in jobs:
+        v = cfg["study"]["velocities_m_s"][int(vi)]
+        assert int(prio) == round(10 * end_time(cfg, v)), (vi, b, prio)
