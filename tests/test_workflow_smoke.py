@@ -85,8 +85,9 @@ def test_dry_run_dag(repo, tmp_path):
         parts = line.split()
         if len(parts) == 2 and parts[1].isdigit():
             counts[parts[0]] = int(parts[1])
-    assert counts == {"run_config": 1, "study_config": 1, "sample": N_V * N_B, "simulate": N_V * N_B,
-                      "aggregate": 1, "plots": 1, "all": 1, "total": 5 + 2 * N_V * N_B}
+    assert counts == {"run_config": 1, "study_config": 1, "warm_cache": 1, "sample": N_V * N_B,
+                      "simulate": N_V * N_B, "aggregate": 1, "plots": 1, "all": 1,
+                      "total": 6 + 2 * N_V * N_B}
 
 
 def test_lint_is_clean(repo, tmp_path):
