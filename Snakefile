@@ -9,10 +9,12 @@
 #
 # Jobs (v{vi}_b{b}: velocity index vi, batch b of study.batch_size realisations):
 #   study_config          results/config.yaml, the resolved config every job reads
+#   warm_cache            results/config/numba_cache.txt: numba kernels compiled once
 #   sample  v{vi}_b{b}    results/sheets/v{vi}_b{b}/r{ri:05d}.parquet
 #   simulate v{vi}_b{b}   results/runs/v{vi}_b{b}/{summary.parquet, r{ri:05d}/...}
 #   aggregate             results/{summary,statistics,history_bands}.parquet
 #   plots                 results/plots/*.png
+#   spectra               results/force_spectra.parquet, results/plots/force_spectra.png
 # Logs in results/logs/, benchmarks in results/benchmarks/.
 
 import os
@@ -33,6 +35,7 @@ include: "workflow/rules/sample.smk"
 include: "workflow/rules/simulate.smk"
 include: "workflow/rules/aggregate.smk"
 include: "workflow/rules/plots.smk"
+include: "workflow/rules/spectra.smk"
 # Speed-versus-accuracy trade-off study (config/tradeoff.yaml): `snakemake -j2 tradeoff`,
 # rules in workflow/rules/tradeoff.smk.
 include: "workflow/rules/tradeoff.smk"

@@ -10,6 +10,7 @@ study:
   realisations: 30               # random sheets per velocity
   batch_size: 10                 # realisations per workflow job (sample and simulate): 3 jobs per velocity
   history_grid_s: 0.05           # time grid of the force-history bands, s
+  psd_segment_s: 2.0             # Welch segment of the contact-force spectra, s (resolution 0.5 Hz)
   runtime_min_per_realisation: 10   # scheduler estimate; a simulate job asks for 5 + count x this, min
 
 sheet:

@@ -8,6 +8,7 @@ study:
   realisations: 3
   batch_size: 2                  # batches (0, 2) and (2, 1): a full and a partial one
   history_grid_s: 0.01
+  psd_segment_s: 0.05
   runtime_min_per_realisation: 1
 
 sheet:

@@ -86,8 +86,8 @@ def test_dry_run_dag(repo, tmp_path):
         if len(parts) == 2 and parts[1].isdigit():
             counts[parts[0]] = int(parts[1])
     assert counts == {"run_config": 1, "study_config": 1, "warm_cache": 1, "sample": N_V * N_B,
-                      "simulate": N_V * N_B, "aggregate": 1, "plots": 1, "all": 1,
-                      "total": 6 + 2 * N_V * N_B}
+                      "simulate": N_V * N_B, "aggregate": 1, "plots": 1, "spectra": 1, "all": 1,
+                      "total": 7 + 2 * N_V * N_B}
 
 
 def test_lint_is_clean(repo, tmp_path):
@@ -117,6 +117,10 @@ def test_every_output_exists(smoke_run):
         assert (res / name).is_file(), name
     for name in study.PLOT_FILES.values():
         assert (res / "plots" / name).read_bytes()[:4] == b"\x89PNG", name
+    assert (res / "plots" / "force_spectra.png").read_bytes()[:4] == b"\x89PNG"
+    spectra = read_parquet_checked(res / "force_spectra.parquet")
+    assert sorted(spectra["velocity_m_s"].unique()) == sorted(SMOKE["study"]["velocities_m_s"])
+    assert (spectra["psd_median_N2_Hz"] >= 0).all() and spectra["psd_karna_N2_Hz"].notna().all()
     for vi in range(N_V):
         for b, (first, count) in enumerate(study.batches(SMOKE["study"]["realisations"],
                                                          SMOKE["study"]["batch_size"])):
@@ -130,7 +134,7 @@ def test_every_output_exists(smoke_run):
             for rule in ("sample", "simulate"):
                 assert (res / "logs" / rule / f"{bid}.log").is_file()
                 assert (res / "benchmarks" / rule / f"{bid}.tsv").is_file()
-    for rule in ("aggregate", "plots"):
+    for rule in ("aggregate", "plots", "spectra"):
         assert (res / "logs" / f"{rule}.log").is_file()
         assert (res / "benchmarks" / f"{rule}.tsv").is_file()
     assert len(list((res / "config").glob("run_*.yaml"))) == 1

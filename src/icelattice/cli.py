@@ -7,6 +7,7 @@
     icelattice run-batch --config FILE --velocity-index VI --sheets DIR --out DIR
     icelattice plot DIR [--times T ...]
     icelattice warm-cache --config FILE [--out FILE]
+    icelattice spectra --config FILE --summary FILE --out FILE [--plot PNG]
     icelattice aggregate ... / icelattice study-plots ...   (see cli_study)
 
 Bad input is reported in one line naming the key, value and allowed range,
@@ -294,6 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_warm_cache)
 
     add_study_commands(sub)
+    from .cli_spectra import add_spectra_command; add_spectra_command(sub)  # noqa: E702
     from .cli_tradeoff import add_tradeoff_commands; add_tradeoff_commands(sub)  # noqa: E702
     return parser
 

@@ -279,8 +279,12 @@ def study_plots():
     return {k: f"{RESULTS}/plots/{v}" for k, v in icestudy.PLOT_FILES.items()}
 
 
+SPECTRA_TABLE = f"{RESULTS}/force_spectra.parquet"
+SPECTRA_PLOT = f"{RESULTS}/plots/force_spectra.png"
+
+
 def study_targets():
-    return list(study_tables().values()) + list(study_plots().values())
+    return list(study_tables().values()) + list(study_plots().values()) + [SPECTRA_TABLE, SPECTRA_PLOT]
 
 
 # ---------------------------------------------------------------- resources

@@ -22,6 +22,7 @@ properties:
       realisations: {type: integer, minimum: 1, maximum: 1000000, default: 30, description: "random sheets per velocity"}
       batch_size: {type: integer, minimum: 1, maximum: 100000, default: 10, description: "realisations run by one workflow job (10: a job of the paper study lasts 0.5-3 min, so start-up, about 2 s a job, stays below 2 %)"}
       history_grid_s: {type: number, exclusiveMinimum: 0, default: 0.05, description: "time grid of the per-velocity force-history bands, s"}
+      psd_segment_s: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 2.0, description: "Welch segment of the contact-force spectra, s (frequency resolution 1/segment; cut to a record shorter than it)"}
       runtime_min_per_realisation: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 10, description: "workflow: scheduler runtime estimate per realisation, minutes (a simulate job asks for 5 + batch count x this)"}
   sheet:
     type: object

@@ -1,0 +1,55 @@
+"""``icelattice spectra``: the force spectra of a study (results/force_spectra.parquet + PNG)."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from icelattice.config import ConfigError, load_config
+
+
+def add_spectra_command(subparsers) -> None:
+    from icelattice.cli_study import _config_args
+
+    p = subparsers.add_parser("spectra", help="PSD of the contact force per velocity, Kärnä's "
+                                              "spectrum fitted (from a study's summary)")
+    _config_args(p)
+    p.add_argument("--summary", required=True, metavar="FILE", help="the study's summary.parquet")
+    p.add_argument("--out", required=True, metavar="FILE", help="force_spectra.parquet to write")
+    p.add_argument("--plot", default=None, metavar="PNG", help="the spectra figure to write")
+    p.set_defaults(func=cmd_spectra)
+
+
+def cmd_spectra(args: argparse.Namespace) -> int:
+    from icelattice import spectra, study
+    from icelattice.cli_study import _fail, _provenance, stamp_png
+    from icelattice.parquet_io import read_parquet_checked, write_parquet_atomic
+
+    try:
+        cfg = load_config(args.config, args.overrides)
+    except ConfigError as exc:
+        return _fail("spectra", str(exc))
+    summary_path = Path(args.summary)
+    try:
+        summary = read_parquet_checked(summary_path, study.SUMMARY_REQUIRED + ("run_dir",))
+        # run folders are stored relative to the study tables' folder
+        summary["run_dir"] = [str(summary_path.parent / d) for d in summary["run_dir"]]
+        bands = spectra.spectrum_bands(study.history_paths(summary), cfg["study"]["psd_segment_s"])
+        fit = spectra.fit_karna(bands)
+    except ValueError as exc:
+        return _fail("spectra", str(exc))
+    bands = spectra.add_karna(bands, fit)
+    meta = _provenance(cfg) | {"table": "force_spectra",
+                               "karna_fit": {k: float(v) for k, v in fit.items()}}
+    write_parquet_atomic(bands, Path(args.out), meta)
+    if args.plot:
+        from icelattice.spectra_plots import plot_force_spectra
+
+        meta.pop("config")
+        stamp_png(plot_force_spectra(bands, fit, args.plot), meta)
+    dom = bands.groupby("velocity_m_s")["dominant_frequency_Hz"].first()
+    print(f"icelattice spectra: Kärnä fit b = {fit['b']:.4g} s (m/s)^0.6, K_s = {fit['K_s']:.4g}, "
+          f"rms misfit {fit['rms_log10']:.3f} decades over {fit['n_points']} points "
+          f"(f <= {fit['f_max_Hz']:.3g} Hz); dominant frequency "
+          + ", ".join(f"{v:g} m/s: {f:.3g} Hz" for v, f in dom.items()), file=sys.stderr)
+    return 0
