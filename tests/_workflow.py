@@ -8,9 +8,10 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def copy_workflow(dst: Path) -> Path:
-    """Copy Snakefile, workflow/ and config/ into ``dst`` (created if needed); returns ``dst``."""
+    """Copy Snakefile, workflow/, config/ and profiles/ (the default profile Snakemake applies
+    on its own: rerun-incomplete, keep-going) into ``dst`` (created if needed); returns ``dst``."""
     dst.mkdir(parents=True, exist_ok=True)
     shutil.copy2(REPO / "Snakefile", dst / "Snakefile")
-    for d in ("workflow", "config"):
+    for d in ("workflow", "config", "profiles"):
         shutil.copytree(REPO / d, dst / d, ignore=shutil.ignore_patterns("__pycache__", ".snakemake"))
     return dst

@@ -28,7 +28,7 @@ from PIL import Image
 
 from icelattice import __version__, study
 from icelattice.cli import main
-from icelattice.config import config_hash, load_config
+from icelattice.config import config_hash, load_config, write_config_atomic
 from icelattice.parquet_io import read_parquet_checked, read_parquet_metadata, write_parquet_atomic
 from icelattice.run import FAULT_INJECTION_ENV, injected_fault, run_realisation
 from icelattice.sampling import sample_sheet
@@ -237,7 +237,7 @@ def test_every_output_records_version_config_hash_and_seed(sheets, tmp_path, mon
             assert im.text["icelattice_version"] == __version__ and im.text["config_hash"] == h
             assert int(im.text["seed"]) == seed
     # the resolved config the workflow writes
-    study.write_config_atomic(cfg, tmp_path / "config.yaml")
+    write_config_atomic(cfg, tmp_path / "config.yaml")
     head = (tmp_path / "config.yaml").read_text().splitlines()[1]
     assert head == f"# icelattice {__version__}, config hash {h}, study seed {cfg['study']['seed']}"
     assert load_config(tmp_path / "config.yaml") == cfg

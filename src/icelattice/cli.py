@@ -22,21 +22,10 @@ import tempfile
 from pathlib import Path
 
 from . import __version__
+from .cli_common import config_args as _config_args
+from .cli_common import debug_arg as _debug_arg
+from .cli_common import fail
 from .config import ConfigError, config_hash, load_config
-
-
-def _debug_arg(p):
-    # also accepted after the subcommand; SUPPRESS keeps the top-level value otherwise
-    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                   help="show tracebacks (also: run-batch lets a failing realisation stop the batch)")
-
-
-def _config_args(p):
-    _debug_arg(p)
-    p.add_argument("--config", metavar="FILE", default=None,
-                   help="YAML configuration (default: the paper study's defaults)")
-    p.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
-                   help="override a config key, e.g. --set solver.alpha=0 (repeatable)")
 
 
 def _velocity(cfg, args) -> float:
@@ -203,7 +192,7 @@ def cmd_plot(args) -> int:
     sheet_path = Path(args.sheet) if args.sheet else run_dir / "sheet.parquet"
     if not sheet_path.exists():
         raise ValueError(f"no sheet file {str(sheet_path)!r}; give --sheet FILE")
-    from .cli_study import stamp_png
+    from .atomic_io import stamp_png
     from .parquet_io import read_parquet_metadata
 
     meta = read_parquet_metadata(run_dir / "history.parquet") if (run_dir / "history.parquet").exists() else {}
@@ -287,8 +276,7 @@ def main(argv=None) -> int:
     except (ConfigError, ValueError, FileNotFoundError) as exc:
         if debug:
             raise
-        print(f"icelattice {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return fail(args.command, exc)
     except KeyboardInterrupt:
         if debug:
             raise

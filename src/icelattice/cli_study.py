@@ -20,16 +20,9 @@ import os
 import sys
 from pathlib import Path
 
-from icelattice.config import ConfigError, config_hash, load_config
-
-
-def _config_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                   help="show tracebacks")
-    p.add_argument("--config", metavar="FILE", default=None,
-                   help="YAML configuration (default: the paper study's defaults)")
-    p.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
-                   help="override one config key, e.g. --set study.realisations=10 (repeatable)")
+from icelattice.atomic_io import stamp_png
+from icelattice.cli_common import config_args, fail
+from icelattice.config import config_hash, load_config
 
 
 def add_study_commands(subparsers) -> None:
@@ -40,7 +33,7 @@ def add_study_commands(subparsers) -> None:
                     "(one row per realisation), and write DIR/statistics.parquet (per velocity) "
                     "and DIR/history_bands.parquet (median and 5-95 %% band of the force "
                     "histories on the study.history_grid_s grid).")
-    _config_args(p)
+    config_args(p, example="study.realisations=10")
     p.add_argument("--out-dir", required=True, metavar="DIR", help="folder of the study tables")
     p.add_argument("batch_dirs", nargs="+", metavar="RUNDIR",
                    help="batch run folders written by 'icelattice run-batch' (or their "
@@ -51,18 +44,13 @@ def add_study_commands(subparsers) -> None:
         "study-plots", help="PNG plots of an aggregated study",
         description="Write the study's plots (peak force and time of peak per velocity, force "
                     "history bands, convergence of the mean, crack-pattern gallery) as PNG.")
-    _config_args(p)
+    config_args(p, example="study.realisations=10")
     p.add_argument("--results", required=True, metavar="DIR",
                    help="folder written by 'icelattice aggregate' (with runs/ and sheets/ below it)")
     p.add_argument("--sheets", default=None, metavar="DIR",
                    help="folder of the batch sheet folders (default: RESULTS/sheets)")
     p.add_argument("--out", required=True, metavar="DIR", help="folder of the PNG files")
     p.set_defaults(func=cmd_study_plots)
-
-
-def _fail(cmd: str, message: str) -> int:
-    print(f"icelattice {cmd}: error: {message}", file=sys.stderr)
-    return 2
 
 
 def _provenance(cfg: dict) -> dict:
@@ -73,54 +61,20 @@ def _provenance(cfg: dict) -> dict:
             "config_hash": config_hash(cfg), "seed": cfg["study"]["seed"], "config": cfg}
 
 
-def stamp_png(path, metadata: dict) -> None:
-    """Add ``metadata`` (version, config hash, seed, ...) as text chunks to a PNG, atomically."""
-    import json
-    import tempfile
-
-    from PIL import Image, PngImagePlugin
-
-    path = Path(path)
-    if path.suffix.lower() != ".png" or not metadata:
-        return
-    with Image.open(path) as im:
-        im.load()
-        info = PngImagePlugin.PngInfo()
-        for k, v in (getattr(im, "text", None) or {}).items():
-            if k not in metadata:
-                info.add_text(k, v)
-        for k, v in metadata.items():
-            info.add_text(k, v if isinstance(v, str) else json.dumps(v, sort_keys=True))
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                im.save(fh, format="PNG", pnginfo=info)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-
-
 def cmd_aggregate(args: argparse.Namespace) -> int:
     """``icelattice aggregate``: write summary, statistics and history bands; return the exit code."""
     from icelattice import study
     from icelattice.parquet_io import write_parquet_atomic
 
-    try:
-        cfg = load_config(args.config, args.overrides)
-    except ConfigError as exc:
-        return _fail("aggregate", str(exc))
+    # bad input (ConfigError, ValueError): one line, exit 2, from icelattice.cli.main
+    cfg = load_config(args.config, args.overrides)
     out_dir = Path(args.out_dir)
-    try:
-        summary = study.aggregate([Path(d) if Path(d).suffix == ".parquet" else Path(d) / "summary.parquet"
-                                   for d in args.batch_dirs],
-                                  expected_realisations=cfg["study"]["realisations"],
-                                  velocities_m_s=cfg["study"]["velocities_m_s"])
-        stats = study.statistics(summary)
-        bands = study.history_bands(study.history_paths(summary), cfg["study"]["history_grid_s"])
-    except ValueError as exc:
-        return _fail("aggregate", str(exc))
+    summary = study.aggregate([Path(d) if Path(d).suffix == ".parquet" else Path(d) / "summary.parquet"
+                               for d in args.batch_dirs],
+                              expected_realisations=cfg["study"]["realisations"],
+                              velocities_m_s=cfg["study"]["velocities_m_s"])
+    stats = study.statistics(summary)
+    bands = study.history_bands(study.history_paths(summary), cfg["study"]["history_grid_s"])
     # the realisation folders, relative to the study tables' folder (portable with it)
     summary["run_dir"] = [os.path.relpath(d, out_dir) for d in summary["run_dir"]]
     meta = _provenance(cfg)
@@ -138,30 +92,27 @@ def cmd_aggregate(args: argparse.Namespace) -> int:
 
 def cmd_study_plots(args: argparse.Namespace) -> int:
     """``icelattice study-plots``: write the study's PNGs; return the exit code."""
-    try:
-        cfg = load_config(args.config, args.overrides)
-    except ConfigError as exc:
-        return _fail("study-plots", str(exc))
     from icelattice.study_plots import make_study_plots
 
+    cfg = load_config(args.config, args.overrides)  # bad input: one line from icelattice.cli.main
     try:
         paths = make_study_plots(cfg, args.results, args.out, sheets_dir=args.sheets)
         meta = _provenance(cfg)
         meta.pop("config")
         for p in paths:
             stamp_png(p, meta)
-    except (ValueError, RuntimeError) as exc:
-        return _fail("study-plots", str(exc))
+    except RuntimeError as exc:  # e.g. nothing to plot
+        return fail("study-plots", exc)
     print(f"icelattice study-plots: wrote {len(paths)} plots -> {args.out}", file=sys.stderr)
     return 0
 
 
 def main(argv=None) -> int:
-    """Run the study subcommands on their own (``python -m icelattice.cli_study ...``)."""
-    parser = argparse.ArgumentParser(prog="icelattice")
-    add_study_commands(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return args.func(args)
+    """The study subcommands on their own (``python -m icelattice.cli_study ...``): the
+    ``icelattice`` command line, which has them."""
+    from icelattice.cli import main as icelattice_main
+
+    return icelattice_main(argv)
 
 
 if __name__ == "__main__":

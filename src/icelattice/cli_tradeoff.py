@@ -24,18 +24,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from icelattice.cli_common import config_args, fail
 from icelattice.config import ConfigError, load_config
-
-
-def _config_args(p: argparse.ArgumentParser, *, tradeoff_file: bool = False) -> None:
-    p.add_argument("--config", metavar="FILE", default=None,
-                   help="YAML configuration (default: the schema defaults)")
-    if tradeoff_file:
-        p.add_argument("--tradeoff", metavar="FILE", default=None,
-                       help="trade-off config file holding a 'tradeoff' section "
-                            "(e.g. config/tradeoff.yaml), laid under the config's own")
-    p.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[],
-                   help="override one config key, e.g. --set tradeoff.sheets=1 (repeatable)")
 
 
 def add_tradeoff_commands(subparsers) -> None:
@@ -44,11 +34,11 @@ def add_tradeoff_commands(subparsers) -> None:
                               description="List every setting of the trade-off study (the union of "
                                           "tradeoff.grids plus the reference at each spacing) with "
                                           "its grids and an upper estimate of its cost.")
-    _config_args(p, tradeoff_file=True)
+    config_args(p, example="tradeoff.sheets=1", tradeoff_file=True)
     p.set_defaults(func=cmd_tradeoff_plan)
 
     p = subparsers.add_parser("tradeoff-run", help="run one trade-off setting on one sheet")
-    _config_args(p)
+    config_args(p, example="tradeoff.sheets=1")
     p.add_argument("--sheet", required=True, metavar="FILE", help="sheet file (icelattice sample)")
     p.add_argument("--setting", required=True, metavar="ID", help="setting id (tradeoff-plan)")
     p.add_argument("--sheet-index", required=True, type=int, metavar="K")
@@ -59,24 +49,19 @@ def add_tradeoff_commands(subparsers) -> None:
                               description="Compare every run with the reference on the same sheet "
                                           "and write DIR/tradeoff.parquet and "
                                           "DIR/tradeoff_spacing.parquet.")
-    _config_args(p)
+    config_args(p, example="tradeoff.sheets=1")
     p.add_argument("--out-dir", required=True, metavar="DIR")
     p.add_argument("run_dirs", nargs="+", metavar="RUNDIR")
     p.set_defaults(func=cmd_tradeoff_aggregate)
 
     p = subparsers.add_parser("tradeoff-plots", help="trade-off plots and recommendation table")
-    _config_args(p)
+    config_args(p, example="tradeoff.sheets=1")
     p.add_argument("--results", required=True, metavar="DIR",
                    help="folder holding tradeoff.parquet and tradeoff_spacing.parquet")
     p.add_argument("--out", required=True, metavar="DIR", help="folder of the PNG files")
     p.add_argument("--table", default=None, metavar="FILE",
                    help="recommendation table, Markdown (default: RESULTS/tradeoff_table.md)")
     p.set_defaults(func=cmd_tradeoff_plots)
-
-
-def _fail(cmd: str, message: str) -> int:
-    print(f"icelattice {cmd}: error: {message}", file=sys.stderr)
-    return 2
 
 
 def _load(args):
@@ -165,16 +150,10 @@ def cmd_tradeoff_aggregate(args: argparse.Namespace) -> int:
     """``icelattice tradeoff-aggregate``: the trade-off and spacing tables."""
     from icelattice import tradeoff as to
 
-    try:
-        cfg = _load(args)
-    except ConfigError as exc:
-        return _fail("tradeoff-aggregate", str(exc))
+    cfg = _load(args)  # bad input (ConfigError, ValueError): one line from icelattice.cli.main
     out = Path(args.out_dir)
-    try:
-        table, spacing = to.write_tables(cfg, args.run_dirs, out / to.TRADEOFF_TABLE,
-                                         out / to.SPACING_TABLE, relative_to=out)
-    except ValueError as exc:
-        return _fail("tradeoff-aggregate", str(exc))
+    table, spacing = to.write_tables(cfg, args.run_dirs, out / to.TRADEOFF_TABLE,
+                                     out / to.SPACING_TABLE, relative_to=out)
     n_bad = int((table["status"] != "ok").sum())
     print(f"icelattice tradeoff-aggregate: {len(table)} runs of {table['setting'].nunique()} settings "
           f"({n_bad} not ok) -> {out / to.TRADEOFF_TABLE}", file=sys.stderr)
@@ -184,21 +163,18 @@ def cmd_tradeoff_aggregate(args: argparse.Namespace) -> int:
 def cmd_tradeoff_plots(args: argparse.Namespace) -> int:
     """``icelattice tradeoff-plots``: the plots and the recommendation table."""
     from icelattice import tradeoff as to
+    from icelattice.atomic_io import write_text_atomic
     from icelattice.parquet_io import read_parquet_checked
-    from icelattice.parquet_io import write_text_atomic
 
-    try:
-        cfg = _load(args)
-    except ConfigError as exc:
-        return _fail("tradeoff-plots", str(exc))
+    cfg = _load(args)
     res = Path(args.results)
-    try:
+    try:  # bad input (ConfigError, ValueError): one line from icelattice.cli.main
         table = read_parquet_checked(res / to.TRADEOFF_TABLE, to.TABLE_COLUMNS)
         spacing = read_parquet_checked(res / to.SPACING_TABLE)
         paths = to.make_plots(cfg, table, spacing, args.out, results_dir=res)
         md = to.recommendation_markdown(cfg, table)
-    except (ValueError, RuntimeError) as exc:
-        return _fail("tradeoff-plots", str(exc))
+    except RuntimeError as exc:  # e.g. nothing to plot
+        return fail("tradeoff-plots", exc)
     target = Path(args.table) if args.table else res / to.RECOMMENDATION_TABLE
     write_text_atomic(md, target)
     print(f"icelattice tradeoff-plots: wrote {len(paths)} plots -> {args.out}, table -> {target}",
@@ -207,17 +183,11 @@ def cmd_tradeoff_plots(args: argparse.Namespace) -> int:
 
 
 def main(argv=None) -> int:
-    """Run the trade-off subcommands on their own (``python -m icelattice.cli_tradeoff ...``)."""
-    parser = argparse.ArgumentParser(prog="icelattice")
-    parser.add_argument("--debug", action="store_true")
-    add_tradeoff_commands(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (ConfigError, ValueError, FileNotFoundError) as exc:
-        if args.debug:
-            raise
-        return _fail(args.command, str(exc))
+    """The trade-off subcommands on their own (``python -m icelattice.cli_tradeoff ...``):
+    the ``icelattice`` command line, which has them."""
+    from icelattice.cli import main as icelattice_main
+
+    return icelattice_main(argv)
 
 
 if __name__ == "__main__":

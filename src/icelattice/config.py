@@ -257,3 +257,33 @@ def config_hash(config: Mapping) -> str:
     """Short SHA-256 of the canonical JSON of a resolved config."""
     text = json.dumps(config, sort_keys=True, separators=(",", ":"), default=float)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def one_line_error(exc: BaseException) -> str:
+    """An error message (a multi-line :class:`ConfigError` too) as one line.
+
+    Lines are stripped and joined by ``"; "`` (a heading ending in ``:`` keeps its
+    colon: ``"invalid configuration: 'a' = 1 ...; 'b' = 2 ..."``). The one formatter of
+    the command line and the workflow, so both report bad input the same way.
+    """
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    return "; ".join(lines).replace(":;", ":")
+
+
+def write_config_atomic(config: Mapping, path: str | Path, *,
+                        what: str = "resolved (defaults filled in)") -> Path:
+    """Write a config as YAML (keys in the given order), atomically. Returns the path.
+
+    The file starts with two comment lines: ``what`` the config is, and the package
+    version, config hash (:func:`config_hash`) and study seed, so that a config file
+    found on its own says where it came from. :func:`load_config` reads it back to
+    the same config (the same hash).
+    """
+    from icelattice import __version__
+    from icelattice.atomic_io import write_text_atomic
+
+    seed = (config.get("study") or {}).get("seed")
+    text = (f"# icelattice configuration, {what}\n"
+            f"# icelattice {__version__}, config hash {config_hash(config)}, study seed {seed}\n"
+            + yaml.safe_dump(dict(config), sort_keys=False, default_flow_style=None))
+    return write_text_atomic(text, path)

@@ -2,7 +2,8 @@
 
 Every table the package writes (sheets, histories, summaries, statistics) goes
 through :func:`write_parquet_atomic`: the file is written to a temporary file in
-the destination folder and moved into place with :func:`os.replace`, so an
+the destination folder and moved into place with :func:`os.replace`
+(:func:`icelattice.atomic_io.atomic_path`, the writer every file kind uses), so an
 interrupted job never leaves a half-written file under the final name. The
 provenance (package version, config hash, ...) travels in the Parquet file's
 key-value metadata, each value JSON-encoded; :func:`read_parquet_metadata`
@@ -18,13 +19,15 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+# the one atomic writer of the package (write_text_atomic re-exported for the callers of this module)
+from icelattice.atomic_io import atomic_path, write_text_atomic  # noqa: F401
 
 #: Metadata keys written by pandas/pyarrow themselves; never decoded as ours.
 _RESERVED = {"pandas", "ARROW:schema"}
@@ -74,20 +77,10 @@ def write_parquet_atomic(df: pd.DataFrame, path: str | os.PathLike,
     merged.update(_encode(meta))
     table = table.replace_schema_metadata(merged)
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            pq.write_table(table, fh, write_page_checksum=True)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        pq.write_table(table, fh, write_page_checksum=True)
+        fh.flush()
+        os.fsync(fh.fileno())  # on disk before the rename: a table survives a power loss
     return path
 
 
@@ -141,19 +134,3 @@ def read_parquet_checked(path: str | os.PathLike,
         return pf.read().to_pandas()
     except (pa.ArrowException, OSError, ValueError) as exc:  # ValueError: e.g. undecodable bytes
         raise ValueError(f"Parquet file {str(path)!r} is truncated or corrupt: {exc}") from None
-
-
-def write_text_atomic(text: str, path: str | os.PathLike) -> Path:
-    """Write ``text`` to ``path`` atomically (temporary file in the same folder, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path

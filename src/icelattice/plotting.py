@@ -5,7 +5,6 @@ units and a legend, so it reads without a caption.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import matplotlib
@@ -15,6 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
+from .atomic_io import save_figure_atomic  # noqa: E402
 from .parquet_io import read_parquet_checked, read_parquet_metadata  # noqa: E402
 
 
@@ -99,12 +99,7 @@ def plot_force_history(history, path, *, title="Contact force on the structure")
 
 
 def _save(fig, path):
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=130)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_figure_atomic(fig, path, dpi=130)
 
 
 def plot_run(run_dir, sheet, *, times_s=None, out_dir=None) -> list[Path]:

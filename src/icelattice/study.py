@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as _st
 
-from icelattice.parquet_io import read_parquet_checked, write_text_atomic
+from icelattice.parquet_io import read_parquet_checked
 
 #: Columns every batch (and the study) summary must carry for the study's reductions.
 SUMMARY_REQUIRED = ("velocity_m_s", "realisation", "seed", "peak_force_N", "time_of_peak_s", "status")
@@ -104,23 +104,6 @@ def sheet_file_name(realisation_index: int) -> str:
 def batch_of(realisation_index: int, batch_size: int) -> int:
     """The index of the batch that holds ``realisation_index``."""
     return int(realisation_index) // int(batch_size)
-
-
-def write_config_atomic(config: Mapping, path: str | os.PathLike) -> Path:
-    """Write a resolved config as YAML (keys in schema order), atomically (temp file + rename)."""
-
-    import yaml
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    from icelattice import __version__
-    from icelattice.config import config_hash
-
-    seed = (config.get("study") or {}).get("seed")
-    text = ("# icelattice study configuration, resolved (defaults filled in); written by the workflow\n"
-            f"# icelattice {__version__}, config hash {config_hash(config)}, study seed {seed}\n"
-            + yaml.safe_dump(dict(config), sort_keys=False, default_flow_style=None))
-    return write_text_atomic(text, path)
 
 
 # --------------------------------------------------------------------------- aggregation

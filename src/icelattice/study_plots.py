@@ -18,7 +18,6 @@ labels with units and a legend. Forces are shown in MN, times in s.
 from __future__ import annotations
 
 import math
-import os
 import re
 import warnings
 from pathlib import Path
@@ -34,6 +33,7 @@ import seaborn as sns  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
+from icelattice.atomic_io import save_figure_atomic  # noqa: E402
 from icelattice.parquet_io import read_parquet_checked  # noqa: E402
 from icelattice.study import (HISTORY_BAND_COLUMNS, PAPER_TABLE2, PLOT_FILES,  # noqa: E402
                               SUMMARY_REQUIRED, convergence, mean_ci95)
@@ -50,17 +50,7 @@ def _palette(velocities: Sequence[float]) -> dict[float, tuple]:
 
 
 def _save(fig, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    try:
-        fig.savefig(tmp, dpi=_DPI, bbox_inches="tight")
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    return save_figure_atomic(fig, path, dpi=_DPI, bbox_inches="tight")
 
 
 def _counts_note(summary: pd.DataFrame) -> str:

@@ -18,152 +18,38 @@
 #   config, read by aggregate and plots; rewritten (and those rerun) whenever the
 #   config changes.
 
-import base64
 import json
 import os
 import shlex
-import shutil
-import socket
 import sys
 
-from icelattice import __version__ as ICELATTICE_VERSION
+# the workflow layer's Python (workflow/icelattice_jobs.py): config jobs, stale locks,
+# the trade-off study's job helpers
+sys.path.insert(0, os.path.normpath(os.path.join(workflow.current_basedir, "..")))
+import icelattice_jobs as icejobs
+
 from icelattice import study as icestudy
-from icelattice.config import ConfigError, config_hash, physics_config, resolve_config
-
-
-def _resolve_or_exit(raw):
-    try:
-        return resolve_config(raw)
-    except ConfigError as exc:
-        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
-        sys.exit("icelattice workflow: " + "; ".join(lines).replace(":;", ":"))
-
-
-# ---------------------------------------------------------------- resuming a killed run
-# A Snakemake killed with SIGKILL (or a power loss) leaves its locks in .snakemake/,
-# and one killed or interrupted (SIGINT) leaves the "incomplete" marks of the jobs it
-# was running; the same command would then stop ("Directory cannot be locked",
-# IncompleteFilesException). So the main Snakemake process records itself in
-# .snakemake/icelattice_run.json when it starts running jobs (onstart) and removes
-# the record only when every job succeeded (onsuccess). A record left by a process
-# that no longer exists on this host is a run that did not finish: its locks are
-# removed, and the outputs under results/ marked incomplete are deleted so that their
-# jobs run again (what --rerun-incomplete does). A live process, another host, or no
-# record: nothing is touched and Snakemake's own checks apply. Finished realisations
-# survive a kill anyway (see simulate.smk).
-
-RUN_RECORD = os.path.join(".snakemake", "icelattice_run.json")
-
-
-def _process_start(pid):
-    """Start time of a process (Linux /proc), to tell a reused pid from the recorded one."""
-    try:
-        with open(os.path.join(os.sep, "proc", str(int(pid)), "stat")) as fh:
-            return fh.read().rsplit(")", 1)[1].split()[19]
-    except (OSError, IndexError, ValueError):
-        return None
-
-
-def _process_alive(pid, start):
-    try:
-        os.kill(int(pid), 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, ValueError, OverflowError):
-        return True
-    now = _process_start(pid)
-    return start is None or now is None or now == start
-
-
-def _incomplete_outputs(persistence=".snakemake"):
-    """The outputs marked incomplete in Snakemake's file persistence (paths as written)."""
-    root = os.path.join(persistence, "incomplete")
-    out = []
-    for folder, _, files in os.walk(root):
-        for name in files:
-            if name == "migration_underway":
-                continue
-            rel = os.path.relpath(os.path.join(folder, name), root).split(os.sep)
-            try:
-                out.append(base64.urlsafe_b64decode("".join(p.lstrip("@") for p in rel)).decode())
-            except (ValueError, UnicodeDecodeError):
-                continue
-    return out
-
-
-def _recover_killed_run():
-    if not workflow.is_main_process:
-        return
-    try:
-        with open(RUN_RECORD) as fh:
-            rec = json.load(fh)
-        pid, start, host = int(rec["pid"]), rec.get("start"), rec.get("host")
-    except (OSError, ValueError, KeyError, TypeError):
-        return
-    if host != socket.gethostname() or _process_alive(pid, start):
-        return
-    locks = os.path.join(".snakemake", "locks")
-    n_locks = 0
-    if os.path.isdir(locks):
-        for name in os.listdir(locks):
-            if name.endswith(".lock"):
-                os.remove(os.path.join(locks, name))
-                n_locks += 1
-    removed = []
-    for path in _incomplete_outputs():
-        norm = os.path.normpath(path)
-        if not norm.startswith(RESULTS + os.sep) or ".." in norm.split(os.sep):
-            continue
-        if os.path.isdir(norm) and not os.path.islink(norm):
-            shutil.rmtree(norm, ignore_errors=True)
-            removed.append(norm)
-        elif os.path.lexists(norm):
-            os.remove(norm)
-            removed.append(norm)
-    os.remove(RUN_RECORD)
-    if not (n_locks or removed):
-        return
-    print(
-        f"icelattice workflow: the previous run (pid {pid}) did not finish; removed its "
-        f"{n_locks} lock file(s) and {len(removed)} output(s) it had not finished"
-        + (f" ({', '.join(sorted(removed))})" if removed else "")
-        + "; finished realisations are kept",
-        file=sys.stderr,
-    )
-
-
-def _record_run():
-    os.makedirs(".snakemake", exist_ok=True)
-    rec = {"pid": os.getpid(), "start": _process_start(os.getpid()), "host": socket.gethostname()}
-    tmp = f"{RUN_RECORD}.{os.getpid()}.tmp"
-    with open(tmp, "w") as fh:
-        json.dump(rec, fh)
-    os.replace(tmp, RUN_RECORD)
-
-
-def _forget_run():
-    try:
-        with open(RUN_RECORD) as fh:
-            mine = int(json.load(fh)["pid"]) == os.getpid()
-    except (OSError, ValueError, KeyError, TypeError):
-        return
-    if mine:
-        os.remove(RUN_RECORD)
-
+from icelattice.config import config_hash, physics_config, resolve_config
 
 RESULTS = "results"
-_recover_killed_run()
+
+# ---------------------------------------------------------------- resuming a killed run
+# An interrupted run's unfinished jobs run again through the profile's rerun-incomplete
+# (profiles/default); finished realisations survive any kill (see simulate.smk). Only the
+# locks of a SIGKILLed Snakemake need help (see icelattice_jobs.recover_stale_locks).
+if workflow.is_main_process:
+    icejobs.recover_stale_locks()
 
 
 onstart:
-    _record_run()
+    icejobs.record_run()
 
 
 onsuccess:
-    _forget_run()
+    icejobs.forget_run()
 
 
-CFG = _resolve_or_exit(config)
+CFG = icejobs.resolve_or_exit(resolve_config, config)
 STUDY = CFG["study"]
 VELOCITIES = list(STUDY["velocities_m_s"])
 BATCHES = icestudy.batches(STUDY["realisations"], STUDY["batch_size"])
@@ -296,16 +182,8 @@ def sample_runtime_min(wildcards):
 
 
 def write_study_config(config_json, path, log_path, expected_hash=None):
-    """What the study_config and run_config jobs do: a config as YAML, atomically, and a log line."""
-    cfg = json.loads(config_json)
-    if expected_hash is not None and expected_hash != config_hash(cfg):
-        raise WorkflowError(
-            f"{path} is not the run config of the current configuration "
-            f"(that is {RUN_CONFIG}); request the study targets instead"
-        )
-    icestudy.write_config_atomic(cfg, path)
-    with open(log_path, "w") as fh:
-        print(f"icelattice {ICELATTICE_VERSION}, config hash {config_hash(cfg)} -> {path}", file=fh)
+    """What the study_config and run_config jobs do (icelattice_jobs.write_config_job)."""
+    icejobs.write_config_job(config_json, path, log_path, expected_hash, current=RUN_CONFIG)
 
 
 localrules:

@@ -22,15 +22,15 @@
 # The base file is named by its hash: changing the grids adds or drops runs and reruns
 # only the tables and plots; changing the physics, sheet, velocity, end time or seed
 # reruns everything. The input/params/resources functions are methods of
-# icelattice.tradeoff.TradeoffJobs (TJ below).
+# TradeoffJobs (workflow/icelattice_jobs.py; TJ below); the study's code is the package's
+# icelattice.tradeoff subpackage.
 
-from icelattice import tradeoff as icetradeoff
-
-try:
-    TJ = icetradeoff.TradeoffJobs.from_config(
-        config, os.path.join(workflow.basedir, "config", "tradeoff.yaml"), RESULTS)
-except ConfigError as exc:
-    sys.exit("icelattice workflow: " + icetradeoff.one_line(exc))
+TJ = icejobs.resolve_or_exit(
+    icejobs.TradeoffJobs.from_config,
+    config,
+    os.path.join(workflow.basedir, "config", "tradeoff.yaml"),
+    RESULTS,
+)
 
 
 wildcard_constraints:
@@ -61,7 +61,7 @@ rule tradeoff_config:
     log:
         "results/logs/tradeoff/config.log",
     run:
-        icetradeoff.write_config_file(params.config_json, output[0], log[0])
+        icejobs.write_config_job(params.config_json, output[0], log[0])
 
 
 rule tradeoff_base_config:
@@ -73,7 +73,9 @@ rule tradeoff_base_config:
     log:
         "results/logs/tradeoff/base_{basehash}.log",
     run:
-        icetradeoff.write_config_file(params.config_json, output[0], log[0], wildcards.basehash)
+        icejobs.write_config_job(
+            params.config_json, output[0], log[0], wildcards.basehash, current=TJ.base_file
+        )
 
 
 rule tradeoff_sheet:
