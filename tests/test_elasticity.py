@@ -1,7 +1,7 @@
 """Verification: static elastic moduli of the lattice against the analytic results.
 
 Facts under test (central-force triangular lattice of springs k, thickness t = 1 m;
-see icelattice.material and DESIGN.md, "Eq. 3 needs care"):
+see icelattice.material and docs/model.md, "3. Eq. 3 and the calibration"):
 
 * C11 = lambda + 2 mu = 3 sqrt(3) k / 4   (uniaxial-strain modulus, eq. 3's "E");
 * lambda = mu = sqrt(3) k / 4             (mu: shear modulus);
@@ -9,7 +9,7 @@ see icelattice.material and DESIGN.md, "Eq. 3 needs care"):
 
 A free-lateral-face (uniaxial-stress) test of a 2D sheet measures the *in-plane*
 modulus E' = E / (1 - nu^2) = 2 k / sqrt(3) and lateral ratio nu' = nu / (1 - nu) = 1/3
-(the "plane stress" numbers of DESIGN.md); the plane-strain E and nu follow from them by
+(the "plane stress" numbers of docs/model.md, section 3); the plane-strain E and nu follow from them by
 nu = nu' / (1 + nu'), E = E' (1 - nu^2). Both readings are checked.
 
 Static solves: the stiffness matrix K = sum_e k u u^T is assembled by the package's own

@@ -8,7 +8,7 @@ back what it wrote. Criteria:
 
 - *finite*: status "ok", the summary's numbers and every history row finite;
 - *energy-consistent*: over the whole history the residual (what the integrator added,
-  see DESIGN.md "Energy columns") stays below +1 % of the energy put in (initial energy
+  see docs/model.md "12. Energy books") stays below +1 % of the energy put in (initial energy
   plus external work) at the paper's dt = T_crit/10, below +5 % at the time-step
   extremes (dt near the explicit limit or at T_crit: the break bookkeeping, which
   books an element's energy at the end of the step it overshot its limit in, is first

@@ -2,8 +2,9 @@
 
 ``simulate(scene)`` returns a :class:`Result` with the history (one row per
 recorded step), the breaks, snapshots for crack-pattern pictures, a one-row
-summary and a LAMMPS-style log. Energy terms (see DESIGN.md, "Energy
-columns"), each from its own mechanism:
+summary and a LAMMPS-style log. Energy terms (see docs/model.md, "12. Energy
+books"; the columns in docs/data-contract.md, "history.parquet"), each from its
+own mechanism:
 
 - kinetic ``sum m v^2/2``; strain: intact elements plus lip springs;
 - damping: time integral of the dashpot power ``sum c (dv.u)^2`` (trapezoid,
