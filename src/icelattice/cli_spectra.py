@@ -5,15 +5,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from icelattice.config import ConfigError, load_config
+from icelattice.cli_common import config_args
+from icelattice.config import load_config
 
 
 def add_spectra_command(subparsers) -> None:
-    from icelattice.cli_study import _config_args
-
     p = subparsers.add_parser("spectra", help="PSD of the contact force per velocity, Kärnä's "
                                               "spectrum fitted (from a study's summary)")
-    _config_args(p)
+    config_args(p, example="study.psd_segment_s=4")
     p.add_argument("--summary", required=True, metavar="FILE", help="the study's summary.parquet")
     p.add_argument("--out", required=True, metavar="FILE", help="force_spectra.parquet to write")
     p.add_argument("--plot", default=None, metavar="PNG", help="the spectra figure to write")
@@ -21,23 +20,19 @@ def add_spectra_command(subparsers) -> None:
 
 
 def cmd_spectra(args: argparse.Namespace) -> int:
+    """Bad input (config, summary, histories, nothing to fit) is a ValueError: one line, exit 2."""
     from icelattice import spectra, study
-    from icelattice.cli_study import _fail, _provenance, stamp_png
+    from icelattice.atomic_io import stamp_png
+    from icelattice.cli_study import _provenance
     from icelattice.parquet_io import read_parquet_checked, write_parquet_atomic
 
-    try:
-        cfg = load_config(args.config, args.overrides)
-    except ConfigError as exc:
-        return _fail("spectra", str(exc))
+    cfg = load_config(args.config, args.overrides)
     summary_path = Path(args.summary)
-    try:
-        summary = read_parquet_checked(summary_path, study.SUMMARY_REQUIRED + ("run_dir",))
-        # run folders are stored relative to the study tables' folder
-        summary["run_dir"] = [str(summary_path.parent / d) for d in summary["run_dir"]]
-        bands = spectra.spectrum_bands(study.history_paths(summary), cfg["study"]["psd_segment_s"])
-        fit = spectra.fit_karna(bands)
-    except ValueError as exc:
-        return _fail("spectra", str(exc))
+    summary = read_parquet_checked(summary_path, study.SUMMARY_REQUIRED + ("run_dir",))
+    # run folders are stored relative to the study tables' folder
+    summary["run_dir"] = [str(summary_path.parent / d) for d in summary["run_dir"]]
+    bands = spectra.spectrum_bands(study.history_paths(summary), cfg["study"]["psd_segment_s"])
+    fit = spectra.fit_karna(bands)
     bands = spectra.add_karna(bands, fit)
     meta = _provenance(cfg) | {"table": "force_spectra",
                                "karna_fit": {k: float(v) for k, v in fit.items()}}
