@@ -115,10 +115,31 @@ def test_every_bad_key_is_named_at_once():
 
 
 def test_good_values_at_the_range_ends_pass():
-    cfg = resolve_config({}, ["solver.alpha=0.3333333333333333", "solver.alpha=0", "contact.mu_ice=2",
+    cfg = resolve_config({}, ["solver.alpha=0", "contact.mu_ice=2",
                               "contact.mu_structure=0", "study.realisations=3.0",
                               "structure.kind=inclined", "structure.angle_deg=-60", "structure.center_y_m=0"])
     assert cfg["study"]["realisations"] == 3 and isinstance(cfg["study"]["realisations"], int)
+    assert cfg["solver"]["alpha"] == 0.0 and cfg["contact"]["mu_ice"] == 2
+
+
+def test_alpha_upper_bound_is_one_third():
+    """alpha = 1/3 (the top of HHT's range, paper section 3.2) is accepted on its own and
+    builds an HHT stepper; 1/3 + 1e-9 is refused naming the key and the range (1e-9 is far
+    above the float rounding of 1/3, 5.6e-17, so no tolerance may let it through)."""
+    cfg = resolve_config({}, ["solver.alpha=0.3333333333333333"])
+    assert cfg["solver"]["alpha"] == 1.0 / 3.0
+    from icelattice.scene import build_scene
+    from icelattice.simulate import simulate
+
+    small = resolve_config({}, ["solver.alpha=0.3333333333333333", "sheet.length_m=3",
+                                "sheet.width_m=2"])
+    scene = build_scene(small, sample_sheet(small, 0), 0.1)
+    assert scene.alpha == 1.0 / 3.0
+    assert simulate(scene, n_steps=3).status == "ok"  # the stepper takes it too
+    with pytest.raises(ConfigError) as exc:
+        resolve_config({}, [f"solver.alpha={1.0 / 3.0 + 1e-9!r}"])
+    assert "'solver.alpha' = 0.33333333433333334" in str(exc.value)
+    assert "[0, 0.333333]" in str(exc.value)
 
 
 BAD_FILES = [

@@ -37,15 +37,8 @@ def test_realisation_seeds_are_distinct_and_key_sensitive():
     assert study.realisation_seed(2008, 0, 0) != study.realisation_seed(2009, 0, 0)
 
 
-def test_realisation_seeds_do_not_depend_on_batching_or_order():
-    n = 23
-    direct = {r: study.realisation_seed(2008, 3, r) for r in range(n)}
-    for size in (1, 2, 5, 7, 23, 100):
-        got = {}
-        for first, count in reversed(study.batches(n, size)):  # any scheduling order
-            for r in range(first, first + count):
-                got[r] = study.realisation_seed(2008, 3, r)
-        assert got == direct
+# Independence of batching and scheduling is checked on the numbers themselves (sheets,
+# histories and summaries of the smoke study at batch sizes 1 and 3): tests/test_batching.py.
 
 
 def test_realisation_seed_rejects_negative_keys():

@@ -145,9 +145,14 @@ def test_study_tables_content(smoke_run):
         rows = summary[np.isclose(summary.velocity_m_s, v)]
         assert rows.realisation.tolist() == list(range(n))
         assert rows.seed.tolist() == [study.realisation_seed(SMOKE["study"]["seed"], vi, r) for r in range(n)]
-    assert set(summary.status) <= {"ok"} | set(summary.status)  # failures are rows, never dropped
+    # every realisation is a row (counted above); the smoke sheets are small and stable at
+    # dt = T_crit / 10 and no fault is injected, so each one must have finished "ok"
+    assert summary.status.tolist() == ["ok"] * (N_V * n), summary[["realisation", "status", "reason"]]
+    assert (summary.reason.fillna("") == "").all()
+    assert (summary.peak_force_N > 0).all() and (summary.n_steps > 0).all()
     st = read_parquet_checked(res / "statistics.parquet", ["velocity_m_s", "n_total", "n_ok", "n_failed"])
     assert st.n_total.tolist() == [n] * N_V and (st.n_ok + st.n_failed == st.n_total).all()
+    assert st.n_ok.tolist() == [n] * N_V and st.n_failed.tolist() == [0] * N_V
     meta = read_parquet_metadata(res / "summary.parquet")
     resolved = load_config(res / "config.yaml")
     assert meta["config_hash"] == config_hash(resolved) == config_hash(SMOKE)
