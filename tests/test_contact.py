@@ -313,8 +313,11 @@ def test_no_penetration_of_the_structure(kind, extra):
 
 @pytest.mark.parametrize("case", ["block-slide", "wall", "inclined20-corner"])
 def test_tangential_force_stays_in_the_friction_cone(case):
-    """Coulomb (eqs. 11-12): |lambda_t| <= mu lambda_n node by node, so the recorded totals
-    obey |force_tangential_N| <= mu_structure force_normal_N at every recorded step."""
+    """The recorded totals obey |force_tangential_N| <= mu_structure force_normal_N at every
+    recorded step. This is only a consequence of the cone: update_contacts reports node
+    forces already on it, and nodes sliding to +y and -y cancel in the sum, so this check
+    alone would not catch a wrong multiplier; the node-by-node, step-by-step check from
+    m a - f is tests/test_friction_cone.py."""
     if case == "block-slide":
         s = block_scene("explicit", 0.0, fy=2.0 * MU * PRESS)
         h = simulate(s, n_steps=100).history
