@@ -495,7 +495,10 @@ def test_fragment_collision_lips_conserve_momentum(mu_ice):
     p0 = P[0, 0]
     assert p0 == pytest.approx(sh.mass_kg[:na].sum() * 1.0)
     assert np.abs(P - P[0]).max() <= 1e-7 * p0
-    assert PA[-1, 0] < 0.5 * p0  # momentum went over to B
+    # equal bodies, restitution e: A keeps p0 (1 - e) / 2 of the momentum, so PA < p0 / 2 iff
+    # e > 0 (it bounces; a plastic collision leaves p0 / 2 to each), PA >= 0 iff e <= 1 (no
+    # energy created); 1e-3 p0 for the vibration the fragments carry away
+    assert -1e-3 * p0 <= PA[-1, 0] < 0.5 * p0
     assert dist[-1] > dist.min()  # and they separate again
 
 
@@ -557,7 +560,12 @@ def test_friction_between_fragments_takes_mu_times_the_normal_impulse():
         assert np.abs(P - P[0]).max() <= 1e-7 * abs(P[0, 0])
         d_vn = v_rel[0, 0] - v_rel[-1, 0]
         d_vt = v_rel[0, 1] - v_rel[-1, 1]
-        assert d_vn > 1.5  # a bouncing collision (restitution ~0.8)
+        # d_vn = (1 + e) v_n0 with v_n0 = 1 m/s and restitution e: a plastic collision gives
+        # 1, e <= 1 (no energy created) at most 2. The lips' own dashpot is light (a single
+        # pair's e = exp(-pi zeta) = 0.97 at zeta = 0.01); the rest is what the fragments'
+        # vibrations carry away, which has no closed form: measured e = 0.8-0.9. The lower
+        # bound 1.5 (e > 0.5) is a regression pin on that measurement, not a derivation.
+        assert 1.5 < d_vn <= 2.0 + 1e-6
         ratio[mu] = d_vt / d_vn
         fric = h.friction_dissipated_J.values
         if mu == 0.0:
