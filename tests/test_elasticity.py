@@ -311,14 +311,21 @@ def test_perturbed_lattice_meets_its_calibration(perturbed_moduli, calibration):
     and statistically isotropic (C11 - C12 = 2 mu within 2 %, nu = 1/4 within 5 %).
 
     Measured (seed 2008, 60 x 60): C11 = -2.9 % ("paper"), plane-strain E = -4.1..-4.7 %
-    over seeds ("youngs"): the relaxation softens the lattice below the affine
-    calibration; the 5 % bound holds with a thin margin for "youngs".
+    over seeds ("youngs"). What is expected from theory: the calibration is exact for the
+    affine field under isotropic strain (test_material) and holds on average for the other
+    strains, and the non-affine relaxation can only lower the energy (minimum potential
+    energy with the boundary prescribed), so the relaxed moduli lie below the target: the
+    upper bound (+ 0.1 % for the randomness of the affine part over the region) checks
+    that sign. How far below has no closed form: the lower bound -5 % is a regression pin
+    on the measured -4.7 %, with a thin margin, and the README's "within 5 %" is this
+    measurement, not a theorem.
     """
     m, nonaffine = perturbed_moduli[calibration]
     # the interior did relax: the field is not affine
     assert min(nonaffine.values()) > 1e-3
     target = m["C11"] if calibration == "paper" else m["E"]
-    assert target == pytest.approx(E_CONFIG, rel=0.05)
+    assert target == pytest.approx(E_CONFIG, rel=0.05)  # regression pin (see above)
+    assert target <= E_CONFIG * (1 + 1e-3)  # relaxation softens
     assert m["C11"] - m["C12"] == pytest.approx(2.0 * m["mu"], rel=0.02)
     assert m["nu"] == pytest.approx(0.25, rel=0.05)
 

@@ -163,7 +163,12 @@ def test_hht_at_large_time_steps(tmp_path, integrator, dt_factor):
     if outcome != "ok":
         assert row["reason"].startswith("diverged at step")
         assert any(w in row["reason"] for w in ("energy", "non-finite", "implicit solve"))
-    # what this sheet does today: stable at T_crit, energy blow-up caught at 5 T_crit
+    # A regression pin, not a derivation: HHT's unconditional stability holds for linear
+    # problems (paper, section 3.2); with breaking, contact and (one-solve) frozen element
+    # directions, whose error grows with the rotation per step (tests/test_hht_nonlinear.py),
+    # nothing predicts the outcome at 5 T_crit, and the contract above accepts either. This
+    # line records what this sheet does today (stable at T_crit, the energy blow-up caught
+    # at 5 T_crit) so that a change of behaviour is noticed and looked at.
     assert outcome == ("ok" if dt_factor == 1.0 else "diverged")
 
 

@@ -338,7 +338,18 @@ def test_smoke_outputs(smoke_run):
     assert (ok.peak_memory_MB > 50).all() and (ok.energy_balance_error < 0.02).all()
     # the same sheet for every setting of a spacing, another one at the other spacing
     assert ok.groupby("spacing_m").seed.nunique().tolist() == [1, 1]
-    assert (ok.peak_force_rel_error[~ok.is_reference] > 0).all()  # not the same run twice
+    # the error columns are what they say: recomputed here from the table's own peaks,
+    # against the reference of the same spacing (same sheet)
+    peaks = table.set_index("setting").peak_force_N
+    for _, r in ok[~ok.is_reference].iterrows():
+        assert r.reference_setting in set(ref.setting)
+        assert table.set_index("setting").spacing_m[r.reference_setting] == r.spacing_m
+        f0 = peaks[r.reference_setting]
+        assert r.peak_force_rel_error == pytest.approx(abs(r.peak_force_N - f0) / f0, rel=1e-12)
+    # and no setting is the reference run again: every other setting changes the integrator,
+    # dt or spacing, so its force history differs (a positive L2 distance to the reference)
+    assert (ok.force_l2_rel_error[~ok.is_reference] > 0).all()
+    assert (ok.force_l2_rel_error[ok.is_reference] == 0).all()
     sp = read_parquet_checked(res / to.SPACING_TABLE, ["spacing_m", "setting_key", "peak_force_mean_N"])
     assert set(sp.spacing_m) == {1.0, 2.0} and "explicit_dt0.05" in set(sp.setting_key)
     md = (res / to.RECOMMENDATION_TABLE).read_text()
