@@ -135,8 +135,9 @@ def test_damped_oscillator_follows_its_recurrence(integrator, alpha):
     u, t, _ = run_two_nodes(integrator, alpha, zeta, dt, n)
     ref = replica_verlet(zeta, dt, n) if integrator == "explicit" else replica_hht(alpha, zeta, dt, n)
     assert np.abs(u - ref).max() <= 1e-9 * 1e-3, np.abs(u - ref).max()
-    # and a replica with the dashpot left out of the matrix (or at the wrong velocity) differs
-    assert np.abs(ref - replica_hht(alpha, 0.0, dt, n)).max() > 1e-2 * 1e-3
+    # the test can tell: the same scheme without the dashpot differs by far more than 1e-9
+    undamped = replica_verlet(0.0, dt, n) if integrator == "explicit" else replica_hht(alpha, 0.0, dt, n)
+    assert np.abs(ref - undamped).max() > 1e-2 * 1e-3
 
 
 def energy_books_check(res, zeta, tol, resid_tol=5e-3):

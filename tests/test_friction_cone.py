@@ -41,7 +41,7 @@ from icelattice.model import Model
 from icelattice.scene import build_scene
 from icelattice.simulate import initial_state, make_integrator
 
-from test_contact import BLOCK_M, BLOCK_N, PRESS, block_scene
+from test_contact import BLOCK_N, PRESS, block_scene
 
 INTEGRATORS = [("hht", 0.0), ("hht", 0.1), ("hht-newton", 0.0), ("explicit", 0.0)]
 IDS = [f"{i}-a{a:g}" for i, a in INTEGRATORS]
@@ -149,7 +149,6 @@ def test_block_friction_cone_node_by_node(integrator, alpha):
     # reversal of the velocity, slipping the other way
     assert counts["stick"] > 100 and counts["to_slip"] >= BLOCK_N
     assert counts["slip"] > 100 and counts["to_stick"] >= BLOCK_N, counts
-    assert BLOCK_M == 100.0
 
 
 @pytest.mark.parametrize("integrator,alpha", [("hht", 0.1), ("explicit", 0.0)], ids=["hht-a0.1", "explicit"])

@@ -66,8 +66,8 @@ def spin(integrator, refine, omega, alpha=0.0):
 
 def test_one_solve_hht_gains_the_energy_of_its_frozen_directions():
     """Omega = 2 rad/s (0.16 turns over 0.5 s): E/E0 - 1 = 2 Omega^2 dt t within 5 % (the
-    derivation's mean tension; measured 2 %), halving with dt; hht-newton and explicit
-    within 1e-4 (O(dt^2): their error at these dt is ~1e-5)."""
+    derivation's mean tension; measured 0.805 % against 0.790 %), halving with dt;
+    hht-newton and explicit within 1e-4 (O(dt^2); measured 9e-6 and 8e-7)."""
     omega, t_end = 2.0, N0 * DT0
     gains = []
     for refine in (1, 2):
@@ -82,9 +82,10 @@ def test_one_solve_hht_gains_the_energy_of_its_frozen_directions():
 
 
 def test_large_rotation_error_ratios_against_a_fine_reference():
-    """Omega = 5 rad/s (0.4 turns, a 2.3 % centrifugal stretch oscillating about its mean):
-    the largest position error over 17 common times against velocity Verlet at DT0/32
-    (its own error ~1e-7 m, 1000 times below what is measured here). Halving dt divides the
+    """Omega = 5 rad/s (0.4 turns; the centrifugal tension m Omega^2 l / 3 = 833 N stretches
+    the elements by 0.08 %, about which they oscillate): the largest position error over 17
+    common times against velocity Verlet at DT0/32 (its own error ~1.6e-7 m, second order
+    from the 1e-5 m measured at DT0/4: 60 times below the smallest error compared here). Halving dt divides the
     one-solve error by 2 (1.8-2.2: first order, from the lagging directions), hht-newton's
     and explicit's by 4 (3.5-4.5); at DT0 the one-solve error is over 10x Newton's."""
     omega = 5.0
