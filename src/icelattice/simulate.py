@@ -117,12 +117,16 @@ def initial_state(scene: Scene, model: Model, x0=None, v0=None) -> State:
 
 
 def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
-             raise_on_divergence: bool = True, n_steps: int | None = None) -> Result:
+             raise_on_divergence: bool = True, n_steps: int | None = None,
+             observer=None) -> Result:
     """Integrate ``scene`` to its end time (or ``n_steps``); see the module docstring.
 
     ``x0, v0`` (N, 2) override the initial positions/velocities (tests use them
     for free vibration). With ``raise_on_divergence=False`` a diverged run
     returns its history up to the failure with ``status = "diverged"``.
+    ``observer(step, state, model)``, if given, is called after every step
+    (contact sets updated, before the divergence checks); tests use it to look
+    at every step's contact state. It must not change the state.
     """
     t_setup = time.perf_counter()
     model = Model(scene, implicit=scene.integrator != "explicit")
@@ -212,6 +216,8 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
             if imp or stick:
                 x_old[:] = s.x
             integ.after_contact(s)
+            if observer is not None:
+                observer(step, s, model)
             if fnorm > peak_force:
                 peak_force, peak_time, peak_step = float(fnorm), s.t, step
                 peak_x[:] = s.x

@@ -201,7 +201,7 @@ def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n
             g, s = gap_to_segments(x[i, 0], x[i, 1], segments, normals, depth)
             if s < 0 or g >= 0.0:
                 continue
-            # caught behind the structure: put back, remove normal velocity
+            # caught behind the structure: put back on it
             nx = normals[s, 0]
             ny = normals[s, 1]
             if -g > max_pen:
@@ -209,14 +209,20 @@ def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n
             x[i, 0] -= g * nx
             x[i, 1] -= g * ny
             vn = v[i, 0] * nx + v[i, 1] * ny
-            if vn < 0.0:
-                impact += 0.5 * mass[i] * vn * vn
-                v[i, 0] -= vn * nx
-                v[i, 1] -= vn * ny
+            if vn >= 0.0:
+                # already moving back into the ice (the lattice pulled it back within the
+                # step): it leaves the structure, so it stays free; a contact node must
+                # have v.n = 0, or it would drift off while counted in contact
+                continue
+            # impact: the normal velocity is removed, and the acceleration satisfies the
+            # contact constraint a.n = 0 (eq. 13); the next multiplier update releases the
+            # node if the structure would have to pull it
+            impact += 0.5 * mass[i] * vn * vn
+            v[i, 0] -= vn * nx
+            v[i, 1] -= vn * ny
             an = a[i, 0] * nx + a[i, 1] * ny
-            if an < 0.0:
-                a[i, 0] -= an * nx
-                a[i, 1] -= an * ny
+            a[i, 0] -= an * nx
+            a[i, 1] -= an * ny
             seg[i] = s
             # tangential impulse of the catch is bounded by mu x the normal impulse
             vt = -v[i, 0] * ny + v[i, 1] * nx

@@ -49,6 +49,14 @@ class HHT:
         self.newton_tol = newton_tol
         self.newton_max_iter = newton_max_iter
         n = model.n
+        # round-off floor of the Newton residual (N): an element force k (l - l0) carries an
+        # error of ~eps k |x| from positions of magnitude |x|; a node sums up to 6 of them and
+        # the norm runs over 2N components. A state without forces (a sheet in rigid motion)
+        # converges at this floor instead of chasing round-off below newton_tol x 0.
+        sh = model.scene.sheet
+        x_scale = float(np.abs(sh.positions_m).max()) + float(sh.l0_m.max()) + 1.0
+        self.newton_floor = (16.0 * np.finfo(float).eps * float(sh.k_N_m.max()) * x_scale
+                             * np.sqrt(2.0 * n))
         self.xt, self.vt, self.b, self.fl, self.vp = (np.zeros((n, 2)) for _ in range(5))
         self.f_old, self.r, self.z, self.p, self.q = (np.zeros((n, 2)) for _ in range(5))
         self.da, self.a_prev, self.ffl = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2))
@@ -132,7 +140,7 @@ class HHT:
                 rn = float(np.sqrt(np.sum(self.r * self.r)))
                 scale = max(scale, float(np.sqrt(np.sum(s.f * s.f))),
                             float(np.sqrt(np.sum(self.f_old * self.f_old))))
-                if rn <= self.newton_tol * scale or rn == 0.0:
+                if rn <= self.newton_tol * scale + self.newton_floor:
                     break
                 if it == self.newton_max_iter:
                     raise SolverDivergence(f"Newton did not converge in {self.newton_max_iter} "
