@@ -62,5 +62,5 @@ solver:
   cg_max_iter: 500
   newton_tol: 1.0e-8
   newton_max_iter: 20
-  energy_tolerance: 0.5          # divergence when energy exceeds work by this fraction (plus a floor)
+  energy_tolerance: 0.05         # diverged when the energy residual (energy created) exceeds this fraction of the energy put in
   n_snapshots: 6                 # crack-pattern snapshots per run (plus the peak)

@@ -18,9 +18,12 @@ back what it wrote. Criteria:
 - *clear stop*: status "diverged" or "failed" with a reason naming the cause, the
   history written up to the stop (if any) finite, no summary number passed off as valid.
 
-Two extremes fail this today and are marked xfail (strict, with the numbers): the explicit
-limit does not count stiff crack-lip springs, and HHT at dt = T_crit on the paper's sheet
-creates energy through crack-lip friction (see their reasons).
+Two extremes used to fail this (strict xfails until the compiled-engine issue): the
+explicit limit did not count stiff crack-lip springs (it does now: every element at
+max(k, k_lip), checked against dense eigen-solves), and HHT at dt = T_crit on the paper's
+sheet created 36-41 % of the energy put in through crack-lip friction held at the
+predicted state (the lips now act implicitly in the step). A run that creates more than
+solver.energy_tolerance (5 %) of the energy put in stops as "diverged".
 
 The 1,000,000-node sheet is left to benchmarks/bench_scaling.py.
 """
@@ -33,11 +36,11 @@ import numpy as np
 import pytest
 
 from icelattice.config import resolve_config
-from icelattice.integrators.explicit import stable_time_step
+from icelattice.integrators.explicit import scene_time_step_limit, stable_time_step
 from icelattice.parquet_io import read_parquet_checked
 from icelattice.run import run_realisation
 from icelattice.sampling import sample_sheet
-from icelattice.scene import critical_time
+from icelattice.scene import build_scene, critical_time
 
 SEED = 3
 GAIN_TOL = 0.01  # at dt = T_crit/10
@@ -126,8 +129,8 @@ def test_extreme_velocities(tmp_path, integrator, velocity):
 # --------------------------------------------------------------------------- time step
 
 def _explicit_limit_factor(cfg, sheet):
-    lim = stable_time_step(sheet.positions_m, sheet.mass_kg, sheet.elements, sheet.k_N_m,
-                           sheet.c_N_s_m)
+    """The explicit integrator's limit for this sheet's scene (lattice and crack lips)."""
+    lim = scene_time_step_limit(build_scene(cfg, sheet, 0.5))
     return lim / critical_time(sheet.spacing_m, cfg["material"]["density_kg_m3"],
                                cfg["material"]["youngs_modulus_Pa"])
 
@@ -240,11 +243,63 @@ def test_too_thin_a_sheet_is_a_clear_config_error():
         _config({"sheet.spacing_m": 1.0}, width=0.5)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "solver: the explicit limit (integrators.explicit.stable_time_step) counts the lattice "
-    "elements only, not the crack-lip springs (k_lip = contact.lip_stiffness_factor x k): with "
-    "factor 10 the explicit scheme at 0.3 T_crit (limit ~0.55 T_crit) runs to the end gaining "
-    "~9 % of the energy put in (> 5 %), and diverges at 0.5 T_crit, instead of being refused"))
+def _dense_limit(sheet, k_state):
+    """2 / omega_max of K x = omega^2 M x by a dense eigen-solve, K = sum_e k_state_e u u^T
+    at the sheet's positions (k_state_e = 0: the pair carries nothing)."""
+    import scipy.linalg as sla
+
+    n = sheet.n_nodes
+    K = np.zeros((2 * n, 2 * n))
+    for (i, j), ke in zip(sheet.elements, k_state):
+        d = sheet.positions_m[j] - sheet.positions_m[i]
+        u = d / np.hypot(*d)
+        b = ke * np.outer(u, u)
+        for p, q, sgn in ((i, i, 1), (j, j, 1), (i, j, -1), (j, i, -1)):
+            K[2 * p:2 * p + 2, 2 * q:2 * q + 2] += sgn * b
+    m = np.repeat(sheet.mass_kg, 2)
+    return 2.0 / math.sqrt(sla.eigh(K, np.diag(m), eigvals_only=True).max())
+
+
+@pytest.mark.parametrize("factor", [1.0, 10.0])
+def test_explicit_limit_counts_the_crack_lips(factor):
+    """Dense eigen-solves of a 5 m x 4 m sheet (~30 nodes) with lips active: random sets of
+    broken elements whose lips touch (stiffness factor x k_reg on those pairs), the rest
+    intact. The limit with lips is safe for every such state (<= the dense limit, to the
+    eigen-solver's round-off 1e-9) and exact for the state of the envelope (every element
+    at max(k_e, k_lip)); the lattice-only limit is not safe once lips are stiffer than the
+    elements they replace (factor 10)."""
+    cfg = _config({"material.damping_ratio": 0.0, "contact.lip_stiffness_factor": factor},
+                  length=5.0, width=4.0)
+    sheet = sample_sheet(cfg, SEED)
+    scene = build_scene(cfg, sheet, 0.5)
+    k_lip = scene.k_lip_N_m
+    with_lips = scene_time_step_limit(scene)
+    lattice_only = stable_time_step(sheet.positions_m, sheet.mass_kg, sheet.elements,
+                                    sheet.k_N_m, sheet.c_N_s_m)
+    rng = np.random.default_rng(7)
+    dense = []
+    for frac in (0.1, 0.3, 0.6, 1.0):
+        broken = rng.random(sheet.n_elements) < frac
+        dense.append(_dense_limit(sheet, np.where(broken, k_lip, sheet.k_N_m)))
+        assert with_lips <= dense[-1] * (1.0 + 1e-9), (frac, with_lips, dense[-1])
+    envelope = _dense_limit(sheet, np.maximum(sheet.k_N_m, k_lip))
+    assert with_lips == pytest.approx(envelope, rel=1e-9)
+    if factor > 1.5:
+        assert lattice_only > min(dense) * 1.5  # the old limit: unstable with the lips on
+    else:
+        # k_lip = k_reg: the envelope lifts the softer half of the Gaussian k to k_reg
+        # (cov 0.1), so the limit drops by at most ~sqrt(1.3) and never rises
+        assert lattice_only / 1.2 < with_lips <= lattice_only * (1.0 + 1e-9)
+        # and with the default damping too: the lips never raise the limit (their dashpot
+        # ratio c_lip/k_lip joins the elements' max(c/k), it does not replace it)
+        damped = _config({"contact.lip_stiffness_factor": factor}, length=5.0, width=4.0)
+        dsheet = sample_sheet(damped, SEED)
+        assert dsheet.c_N_s_m.any()
+        assert scene_time_step_limit(build_scene(damped, dsheet, 0.5)) <= stable_time_step(
+            dsheet.positions_m, dsheet.mass_kg, dsheet.elements, dsheet.k_N_m,
+            dsheet.c_N_s_m) * (1.0 + 1e-12)
+
+
 def test_explicit_with_stiff_crack_lips_is_refused_or_consistent(tmp_path):
     row, hist, _, _ = run_case(tmp_path, {"solver.integrator": "explicit", "solver.dt_factor": 0.3,
                                           "contact.lip_stiffness_factor": 10.0})
@@ -253,16 +308,38 @@ def test_explicit_with_stiff_crack_lips_is_refused_or_consistent(tmp_path):
 
 
 @pytest.mark.parametrize("integrator", ["hht", "hht-newton"])
-@pytest.mark.xfail(strict=True, reason=(
-    "solver: HHT at dt = T_crit on the paper's 70 m x 40 m sheet (h = 1 m, 0.5 m/s, 2 s) "
-    "finishes with status 'ok' having created 25-49 % of the energy put in (the trade-off "
-    "study's two sheets; 36 % (hht) and 41 % (hht-newton) on this one), below "
-    "solver.energy_tolerance = 0.5 so not flagged; with contact.mu_ice = 0 it is ~4 %: the "
-    "crack-lip friction, held at the predicted state, does work at large steps. At T_crit/2 the "
-    "residual is negative (dissipation), as it should be"))
 def test_hht_at_t_crit_on_the_paper_sheet(tmp_path, integrator):
+    """dt = T_crit on the paper's 70 m x 40 m sheet (h = 1 m, 0.5 m/s, 2 s). The crack lips
+    act implicitly in the step (their springs, dashpots and friction linearised about the
+    predictors, in the matrix): measured residual -8.5 % (hht) and -9.3 % (hht-newton) of
+    the energy put in, algorithmic damping. With the lips held at the predicted state only,
+    it finished "ok" having created 36 % and 41 %."""
     cfg = resolve_config({"loading": {"end_time_s": 2.0},
                           "solver": {"integrator": integrator, "dt_factor": 1.0, "n_snapshots": 0}})
     row = run_realisation(cfg, sample_sheet(cfg, 2008), 0.5, tmp_path / "run", seed=2008)
     hist = read_parquet_checked(tmp_path / "run" / "history.parquet")
     finishes_or_stops_clearly(row, hist, loss_tol=LOSS_TOL_HHT)
+
+
+def test_energy_created_beyond_the_tolerance_is_diverged(tmp_path):
+    """hht-newton at 5 T_crit on the small sheet creates energy (its lips are linearised
+    over a step 5x their explicit limit). With solver.energy_tolerance = 0.05 (the default)
+    the run stops "diverged", naming the residual; with the check out of the way (100) the
+    same run finishes "ok" having created > 5 % of the energy put in. The residual (which
+    also counts what the books say was dissipated) stops it before its mechanical energy
+    alone exceeds the energy put in by 5 %, the check that was there before."""
+    row, hist, _, _ = run_case(tmp_path / "a", {"solver.integrator": "hht-newton",
+                                                "solver.dt_factor": 5.0})
+    assert_clear_stop(row, hist, "energy residual", "solver.energy_tolerance = 0.05",
+                      "energy put in")
+    stop_step = int(str(row["reason"]).split("diverged at step ")[1].split()[0])
+    loose, lhist, _, _ = run_case(tmp_path / "b", {"solver.integrator": "hht-newton",
+                                                   "solver.dt_factor": 5.0,
+                                                   "solver.energy_tolerance": 100.0})
+    assert loose["status"] == "ok", loose["reason"]
+    gain, _ = _energy_range(lhist)
+    assert gain > 0.05
+    put_in = lhist["external_work_J"] + lhist["initial_energy_J"]
+    mech = lhist["kinetic_energy_J"] + lhist["strain_energy_J"]
+    over = lhist["step"][mech > 1.05 * put_in]
+    assert over.empty or stop_step < int(over.iloc[0]), (stop_step, over.tolist())

@@ -70,6 +70,43 @@ def pcg(diag, off, elements, ctype, cnorm, b, x, tol, max_iter, r, z, p, q, dinv
     """Solve ``P A P x = P b`` in place, starting from ``x`` (warm start).
 
     diag, off, elements: the matrix (:class:`~icelattice.assembly.SystemMatrix`);
+    see :func:`pcg_pairs` for the rest.
+    """
+    return pcg_pairs(diag, off, elements, _NO_PAIRS, _NO_BLOCKS, 0, ctype, cnorm, b, x, tol,
+                     max_iter, r, z, p, q, dinv)
+
+
+_NO_PAIRS = np.zeros((0, 2), dtype=np.int64)
+_NO_BLOCKS = np.zeros((0, 3))
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def _pair_matvec(pairs, pblk, n_pairs, x, y):
+    """y -= the off-diagonal pair blocks times x (their diagonal is in ``diag``)."""
+    for q in range(n_pairs):
+        i = pairs[q, 0]
+        j = pairs[q, 1]
+        bxx = pblk[q, 0]
+        bxy = pblk[q, 1]
+        byy = pblk[q, 2]
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xj0 = x[j, 0]
+        xj1 = x[j, 1]
+        y[i, 0] -= bxx * xj0 + bxy * xj1
+        y[i, 1] -= bxy * xj0 + byy * xj1
+        y[j, 0] -= bxx * xi0 + bxy * xi1
+        y[j, 1] -= bxy * xi0 + byy * xi1
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def pcg_pairs(diag, off, elements, pairs, pblk, n_pairs, ctype, cnorm, b, x, tol, max_iter,
+              r, z, p, q, dinv):
+    """:func:`pcg` on the element matrix plus extra node-pair blocks (crack lips).
+
+    diag (N, 3) must already hold the pairs' diagonal share
+    (:func:`icelattice.contact.lips.pair_diag`); pairs (P, 2), pblk (P, 3): the pair
+    blocks, the first ``n_pairs`` used (the off-diagonal block of a pair is ``-pblk``);
     r, z, p, q : (N, 2) and
     dinv : (N, 3) work arrays. Converged when
     ``||P(b - A x)|| <= tol * ||P b||``.
@@ -80,6 +117,7 @@ def pcg(diag, off, elements, ctype, cnorm, b, x, tol, max_iter, r, z, p, q, dinv
     block_jacobi(diag, ctype, cnorm, dinv)
     project(x, ctype, cnorm)
     matvec(diag, off, elements, x, q)
+    _pair_matvec(pairs, pblk, n_pairs, x, q)
     for i in range(n):
         z[i, 0] = b[i, 0]
         z[i, 1] = b[i, 1]
@@ -108,6 +146,7 @@ def pcg(diag, off, elements, ctype, cnorm, b, x, tol, max_iter, r, z, p, q, dinv
         rz += r[i, 0] * z0 + r[i, 1] * z1
     for it in range(1, max_iter + 1):
         matvec(diag, off, elements, p, q)
+        _pair_matvec(pairs, pblk, n_pairs, p, q)
         project(q, ctype, cnorm)
         pq = 0.0
         for i in range(n):

@@ -50,7 +50,7 @@ class Scene:
     cg_max_iter: int = 500
     newton_tol: float = 1e-8
     newton_max_iter: int = 20
-    energy_tolerance: float = 0.5
+    energy_tolerance: float = 0.05
     n_snapshots: int = 6
     contact_enabled: bool = True
     lips_enabled: bool = True

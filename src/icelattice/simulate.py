@@ -19,8 +19,10 @@ columns"), each from its own mechanism:
 - residual: ``everything above - (initial energy + work)``: the energy the
   integrator itself added, negative where it dissipated (alpha > 0).
 
-A run that produces NaN, or whose mechanical energy grows beyond the energy
-put in, stops with :class:`SimulationDiverged` naming the step, time and reason.
+A run that produces NaN, or whose energy residual (energy the integrator
+created) exceeds ``solver.energy_tolerance`` of the energy put in (initial
+energy plus the external work done so far, plus a small floor), stops with
+:class:`SimulationDiverged` naming the step, time and reason.
 """
 from __future__ import annotations
 
@@ -146,6 +148,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
 
     ke = kinetic_energy(s.v, model.mass)
     e0 = ke + terms.strain_J
+    energy_floor = _energy_floor(scene)
     acc = dict(damp=0.0, fric=0.0, frac=terms.fracture_J, impact=0.0, work=0.0)
     p_damp_old = terms.damping_W
     reaction_old = -s.f  # only the pushed rows are used
@@ -221,14 +224,22 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
             if fnorm > peak_force:
                 peak_force, peak_time, peak_step = float(fnorm), s.t, step
                 peak_x[:] = s.x
-            # divergence checks
+            # divergence checks: NaN, and energy the integrator created (the residual)
             ke_now = kinetic_energy(s.v, model.mass)
             mech = ke_now + terms.strain_J
             if not math.isfinite(mech) or not math.isfinite(fnorm):
                 raise SimulationDiverged(step, s.t, "non-finite state (NaN or inf)")
             energy_in = e0 + max(acc["work"], 0.0)
-            floor = 1e-6 * (1.0 + energy_in)
-            if mech > (1.0 + scene.energy_tolerance) * energy_in + floor:
+            resid = (mech + acc["damp"] + acc["fric"] + acc["frac"] + acc["impact"]
+                     - (e0 + acc["work"]))
+            if resid > scene.energy_tolerance * energy_in + energy_floor:
+                raise SimulationDiverged(
+                    step, s.t, f"energy residual {resid:.4e} J (energy the integrator "
+                    f"created) exceeds solver.energy_tolerance = {scene.energy_tolerance:g} "
+                    f"of the energy put in, {energy_in:.4e} J")
+            if mech > (1.0 + scene.energy_tolerance) * energy_in + energy_floor:
+                # more energy than was put in, whatever the books say (e.g. a dashpot
+                # booked as negative damping pumping energy in)
                 raise SimulationDiverged(
                     step, s.t, f"mechanical energy {mech:.4e} J exceeds the energy put in "
                     f"{energy_in:.4e} J by more than solver.energy_tolerance = "
@@ -284,6 +295,18 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
                f"energy residual {summary['energy_residual_J']:.4e} J "
                f"({100 * summary['energy_residual_rel']:.3f} % of the work)")
     return Result(history, breaks, snap, summary, log, status, error)
+
+
+def _energy_floor(scene: Scene) -> float:
+    """Absolute floor (J) of the energy-residual check: what a run may create before any
+    fraction of the energy put in counts, so that the first steps of a run starting from
+    rest (energy put in ~0) are not flagged. One element's strain energy at 1e-3 of its
+    breaking elongation, ``k (1e-3 dl_lim)^2 / 2``: far below the energy of a single
+    break, far above the round-off of the books."""
+    sh = scene.sheet
+    if sh.n_elements == 0:
+        return 1e-12
+    return float(0.5 * np.max(sh.k_N_m) * (1e-3 * np.max(sh.dl_lim_m)) ** 2)
 
 
 def _breaks_frame(model: Model, scene: Scene) -> pd.DataFrame:

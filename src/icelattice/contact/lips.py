@@ -218,6 +218,46 @@ def build_pairs(x, cand, n_cand, cutoff, skin, d_free, contact_len, adj_ptr, adj
     return npair
 
 
+@njit(cache=True, inline="always")
+def _pair_force(x, v, i, j, d_c, k_lip, c_lip, mu, mass, dt):
+    """Eq. 7 for one pair (i, j) with contact distance d_c, at (x, v).
+
+    Returns (state, fn, nx, ny, ft, tx, ty, vt, delta, w): state 0 apart, 1 touching but
+    separating faster than the spring relaxes (no force), 2 pushing; fn the normal force
+    (N), n the unit vector from i to j, ft the signed friction along t = (-ny, nx) acting
+    on i (j gets the opposite), vt the relative tangential velocity (v_j - v_i).t (m/s),
+    delta the overlap (m), w the closing speed (m/s).
+
+    Friction is Coulomb's ``mu fn`` against the relative tangential velocity, capped at
+    the force that would stop the relative slip within one step, ``m_red |vt| / dt``
+    (``m_red`` the pair's reduced mass): the lips then stick instead of chattering.
+    """
+    dx = x[j, 0] - x[i, 0]
+    dy = x[j, 1] - x[i, 1]
+    r = np.sqrt(dx * dx + dy * dy)
+    if r >= d_c or r == 0.0:
+        return 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    nx = dx / r
+    ny = dy / r
+    delta = d_c - r
+    dvx = v[j, 0] - v[i, 0]
+    dvy = v[j, 1] - v[i, 1]
+    w = -(dvx * nx + dvy * ny)  # closing speed
+    fn = k_lip * delta + c_lip * w
+    tx = -ny
+    ty = nx
+    vt = dvx * tx + dvy * ty
+    if fn <= 0.0:
+        return 1, fn, nx, ny, 0.0, tx, ty, vt, delta, w
+    ft = 0.0
+    if mu > 0.0:
+        m_red = mass[i] * mass[j] / (mass[i] + mass[j])
+        ft = min(mu * fn, m_red * abs(vt) / dt)
+        if vt < 0.0:
+            ft = -ft
+    return 2, fn, nx, ny, ft, tx, ty, vt, delta, w
+
+
 @njit(cache=True)
 def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f, ff):
     """Add crack-lip forces to ``f`` (N, 2), and their friction part also to ``ff`` (N, 2).
@@ -240,22 +280,13 @@ def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f, ff):
     for p in range(n_pairs):
         i = pairs[p, 0]
         j = pairs[p, 1]
-        dx = x[j, 0] - x[i, 0]
-        dy = x[j, 1] - x[i, 1]
-        r = np.sqrt(dx * dx + dy * dy)
-        d_c = pair_d[p]
-        if r >= d_c or r == 0.0:
+        st, fn, nx, ny, ft, tx, ty, vt, delta, w = _pair_force(
+            x, v, i, j, pair_d[p], k_lip, c_lip, mu, mass, dt)
+        if st == 0:
             continue
-        nx = dx / r
-        ny = dy / r
-        delta = d_c - r
-        dvx = v[j, 0] - v[i, 0]
-        dvy = v[j, 1] - v[i, 1]
-        w = -(dvx * nx + dvy * ny)  # closing speed
-        fn = k_lip * delta + c_lip * w
         pot += 0.5 * k_lip * delta * delta
         nact += 1
-        if fn <= 0.0:
+        if st == 1:
             # separating faster than the spring relaxes: no pull; the spring's
             # stored energy that is not returned counts as dissipated
             dpow += k_lip * delta * (-w)
@@ -266,13 +297,6 @@ def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f, ff):
         f[j, 0] += fn * nx
         f[j, 1] += fn * ny
         if mu > 0.0:
-            tx = -ny
-            ty = nx
-            vt = dvx * tx + dvy * ty
-            m_red = mass[i] * mass[j] / (mass[i] + mass[j])
-            ft = min(mu * fn, m_red * abs(vt) / dt)
-            if vt < 0.0:
-                ft = -ft
             f[i, 0] += ft * tx
             f[i, 1] += ft * ty
             f[j, 0] -= ft * tx
@@ -283,6 +307,125 @@ def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f, ff):
             ff[j, 1] -= ft * ty
             fpow += ft * vt
     return pot, dpow, fpow, nact
+
+
+@njit(cache=True)
+def lip_forces_implicit(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, cb, cg,
+                        f, ff, pblk, pfr):
+    """:func:`lip_forces` at (x, v) plus the pairs' share of an implicit step's matrix.
+
+    For the HHT step ``x_{n+1} = x + cb a``, ``v_{n+1} = v + cg a`` about the Newmark
+    predictors (x, v), the lip force at the new state is linearised as
+    ``F(x, v) - (cb K_p + cg C_p) a`` per pushing pair, with ``K_p = k_lip n n^T`` and
+    ``C_p = c_lip n n^T + eta t t^T``: the friction is taken as the tangential dashpot
+    ``eta = |ft| / |vt|`` (``m_red / dt``, the cap's limit, at ``vt = 0``) that gives the
+    capped Coulomb force at (x, v). Applied against the *new* relative velocity, it can
+    only dissipate, whatever the step.
+
+    pblk : (P, 3) out, the blocks ``cb K_p + cg C_p`` as (xx, xy, yy) (zero for pairs
+    that do not push); pfr : (P, 3) out, (eta, tx, ty) of each pair (eta = 0: none).
+    Returns the tuple of :func:`lip_forces`.
+    """
+    pot = 0.0
+    dpow = 0.0
+    fpow = 0.0
+    nact = 0
+    for p in range(n_pairs):
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        st, fn, nx, ny, ft, tx, ty, vt, delta, w = _pair_force(
+            x, v, i, j, pair_d[p], k_lip, c_lip, mu, mass, dt)
+        pblk[p, 0] = 0.0
+        pblk[p, 1] = 0.0
+        pblk[p, 2] = 0.0
+        pfr[p, 0] = 0.0
+        if st == 0:
+            continue
+        pot += 0.5 * k_lip * delta * delta
+        nact += 1
+        if st == 1:
+            dpow += k_lip * delta * (-w)
+            continue
+        dpow += c_lip * w * w
+        f[i, 0] -= fn * nx
+        f[i, 1] -= fn * ny
+        f[j, 0] += fn * nx
+        f[j, 1] += fn * ny
+        wn = cb * k_lip + cg * c_lip
+        eta = 0.0
+        if mu > 0.0:
+            if vt != 0.0:
+                eta = ft / vt
+            else:
+                eta = mass[i] * mass[j] / (mass[i] + mass[j]) / dt
+            f[i, 0] += ft * tx
+            f[i, 1] += ft * ty
+            f[j, 0] -= ft * tx
+            f[j, 1] -= ft * ty
+            ff[i, 0] += ft * tx
+            ff[i, 1] += ft * ty
+            ff[j, 0] -= ft * tx
+            ff[j, 1] -= ft * ty
+            fpow += ft * vt
+        we = cg * eta
+        pblk[p, 0] = wn * nx * nx + we * tx * tx
+        pblk[p, 1] = wn * nx * ny + we * tx * ty
+        pblk[p, 2] = wn * ny * ny + we * ty * ty
+        pfr[p, 0] = eta
+        pfr[p, 1] = tx
+        pfr[p, 2] = ty
+    return pot, dpow, fpow, nact
+
+
+@njit(cache=True)
+def lip_friction_at(v, pairs, pfr, n_pairs, ff):
+    """Add the linearised lip friction ``eta ((v_j - v_i).t) t`` (on i; j the opposite) at
+    velocities v (N, 2) to ``ff`` (N, 2), with (eta, t) from :func:`lip_forces_implicit`."""
+    for p in range(n_pairs):
+        eta = pfr[p, 0]
+        if eta == 0.0:
+            continue
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        tx = pfr[p, 1]
+        ty = pfr[p, 2]
+        ft = eta * ((v[j, 0] - v[i, 0]) * tx + (v[j, 1] - v[i, 1]) * ty)
+        ff[i, 0] += ft * tx
+        ff[i, 1] += ft * ty
+        ff[j, 0] -= ft * tx
+        ff[j, 1] -= ft * ty
+
+
+@njit(cache=True)
+def pair_apply(pairs, pblk, n_pairs, a, out):
+    """out -= (pair blocks) a: node i of pair p gets ``-B_p (a_i - a_j)``, node j the
+    opposite (the pairs' part of the implicit matrix times a, moved to a residual)."""
+    for p in range(n_pairs):
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        d0 = a[i, 0] - a[j, 0]
+        d1 = a[i, 1] - a[j, 1]
+        y0 = pblk[p, 0] * d0 + pblk[p, 1] * d1
+        y1 = pblk[p, 1] * d0 + pblk[p, 2] * d1
+        out[i, 0] -= y0
+        out[i, 1] -= y1
+        out[j, 0] += y0
+        out[j, 1] += y1
+
+
+@njit(cache=True)
+def pair_diag(diag, pairs, pblk, n_pairs, out):
+    """out = diag (N, 3) plus the pair blocks on both nodes' diagonals."""
+    for i in range(diag.shape[0]):
+        out[i, 0] = diag[i, 0]
+        out[i, 1] = diag[i, 1]
+        out[i, 2] = diag[i, 2]
+    for p in range(n_pairs):
+        for s in range(2):
+            i = pairs[p, s]
+            out[i, 0] += pblk[p, 0]
+            out[i, 1] += pblk[p, 1]
+            out[i, 2] += pblk[p, 2]
 
 
 @njit(cache=True)
@@ -328,6 +471,9 @@ class LipContacts:
         self.pairs = np.empty((max(64, n_nodes), 2), dtype=np.int64)
         self.pair_d = np.empty(self.pairs.shape[0])
         self.n_pairs = 0
+        # implicit steps: per-pair matrix blocks and friction dashpots (lip_forces_implicit)
+        self.pblk = np.zeros((self.pairs.shape[0], 3))
+        self.pfr = np.zeros((self.pairs.shape[0], 3))
         self.x_ref = np.zeros((n_nodes, 2))
         self.n_builds = 0
         self.n_local_adds = 0
@@ -394,6 +540,12 @@ class LipContacts:
                         self.pairs, self.pair_d, 0, self.known)
         lip_forces(x, x, self.pairs, self.pair_d, 0, self.k_lip, self.c_lip, self.mu,
                    self.mass, self.dt, np.zeros_like(x), np.zeros_like(x))
+        lip_forces_implicit(x, x, self.pairs, self.pair_d, 0, self.k_lip, self.c_lip, self.mu,
+                            self.mass, self.dt, 0.0, 0.0, np.zeros_like(x), np.zeros_like(x),
+                            self.pblk, self.pfr)
+        lip_friction_at(x, self.pairs, self.pfr, 0, np.zeros_like(x))
+        pair_apply(self.pairs, self.pblk, 0, x, np.zeros_like(x))
+        pair_diag(np.zeros((x.shape[0], 3)), self.pairs, self.pblk, 0, np.zeros((x.shape[0], 3)))
         max_displacement2(x, self.x_ref, self.cand, 0)
 
     def _grow(self):
@@ -456,11 +608,8 @@ class LipContacts:
             self._pending_full = True
         self.n_local_adds += 1
 
-    def forces(self, x, v, alive, f, ff):
-        """Add lip forces to f and their friction part to ff (both (N, 2));
-        returns (potential_J, dashpot_W, friction_W, n_active)."""
-        if not self.active:
-            return 0.0, 0.0, 0.0, 0
+    def _maintain(self, x, alive):
+        """Keep the pair list valid at x (rebuilds, local additions)."""
         self._steps_since_build += 1
         if self._dirty or max_displacement2(x, self.x_ref, self.cand, self.n_cand) > (0.5 * self.skin) ** 2 \
                 or (self._pending_full and self._steps_since_build >= self.full_rebuild_every):
@@ -468,5 +617,26 @@ class LipContacts:
             self._rebuild(x, alive)
         elif self._new_nodes or self._both_old_pairs:
             self._add_local(x, alive)
+
+    def forces(self, x, v, alive, f, ff):
+        """Add lip forces to f and their friction part to ff (both (N, 2));
+        returns (potential_J, dashpot_W, friction_W, n_active)."""
+        if not self.active:
+            return 0.0, 0.0, 0.0, 0
+        self._maintain(x, alive)
         return lip_forces(x, v, self.pairs, self.pair_d, self.n_pairs, self.k_lip, self.c_lip,
                           self.mu, self.mass, self.dt, f, ff)
+
+    def forces_implicit(self, x, v, alive, f, ff, cb, cg):
+        """:meth:`forces` at the Newmark predictors (x, v) of an implicit step, plus the
+        pairs' matrix blocks (see :func:`lip_forces_implicit`); the blocks and the
+        friction dashpots are in ``self.pblk``, ``self.pfr`` for the first ``n_pairs``."""
+        if not self.active:
+            return 0.0, 0.0, 0.0, 0
+        self._maintain(x, alive)
+        if self.pblk.shape[0] < self.pairs.shape[0]:
+            self.pblk = np.zeros((self.pairs.shape[0], 3))
+            self.pfr = np.zeros((self.pairs.shape[0], 3))
+        return lip_forces_implicit(x, v, self.pairs, self.pair_d, self.n_pairs, self.k_lip,
+                                   self.c_lip, self.mu, self.mass, self.dt, cb, cg, f, ff,
+                                   self.pblk, self.pfr)

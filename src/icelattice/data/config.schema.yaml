@@ -92,7 +92,7 @@ properties:
       cg_max_iter: {type: integer, minimum: 1, maximum: 100000, default: 500}
       newton_tol: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 1.0e-8, description: "hht-newton: relative residual force"}
       newton_max_iter: {type: integer, minimum: 1, maximum: 1000, default: 20}
-      energy_tolerance: {type: number, exclusiveMinimum: 0, default: 0.5, description: "divergence if energy exceeds work by this fraction of the work (plus a floor)"}
+      energy_tolerance: {type: number, exclusiveMinimum: 0, default: 0.05, description: "status diverged if the energy residual (energy the integrator created) exceeds this fraction of the energy put in (plus a floor); good runs measured <= 1.2e-5 at dt = T_crit/10 and < 4 % at the dt extremes"}
       n_snapshots: {type: integer, minimum: 0, maximum: 1000, default: 6, description: "crack-pattern snapshots per run (plus the peak)"}
   tradeoff:
     # Optional, no default: a config without it (the paper study) is unchanged. The

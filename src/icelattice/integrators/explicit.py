@@ -6,8 +6,9 @@
 
 Conditionally stable: :func:`stable_time_step` computes the limit
 ``2/omega_max (sqrt(1 + zeta^2) - zeta)`` from the lattice's largest
-eigenfrequency (sparse Lanczos on ``M^-1/2 K M^-1/2``) and the dashpots'
-damping ratio at that frequency; the stepper refuses a larger dt.
+eigenfrequency (sparse Lanczos on ``M^-1/2 K M^-1/2``), the crack-lip springs
+counted, and the dashpots' damping ratio at that frequency; the stepper
+refuses a larger dt.
 """
 from __future__ import annotations
 
@@ -37,19 +38,37 @@ def _element_matrix(n_nodes, elements, weights, directions):
     return sp.csr_matrix((vals, (rows, cols)), shape=(2 * n_nodes, 2 * n_nodes))
 
 
-def stable_time_step(positions_m, mass_kg, elements, k, c, alive=None) -> float:
+def stable_time_step(positions_m, mass_kg, elements, k, c, alive=None, *, k_lip=0.0,
+                     c_lip=0.0) -> float:
     """Largest stable central-difference dt (s) of the lattice.
 
     ``omega_max`` is the largest eigenfrequency of ``K x = omega^2 M x`` of the
     intact elements at ``positions_m``; ``zeta`` the dashpots' modal damping
     ratio at omega_max, bounded by ``omega_max max(c/k) / 2``.
+
+    With crack lips (``k_lip`` > 0, N/m; ``c_lip`` N s/m), every element counts with
+    ``max(k, k_lip)`` (the damping ratio bound with the larger of max(c/k) and
+    c_lip/k_lip): a broken element's two lips, when they
+    touch, act along the same node pair with the lip spring instead of the element, never
+    both. So ``K_env = sum_e max(k_e, k_lip) u u^T`` dominates (in the Loewner order) the
+    stiffness of every state in which each lattice pair carries its element, its lip spring
+    or nothing, and its limit is safe for all of them (at the reference geometry, as the
+    lattice's own limit; lips of nodes never joined, across moved fragments, are not
+    covered).
     """
     if alive is None:
         alive = np.ones(elements.shape[0], dtype=bool)
-    el = elements[alive != 0]
+    keep = alive != 0
+    # damping ratio at omega_max: bounded by omega max(c/k) / 2 over every dashpot present
+    ratio = float(np.max(c[keep] / k[keep])) if keep.any() else 0.0
+    if k_lip > 0.0:
+        keep = np.ones(elements.shape[0], dtype=bool)  # any element may become a lip
+        k = np.maximum(k, k_lip)
+        ratio = max(ratio, c_lip / k_lip)
+    el = elements[keep]
     d = positions_m[el[:, 1]] - positions_m[el[:, 0]]
     u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
-    kk = _element_matrix(positions_m.shape[0], el, k[alive != 0], u)
+    kk = _element_matrix(positions_m.shape[0], el, k[keep], u)
     minv = 1.0 / np.sqrt(np.repeat(mass_kg, 2))
     a = sp.diags(minv) @ kk @ sp.diags(minv)
     if a.shape[0] <= 400:
@@ -57,18 +76,25 @@ def stable_time_step(positions_m, mass_kg, elements, k, c, alive=None) -> float:
     else:
         lam = float(spla.eigsh(a, k=1, which="LA", tol=1e-6, return_eigenvectors=False)[0])
     omega = np.sqrt(max(lam, 1e-300))
-    ratio = np.max(c[alive != 0] / k[alive != 0]) if el.size else 0.0
     zeta = 0.5 * omega * ratio
     return float(2.0 / omega * (np.sqrt(1.0 + zeta * zeta) - zeta))
+
+
+def scene_time_step_limit(scene) -> float:
+    """The explicit limit (s) of ``scene``: its sheet's lattice, and the crack-lip springs
+    if the scene models them (see :func:`stable_time_step`)."""
+    sh = scene.sheet
+    lips = scene.lips_enabled and scene.k_lip_N_m > 0.0
+    return stable_time_step(sh.positions_m, sh.mass_kg, sh.elements, sh.k_N_m, sh.c_N_s_m,
+                            k_lip=scene.k_lip_N_m if lips else 0.0,
+                            c_lip=scene.c_lip_N_s_m if lips else 0.0)
 
 
 class Explicit:
     """Velocity-Verlet stepper over a :class:`~icelattice.model.Model`."""
 
     def __init__(self, model, dt, dt_limit=None):
-        sh = model.scene.sheet
-        self.dt_limit = dt_limit if dt_limit is not None else stable_time_step(
-            sh.positions_m, sh.mass_kg, sh.elements, sh.k_N_m, sh.c_N_s_m)
+        self.dt_limit = dt_limit if dt_limit is not None else scene_time_step_limit(model.scene)
         if dt > self.dt_limit:
             raise UnstableTimeStep(
                 f"explicit time step {dt:.4e} s exceeds the stability limit {self.dt_limit:.4e} s "

@@ -12,9 +12,13 @@
 - ``newton=True``: Newton iterations on the nonlinear HHT residual with the
   consistent tangent (geometric stiffness included) to ``newton_tol``.
 
-Crack-lip forces are not in the matrix (their pairs change); they enter the
-``n+1`` side evaluated at the predicted state, in both variants (Newton holds
-them there, as their capped friction is not differentiable). Linear systems: projected block-Jacobi CG warm-started from the
+Crack-lip forces enter the ``n+1`` side linearised about the Newmark
+predictors, in both variants: their value there plus their springs, dashpots
+and friction (as the tangential dashpot that gives the capped Coulomb force
+there) in the step's matrix, on extra node-pair blocks. So they act at the new
+state, implicitly, like the elements, and the friction works against the new
+relative velocity: it cannot create energy at large steps (held at the
+predicted state only, it created 25-49 % of the energy put in at dt = T_crit). Linear systems: projected block-Jacobi CG warm-started from the
 extrapolated acceleration (:mod:`icelattice.linsolve`); at dt ~ T_crit/10 the
 matrix is mass-dominated and CG needs a handful of iterations.
 """
@@ -23,7 +27,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..forces import linearised_forces
-from ..linsolve import pcg, project
+from ..contact.lips import lip_friction_at, pair_apply, pair_diag
+from ..linsolve import pcg, pcg_pairs, project
 from .kernels import add_into, axpby, hht_rhs, newmark_correct, newmark_predict, residual_hht
 
 
@@ -62,6 +67,8 @@ class HHT:
         self.da, self.a_prev, self.ffl = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2))
         self.dx_unused = np.zeros((n, 2))
         self.dinv = np.zeros((n, 3))
+        self.diag_w = np.zeros((n, 3))  # the matrix diagonal with the lip pairs' share
+        self.n_lip = 0
         self.cg_iterations = 0
         self.newton_iterations = 0
         # every exact force evaluation also assembles M + (1-alpha)(beta dt^2 K + gamma dt C)
@@ -89,13 +96,43 @@ class HHT:
 
     def _solve(self, rhs, x):
         m, mat = self.m, self.m.matrix
-        it, res = pcg(mat.diag, mat.off, mat.elements, m.ctype, m.cnorm, rhs, x,
-                      self.cg_tol, self.cg_max_iter, self.r, self.z, self.p, self.q, self.dinv)
+        if self.n_lip:
+            lp = m.lips
+            pair_diag(mat.diag, lp.pairs, lp.pblk, self.n_lip, self.diag_w)
+            it, res = pcg_pairs(self.diag_w, mat.off,
+                                mat.elements, lp.pairs, lp.pblk, self.n_lip, m.ctype, m.cnorm,
+                                rhs, x, self.cg_tol, self.cg_max_iter, self.r, self.z, self.p,
+                                self.q, self.dinv)
+        else:
+            it, res = pcg(mat.diag, mat.off, mat.elements, m.ctype, m.cnorm, rhs, x,
+                          self.cg_tol, self.cg_max_iter, self.r, self.z, self.p, self.q,
+                          self.dinv)
         if it < 0:
             raise SolverDivergence(f"CG did not converge in {self.cg_max_iter} iterations "
                                    f"(relative residual {res:.2e})")
         self.cg_iterations += it
         return it
+
+    def _lips_at_predictor(self):
+        """Crack-lip forces at the Newmark predictors (xt, vt) into ``fl`` (friction also
+        into ``ffl``), and their linearisation about them into the step's matrix: the lip
+        springs, dashpots and (as tangential dashpots) friction act at the new state,
+        implicitly, as the elements do. Sets ``n_lip``, the pairs in the matrix."""
+        m = self.m
+        self.fl[:] = 0.0
+        self.n_lip = 0
+        if m.lips_enabled and m.lips.active:
+            a_k, a_c, _ = m.matrix_coefficients
+            m.lips.forces_implicit(self.xt, self.vt, m.alive, self.fl, self.ffl, a_k, a_c)
+            self.n_lip = m.lips.n_pairs
+
+    def _lip_friction_applied(self, v):
+        """ffl = the lip friction the step applied on its n+1 side: the linearised
+        tangential dashpots at the new velocities v."""
+        self.ffl[:] = 0.0
+        if self.n_lip:
+            lp = self.m.lips
+            lip_friction_at(v, lp.pairs, lp.pfr, self.n_lip, self.ffl)
 
     def step(self, s, step_index, terms):
         """Advance ``s`` by dt in place; returns the ForceTerms of the new state."""
@@ -105,17 +142,14 @@ class HHT:
                         self.dx_unused)
         self.f_old[:] = s.f  # F_n (exact, incl. lips and friction at n)
         # friction applied over the step: alpha x friction at n + (1 - alpha) x friction of
-        # the n+1 side (structure friction of the new multipliers, lips at the predictor)
+        # the n+1 side (structure friction of the new multipliers, lips at the new state)
         axpby(al, m.friction_state, 0.0, m.friction_state, m.friction_applied)
         m.friction(m.f_fric)
         self.ffl[:] = 0.0
+        self._lips_at_predictor()
         if not self.newton:
-            # b = (1-alpha)[F0_n - K_n xt - C_n vt + lips(xt) + friction] + alpha F_n,
+            # b = (1-alpha)[F0_n - K_n xt - C_n vt + lips(xt, vt) + friction] + alpha F_n,
             # with the element part (m.g) from the previous exact evaluation
-            self.fl[:] = 0.0
-            if m.lips_enabled and m.lips.active:
-                axpby(1.0, s.v, dt, s.a, self.vp)  # velocity predictor v + dt a
-                m.lips.forces(self.xt, self.vp, m.alive, self.fl, self.ffl)
             has_app = m.f_applied is not None
             # ... and the warm start: linear extrapolation of the acceleration
             hht_rhs(m.g, self.fl, m.f_fric, m.f_applied if has_app else self.fl, has_app,
@@ -124,18 +158,18 @@ class HHT:
             newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
         else:
             self.a_prev[:] = s.a
-            # lip forces (non-smooth: capped friction, contact onset) are held at the
-            # predicted state during the iterations, so the residual Newton solves is smooth
-            self.fl[:] = 0.0
-            if m.lips_enabled and m.lips.active:
-                axpby(1.0, s.v, dt, s.a, self.vp)
-                m.lips.forces(self.xt, self.vp, m.alive, self.fl, self.ffl)
+            # lip forces are linearised about the predictors (their capped friction and
+            # contact onset are not differentiable): fl - B a, B in the matrix, so the
+            # residual Newton solves is smooth
             scale = 0.0
+            lp = m.lips
             for it in range(self.newton_max_iter + 1):
                 newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
                 m.total_force(s.x, s.v, s.f, allow_break=False, terms=terms, lips=False)
                 add_into(s.f, self.fl)
                 residual_hht(m.mass, s.a, al, s.f, self.f_old, self.r)
+                if self.n_lip:
+                    pair_apply(lp.pairs, lp.pblk, self.n_lip, s.a, self.r)
                 project(self.r, m.ctype, m.cnorm)
                 rn = float(np.sqrt(np.sum(self.r * self.r)))
                 scale = max(scale, float(np.sqrt(np.sum(s.f * s.f))),
@@ -150,6 +184,7 @@ class HHT:
                 self._solve(self.b, self.da)
                 add_into(s.a, self.da)
                 self.newton_iterations += 1
+        self._lip_friction_applied(s.v)
         add_into(self.ffl, m.f_fric)
         axpby(1.0 - al, self.ffl, 1.0, m.friction_applied, m.friction_applied)
         s.t += dt
