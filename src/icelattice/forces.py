@@ -21,6 +21,37 @@ from numba import njit
 from ._numba import FASTMATH
 
 
+# -- the per-element rule, written once (inlined into every pass) -------------------------
+
+@njit(cache=True, inline="always")
+def bond(x, v, i, j, l0_e):
+    """Element (i, j) at (x, v): (l, ux, uy, dl, dvn) — its length (m), unit direction
+    u = (x_j - x_i)/l, elongation dl = l - l0 (m), elongation rate dvn = (v_j - v_i).u (m/s)."""
+    dx = x[j, 0] - x[i, 0]
+    dy = x[j, 1] - x[i, 1]
+    l = np.sqrt(dx * dx + dy * dy)
+    inv = 1.0 / l
+    ux = dx * inv
+    uy = dy * inv
+    dvn = (v[j, 0] - v[i, 0]) * ux + (v[j, 1] - v[i, 1]) * uy
+    return l, ux, uy, l - l0_e, dvn
+
+
+@njit(cache=True, inline="always")
+def bond_breaks(dl, dl_lim_e):
+    """The failure rule (section 2.2): the element breaks for good when |l - l0| > dl_lim."""
+    return abs(dl) > dl_lim_e
+
+
+@njit(cache=True, inline="always")
+def bond_tension(k_e, c_e, dl, dvn):
+    """Eq. 5: the axial force s = k dl + c dvn (N, tension positive), and its spring and
+    dashpot parts (k dl, c dvn); node i gets +s u, node j -s u."""
+    kd = k_e * dl
+    cd = c_e * dvn
+    return kd + cd, kd, cd
+
+
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def element_forces(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags):
     """Internal forces with the failure rule applied, plus energy terms.
@@ -55,23 +86,14 @@ def element_forces(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags):
             continue
         i = elements[e, 0]
         j = elements[e, 1]
-        dx = x[j, 0] - x[i, 0]
-        dy = x[j, 1] - x[i, 1]
-        l = np.sqrt(dx * dx + dy * dy)
-        dl = l - l0[e]
-        if abs(dl) > dl_lim[e]:
+        l, ux, uy, dl, dvn = bond(x, v, i, j, l0[e])
+        if bond_breaks(dl, dl_lim[e]):
             alive[e] = 0
             break_flags[e] = 1
             fe += 0.5 * k[e] * dl * dl
             nb += 1
             continue
-        inv = 1.0 / l
-        ux = dx * inv
-        uy = dy * inv
-        dvn = (v[j, 0] - v[i, 0]) * ux + (v[j, 1] - v[i, 1]) * uy
-        kd = k[e] * dl
-        cd = c[e] * dvn
-        s = kd + cd
+        s, kd, cd = bond_tension(k[e], c[e], dl, dvn)
         se += kd * dl
         dp += cd * dvn
         fx = s * ux
@@ -122,17 +144,11 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
     for e in range(elements.shape[0]):
         i = elements[e, 0]
         j = elements[e, 1]
-        dx = x[j, 0] - x[i, 0]
-        dy = x[j, 1] - x[i, 1]
-        l = np.sqrt(dx * dx + dy * dy)
-        inv = 1.0 / l
-        ux = dx * inv
-        uy = dy * inv
+        l, ux, uy, dl, dvn = bond(x, v, i, j, l0[e])
         u[e, 0] = ux
         u[e, 1] = uy
         length[e] = l
-        dl = l - l0[e]
-        if alive[e] != 0 and abs(dl) > dl_lim[e]:
+        if alive[e] != 0 and bond_breaks(dl, dl_lim[e]):
             alive[e] = 0
             break_flags[e] = 1
             fe += 0.5 * k[e] * dl * dl
@@ -142,12 +158,7 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
             off[e, 1] = 0.0
             off[e, 2] = 0.0
             continue
-        dvx = v[j, 0] - v[i, 0]
-        dvy = v[j, 1] - v[i, 1]
-        dvn = dvx * ux + dvy * uy
-        kd = k[e] * dl
-        cd = c[e] * dvn
-        s = kd + cd
+        s, kd, cd = bond_tension(k[e], c[e], dl, dvn)
         se += kd * dl
         dp += cd * dvn
         fx = s * ux
@@ -170,7 +181,7 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
         bxy = w * ux * uy
         byy = w * uy * uy
         if geometric:
-            gk = a_k * k[e] * dl * inv
+            gk = a_k * k[e] * dl / l
             bxx += gk * (1.0 - ux * ux)
             bxy -= gk * ux * uy
             byy += gk * (1.0 - uy * uy)
@@ -184,6 +195,23 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
         diag[j, 1] += bxy
         diag[j, 2] += byy
     return 0.5 * se, dp, fe, nb
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def broken_element_forces(x, v, elements, k, c, l0, idx, f):
+    """f (N, 2) = the forces the elements ``idx`` exerted at (x, v) (eq. 5, as if intact):
+    those of elements that just broke, for closing the step they broke in."""
+    f[:, :] = 0.0
+    for q in range(idx.shape[0]):
+        e = idx[q]
+        i = elements[e, 0]
+        j = elements[e, 1]
+        l, ux, uy, dl, dvn = bond(x, v, i, j, l0[e])
+        s, kd, cd = bond_tension(k[e], c[e], dl, dvn)
+        f[i, 0] += s * ux
+        f[i, 1] += s * uy
+        f[j, 0] -= s * ux
+        f[j, 1] -= s * uy
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)

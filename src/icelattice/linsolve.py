@@ -5,9 +5,10 @@ number close to 1), so warm-started CG converges in a handful of iterations;
 keeping the whole iteration inside one numba call removes the Python overhead
 that would otherwise dominate a 35 us matrix product.
 
-Constraints are per node (``ctype``): 0 free; 1 the component along the unit
-normal ``cnorm[i]`` is prescribed to zero (contact, slipping); 2 both
-components prescribed to zero (sticking contact, pushed edge). CG runs on the
+Constraints are per node (``ctype``, :mod:`icelattice.constants`): UNCONSTRAINED;
+NORMAL_FIXED, the component along the unit normal ``cnorm[i]`` is prescribed to
+zero (contact, slipping); FULLY_FIXED, both components prescribed to zero
+(sticking contact, pushed edge). CG runs on the
 projected operator ``P A P`` whose solution has zero constrained components.
 """
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 from numba import njit
 
 from ._numba import FASTMATH
+from .constants import FULLY_FIXED, UNCONSTRAINED
 from .assembly import matvec
 
 
@@ -24,9 +26,9 @@ def project(y, ctype, cnorm):
     """Zero the constrained components of y (N, 2) in place."""
     for i in range(y.shape[0]):
         t = ctype[i]
-        if t == 0:
+        if t == UNCONSTRAINED:
             continue
-        if t == 2:
+        if t == FULLY_FIXED:
             y[i, 0] = 0.0
             y[i, 1] = 0.0
         else:
@@ -47,12 +49,12 @@ def block_jacobi(diag, ctype, cnorm, dinv):
         a00 = diag[i, 0]
         a01 = diag[i, 1]
         a11 = diag[i, 2]
-        if t == 0:
+        if t == UNCONSTRAINED:
             det = a00 * a11 - a01 * a01
             dinv[i, 0] = a11 / det
             dinv[i, 1] = -a01 / det
             dinv[i, 2] = a00 / det
-        elif t == 2:
+        elif t == FULLY_FIXED:
             dinv[i, 0] = 0.0
             dinv[i, 1] = 0.0
             dinv[i, 2] = 0.0

@@ -14,9 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .assembly import SystemMatrix
+from .constants import FULLY_FIXED, UNCONSTRAINED
 from .contact import structure as cs
 from .contact.lips import LipContacts
-from .forces import element_forces, element_forces_assemble
+from .forces import broken_element_forces, element_forces, element_forces_assemble
 from .integrators.kernels import max_displacement2
 from .scene import Scene
 from .sheet import ROLE_PUSHED
@@ -73,7 +74,7 @@ class Model:
         # constraints: pushed edge fully prescribed; contacts added per step
         self.ctype = np.zeros(n, dtype=np.int8)
         self.cnorm = np.zeros((n, 2))
-        self.ctype_base = np.where(self.pushed, 2, 0).astype(np.int8)
+        self.ctype_base = np.where(self.pushed, FULLY_FIXED, UNCONSTRAINED).astype(np.int8)
         self.ctype[:] = self.ctype_base
         self.matrix = SystemMatrix.for_sheet(n, sh.elements) if implicit else None
         # (a_k, a_c, geometric) of the matrix the force kernel assembles, set by the integrator
@@ -136,6 +137,8 @@ class Model:
         cs.update_contacts(x.copy(), a, a, a, self.mass, none, 0, self.cstate, self.cseg,
                            self.slip_sign, self.lam_n, self.segments, self.normals, 0.0,
                            self.contact_depth, self.contact_out)
+        broken_element_forces(x, x, self.elements, self.k, self.c, self.l0, none,
+                              np.zeros_like(x))
         self.lips.warm_up(x)
 
     @staticmethod
@@ -169,7 +172,7 @@ class Model:
             cs.constraint_arrays(self.cand, self.n_cand, self.cstate, self.cseg, self.normals,
                                  self.ctype, self.cnorm)
             # the pushed edge keeps its prescription even if it touches the structure
-            self.ctype[self.pushed] = 2
+            self.ctype[self.pushed] = FULLY_FIXED
 
     def friction(self, out):
         """Structure friction on slipping nodes from the lagged normal multipliers (N, 2)."""
@@ -249,15 +252,8 @@ class Model:
         """``f_broken`` (N, 2): the force the elements ``idx`` exerted at (x, v) just before
         they broke. The step that ended in this state was integrated with them intact, so
         the integrators and the energy books use it to close that step consistently."""
-        self.f_broken[:] = 0.0
-        el = self.elements[idx]
-        d = x[el[:, 1]] - x[el[:, 0]]
-        length = np.hypot(d[:, 0], d[:, 1])
-        u = d / length[:, None]
-        dv = np.einsum("ij,ij->i", v[el[:, 1]] - v[el[:, 0]], u)
-        s = self.k[idx] * (length - self.l0[idx]) + self.c[idx] * dv
-        np.add.at(self.f_broken, el[:, 0], s[:, None] * u)
-        np.add.at(self.f_broken, el[:, 1], -s[:, None] * u)
+        broken_element_forces(x, v, self.elements, self.k, self.c, self.l0,
+                              np.ascontiguousarray(idx, dtype=np.int64), self.f_broken)
         self.has_broken_force = True
 
     @property

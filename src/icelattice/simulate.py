@@ -71,26 +71,37 @@ class Result:
 
 
 class _Progress:
-    """A one-line progress bar on a terminal; silent otherwise."""
+    """The run's progress bar (tqdm) on a terminal; silent otherwise (logs, pipes, jobs).
+
+    Called with the step just done; updates the bar at most every 0.25 s (tqdm's
+    ``mininterval``), so its cost per step is one comparison."""
 
     def __init__(self, total, enabled):
         self.total = max(total, 1)
-        self.enabled = enabled and sys.stderr.isatty()
-        self.last = 0.0
+        self.bar = None
+        self.done = 0
+        self.next_check = 0.0
+        if enabled and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, unit="step", mininterval=0.25, leave=True,
+                            dynamic_ncols=True, file=sys.stderr)
 
     def __call__(self, n, extra=""):
-        if not self.enabled:
+        if self.bar is None:
             return
-        now = time.perf_counter()
-        if now - self.last < 0.25 and n < self.total:
+        now = time.monotonic()
+        if now < self.next_check and n < self.total:
             return
-        self.last = now
-        frac = n / self.total
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f}% {extra}")
-        if n >= self.total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        self.next_check = now + 0.25
+        self.bar.set_postfix_str(extra, refresh=False)
+        self.bar.update(n - self.done)
+        self.done = n
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def make_integrator(scene: Scene, model: Model):
@@ -267,6 +278,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
         status, error = "failed", f"{type(exc).__name__}: {exc}"
         log.append(f"FAILED at step {step}: {error}")
     runtime = time.perf_counter() - t_loop
+    bar.close()
     steps_done = step if status == "ok" else step - 1
     history = pd.DataFrame(hist[:row], columns=HISTORY_COLUMNS)
     for col in ("step", "n_contacts", "n_broken", "n_lip_contacts", "solver_iterations"):

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-FREE, SLIP, STICK = 0, 1, 2
+from ..constants import FREE, FULLY_FIXED, NORMAL_FIXED, SLIP, STICK, UNCONSTRAINED  # noqa: F401
 
 
 @dataclass
@@ -149,13 +149,13 @@ def constraint_arrays(cand, n_cand, state, seg, normals, ctype, cnorm):
     for q in range(n_cand):
         i = cand[q]
         if state[i] == STICK:
-            ctype[i] = 2
+            ctype[i] = FULLY_FIXED
         elif state[i] == SLIP:
-            ctype[i] = 1
+            ctype[i] = NORMAL_FIXED
             cnorm[i, 0] = normals[seg[i], 0]
             cnorm[i, 1] = normals[seg[i], 1]
         else:
-            ctype[i] = 0
+            ctype[i] = UNCONSTRAINED
 
 
 @njit(cache=True)

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from numba import njit
 
+from ..constants import FULLY_FIXED, NORMAL_FIXED
+
 
 @njit(cache=True)
 def newmark_predict(x, v, a, dt, beta, gamma, xt, vt, dx):
@@ -72,10 +74,10 @@ def explicit_accel(f, mass, ctype, cnorm, a):
         a[i, 0] = f[i, 0] / mass[i]
         a[i, 1] = f[i, 1] / mass[i]
         t = ctype[i]
-        if t == 2:
+        if t == FULLY_FIXED:
             a[i, 0] = 0.0
             a[i, 1] = 0.0
-        elif t == 1:
+        elif t == NORMAL_FIXED:
             d = a[i, 0] * cnorm[i, 0] + a[i, 1] * cnorm[i, 1]
             a[i, 0] -= d * cnorm[i, 0]
             a[i, 1] -= d * cnorm[i, 1]
