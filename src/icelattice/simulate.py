@@ -20,8 +20,10 @@ own mechanism:
 - residual: ``everything above - (initial energy + work)``: the energy the
   integrator itself added, negative where it dissipated (alpha > 0).
 
-A run that produces NaN, or whose mechanical energy grows beyond the energy
-put in, stops with :class:`SimulationDiverged` naming the step, time and reason.
+A run that produces NaN, or whose energy residual (energy the integrator
+created) exceeds ``solver.energy_tolerance`` of the energy put in (initial
+energy plus the external work done so far, plus a small floor), stops with
+:class:`SimulationDiverged` naming the step, time and reason.
 """
 from __future__ import annotations
 
@@ -70,26 +72,37 @@ class Result:
 
 
 class _Progress:
-    """A one-line progress bar on a terminal; silent otherwise."""
+    """The run's progress bar (tqdm) on a terminal; silent otherwise (logs, pipes, jobs).
+
+    Called with the step just done; updates the bar at most every 0.25 s (tqdm's
+    ``mininterval``), so its cost per step is one comparison."""
 
     def __init__(self, total, enabled):
         self.total = max(total, 1)
-        self.enabled = enabled and sys.stderr.isatty()
-        self.last = 0.0
+        self.bar = None
+        self.done = 0
+        self.next_check = 0.0
+        if enabled and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, unit="step", mininterval=0.25, leave=True,
+                            dynamic_ncols=True, file=sys.stderr)
 
     def __call__(self, n, extra=""):
-        if not self.enabled:
+        if self.bar is None:
             return
-        now = time.perf_counter()
-        if now - self.last < 0.25 and n < self.total:
+        now = time.monotonic()
+        if now < self.next_check and n < self.total:
             return
-        self.last = now
-        frac = n / self.total
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f}% {extra}")
-        if n >= self.total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        self.next_check = now + 0.25
+        self.bar.set_postfix_str(extra, refresh=False)
+        self.bar.update(n - self.done)
+        self.done = n
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def make_integrator(scene: Scene, model: Model):
@@ -118,12 +131,16 @@ def initial_state(scene: Scene, model: Model, x0=None, v0=None) -> State:
 
 
 def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
-             raise_on_divergence: bool = True, n_steps: int | None = None) -> Result:
+             raise_on_divergence: bool = True, n_steps: int | None = None,
+             observer=None) -> Result:
     """Integrate ``scene`` to its end time (or ``n_steps``); see the module docstring.
 
     ``x0, v0`` (N, 2) override the initial positions/velocities (tests use them
     for free vibration). With ``raise_on_divergence=False`` a diverged run
     returns its history up to the failure with ``status = "diverged"``.
+    ``observer(step, state, model)``, if given, is called after every step
+    (contact sets updated, before the divergence checks); tests use it to look
+    at every step's contact state. It must not change the state.
     """
     t_setup = time.perf_counter()
     model = Model(scene, implicit=scene.integrator != "explicit")
@@ -143,6 +160,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
 
     ke = kinetic_energy(s.v, model.mass)
     e0 = ke + terms.strain_J
+    energy_floor = _energy_floor(scene)
     acc = dict(damp=0.0, fric=0.0, frac=terms.fracture_J, impact=0.0, work=0.0)
     p_damp_old = terms.damping_W
     reaction_old = -s.f  # only the pushed rows are used
@@ -213,17 +231,27 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
             if imp or stick:
                 x_old[:] = s.x
             integ.after_contact(s)
+            if observer is not None:
+                observer(step, s, model)
             if fnorm > peak_force:
                 peak_force, peak_time, peak_step = float(fnorm), s.t, step
                 peak_x[:] = s.x
-            # divergence checks
+            # divergence checks: NaN, and energy the integrator created (the residual)
             ke_now = kinetic_energy(s.v, model.mass)
             mech = ke_now + terms.strain_J
             if not math.isfinite(mech) or not math.isfinite(fnorm):
                 raise SimulationDiverged(step, s.t, "non-finite state (NaN or inf)")
             energy_in = e0 + max(acc["work"], 0.0)
-            floor = 1e-6 * (1.0 + energy_in)
-            if mech > (1.0 + scene.energy_tolerance) * energy_in + floor:
+            resid = (mech + acc["damp"] + acc["fric"] + acc["frac"] + acc["impact"]
+                     - (e0 + acc["work"]))
+            if resid > scene.energy_tolerance * energy_in + energy_floor:
+                raise SimulationDiverged(
+                    step, s.t, f"energy residual {resid:.4e} J (energy the integrator "
+                    f"created) exceeds solver.energy_tolerance = {scene.energy_tolerance:g} "
+                    f"of the energy put in, {energy_in:.4e} J")
+            if mech > (1.0 + scene.energy_tolerance) * energy_in + energy_floor:
+                # more energy than was put in, whatever the books say (e.g. a dashpot
+                # booked as negative damping pumping energy in)
                 raise SimulationDiverged(
                     step, s.t, f"mechanical energy {mech:.4e} J exceeds the energy put in "
                     f"{energy_in:.4e} J by more than solver.energy_tolerance = "
@@ -251,6 +279,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
         status, error = "failed", f"{type(exc).__name__}: {exc}"
         log.append(f"FAILED at step {step}: {error}")
     runtime = time.perf_counter() - t_loop
+    bar.close()
     steps_done = step if status == "ok" else step - 1
     history = pd.DataFrame(hist[:row], columns=HISTORY_COLUMNS)
     for col in ("step", "n_contacts", "n_broken", "n_lip_contacts", "solver_iterations"):
@@ -279,6 +308,18 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
                f"energy residual {summary['energy_residual_J']:.4e} J "
                f"({100 * summary['energy_residual_rel']:.3f} % of the work)")
     return Result(history, breaks, snap, summary, log, status, error)
+
+
+def _energy_floor(scene: Scene) -> float:
+    """Absolute floor (J) of the energy-residual check: what a run may create before any
+    fraction of the energy put in counts, so that the first steps of a run starting from
+    rest (energy put in ~0) are not flagged. One element's strain energy at 1e-3 of its
+    breaking elongation, ``k (1e-3 dl_lim)^2 / 2``: far below the energy of a single
+    break, far above the round-off of the books."""
+    sh = scene.sheet
+    if sh.n_elements == 0:
+        return 1e-12
+    return float(0.5 * np.max(sh.k_N_m) * (1e-3 * np.max(sh.dl_lim_m)) ** 2)
 
 
 def _breaks_frame(model: Model, scene: Scene) -> pd.DataFrame:

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-FREE, SLIP, STICK = 0, 1, 2
+from ..constants import FREE, FULLY_FIXED, NORMAL_FIXED, SLIP, STICK, UNCONSTRAINED  # noqa: F401
 
 
 @dataclass
@@ -149,13 +149,13 @@ def constraint_arrays(cand, n_cand, state, seg, normals, ctype, cnorm):
     for q in range(n_cand):
         i = cand[q]
         if state[i] == STICK:
-            ctype[i] = 2
+            ctype[i] = FULLY_FIXED
         elif state[i] == SLIP:
-            ctype[i] = 1
+            ctype[i] = NORMAL_FIXED
             cnorm[i, 0] = normals[seg[i], 0]
             cnorm[i, 1] = normals[seg[i], 1]
         else:
-            ctype[i] = 0
+            ctype[i] = UNCONSTRAINED
 
 
 @njit(cache=True)
@@ -201,7 +201,7 @@ def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n
             g, s = gap_to_segments(x[i, 0], x[i, 1], segments, normals, depth)
             if s < 0 or g >= 0.0:
                 continue
-            # caught behind the structure: put back, remove normal velocity
+            # caught behind the structure: put back on it
             nx = normals[s, 0]
             ny = normals[s, 1]
             if -g > max_pen:
@@ -209,14 +209,20 @@ def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n
             x[i, 0] -= g * nx
             x[i, 1] -= g * ny
             vn = v[i, 0] * nx + v[i, 1] * ny
-            if vn < 0.0:
-                impact += 0.5 * mass[i] * vn * vn
-                v[i, 0] -= vn * nx
-                v[i, 1] -= vn * ny
+            if vn >= 0.0:
+                # already moving back into the ice (the lattice pulled it back within the
+                # step): it leaves the structure, so it stays free; a contact node must
+                # have v.n = 0, or it would drift off while counted in contact
+                continue
+            # impact: the normal velocity is removed, and the acceleration satisfies the
+            # contact constraint a.n = 0 (eq. 13); the next multiplier update releases the
+            # node if the structure would have to pull it
+            impact += 0.5 * mass[i] * vn * vn
+            v[i, 0] -= vn * nx
+            v[i, 1] -= vn * ny
             an = a[i, 0] * nx + a[i, 1] * ny
-            if an < 0.0:
-                a[i, 0] -= an * nx
-                a[i, 1] -= an * ny
+            a[i, 0] -= an * nx
+            a[i, 1] -= an * ny
             seg[i] = s
             # tangential impulse of the catch is bounded by mu x the normal impulse
             vt = -v[i, 0] * ny + v[i, 1] * nx
