@@ -50,24 +50,44 @@ def _velocity(cfg, args) -> float:
 
 
 def cmd_run(args) -> int:
-    from .run import run_realisation
-    from .sampling import sample_sheet
-    from .sheet_io import read_sheet, write_sheet
+    # the solver is imported after the pre-flight: a refused run answers at once
+    from .preflight import check, estimate_run
 
     cfg = load_config(args.config, args.overrides)
     v = _velocity(cfg, args)
     out = Path(args.out)
     if args.sheet:
+        from .sheet_io import read_sheet
+
         sheet = read_sheet(args.sheet)
         seed = int(sheet.meta.get("seed", args.seed if args.seed is not None else 0))
     else:
+        sheet = None
         seed = int(args.seed if args.seed is not None else cfg["study"]["seed"])
         if seed < 0:
             raise ConfigError(f"--seed = {seed} is invalid: allowed an integer >= 0")
+    # pre-flight from the config (or the given sheet) before the sheet is built
+    est = estimate_run(cfg, v, sheet)
+    if args.dry_run:
+        print(est.line())
+        check(est, cfg)  # a run that would be refused: its reason, exit status 2
+        print(f"{out}: dry run, nothing written")
+        return 0
+    check(est, cfg)
+    from .run import run_realisation
+    from .sampling import sample_sheet
+    from .sheet_io import write_sheet
+
+    if sheet is None:
         sheet = sample_sheet(cfg, seed)
+        est = estimate_run(cfg, v, sheet)
+        check(est, cfg)
     write_sheet(sheet, out / "sheet.parquet", {"seed": seed, "config_hash": config_hash(cfg)})
     row = run_realisation(cfg, sheet, v, out, realisation=args.realisation, seed=seed,
-                          progress=not args.quiet, raise_errors=args.debug)
+                          progress=not args.quiet, raise_errors=args.debug, estimate=est)
+    if row["status"] != "ok" and not row["n_steps"] >= 0:  # refused or failed before the first step
+        print(f"{out}: status {row['status']}: {row['reason']}")
+        return 1
     print(f"{out}: status {row['status']}, peak force {row['peak_force_N'] / 1e6:.4f} MN at "
           f"{row['time_of_peak_s']:.3f} s, {row['n_broken']} broken, {row['n_steps']} steps in "
           f"{row['runtime_s']:.2f} s" + (f" ({row['reason']})" if row["status"] != "ok" else ""))
@@ -160,6 +180,9 @@ def cmd_run_batch(args) -> int:
     if not (0 <= vi < len(velocities)):
         raise ConfigError(f"--velocity-index = {vi} is invalid: allowed 0..{len(velocities) - 1}")
     v = float(velocities[vi])
+    from .preflight import preflight
+
+    preflight(cfg, v)  # the batch's runs, from the config: refused before any sheet is read
     sheets = _batch_sheets(args.sheets)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -236,6 +259,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--realisation", type=int, default=0, help="realisation index to record")
     p.add_argument("--out", required=True, metavar="DIR", help="run folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--dry-run", action="store_true",
+                   help="print the pre-flight estimate (steps, memory, CPU time) and write nothing")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("sample", help="sample random sheets into Parquet files")

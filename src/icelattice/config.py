@@ -188,6 +188,15 @@ def _check_consistency(cfg: Mapping) -> None:
         raise ConfigError(f"config key 'loading.gap_m' = {lo['gap_m']!r}: the pushed edge moves only "
                           f"loading.displacement_m = {lo['displacement_m']!r} m, so the ice never "
                           f"reaches the structure; allowed [0, {lo['displacement_m']:g})")
+    study = cfg["study"]
+    n_max = study["max_realisations"]
+    if study["target_ci_halfwidth_N"] is not None and n_max is None:
+        raise ConfigError(f"config key 'study.max_realisations' is required with "
+                          f"study.target_ci_halfwidth_N = {study['target_ci_halfwidth_N']!r}: allowed an "
+                          f"integer >= study.realisations = {study['realisations']}")
+    if n_max is not None and n_max < study["realisations"]:
+        raise ConfigError(f"config key 'study.max_realisations' = {n_max!r} is invalid: allowed an "
+                          f"integer >= study.realisations = {study['realisations']}")
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:

@@ -42,6 +42,7 @@ from . import __version__
 from .config import config_hash
 from .parquet_io import (read_parquet_checked, read_parquet_metadata, write_parquet_atomic,
                          write_text_atomic)
+from .preflight import Estimate, preflight
 from .scene import build_scene
 from .sheet import Sheet
 from .simulate import Result, simulate
@@ -196,14 +197,22 @@ def summary_frame(rows: list[dict]) -> pd.DataFrame:
 
 def run_realisation(config: dict, sheet: Sheet, velocity_m_s: float, out_dir, *,
                     realisation: int = 0, seed: int = 0, progress: bool = False,
-                    raise_errors: bool = False, fault: str | None = None) -> dict:
+                    raise_errors: bool = False, fault: str | None = None,
+                    estimate: "Estimate | None" = None) -> dict:
     """Simulate ``sheet`` pushed at ``velocity_m_s`` and write the run folder.
 
     Returns the summary row (dict). Errors during the simulation are recorded
     (status ``diverged`` or ``failed`` with the reason) unless ``raise_errors``.
     ``fault`` (``"diverge"`` or ``"fail"``) is the testing hook of
-    :func:`injected_fault`.
+    :func:`injected_fault`. Before anything is written or allocated the run is
+    pre-flighted (:func:`icelattice.preflight.preflight`, or ``estimate`` when
+    the caller did it): a run that needs more than ``solver.max_steps`` steps
+    or more memory than available raises
+    :class:`~icelattice.preflight.PreflightError` and writes nothing; the
+    estimate is the first line of ``run.log`` after the header.
     """
+    if estimate is None:
+        estimate = preflight(config, velocity_m_s, sheet)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     clear_run_dir(out)  # complete again only when its summary is written, at the end
@@ -237,7 +246,8 @@ def run_realisation(config: dict, sheet: Sheet, velocity_m_s: float, out_dir, *,
               f"config {meta['config_hash']}  seed {seed}  "
               f"realisation {realisation}  v {velocity_m_s:g} m/s  "
               f"written {time.strftime('%Y-%m-%dT%H:%M:%S')}",
-              "# config: " + json.dumps(config, sort_keys=True)]
+              "# config: " + json.dumps(config, sort_keys=True),
+              estimate.line()]
     write_text_atomic("\n".join(header + log) + "\n", out / "run.log")
     # the summary last: its presence marks the run folder complete
     write_parquet_atomic(summary_frame([row]), out / "summary.parquet", meta)

@@ -22,6 +22,8 @@ properties:
       realisations: {type: integer, minimum: 1, maximum: 1000000, default: 30, description: "random sheets per velocity"}
       batch_size: {type: integer, minimum: 1, maximum: 100000, default: 1, description: "realisations run by one workflow job"}
       history_grid_s: {type: number, exclusiveMinimum: 0, default: 0.05, description: "time grid of the per-velocity force-history bands, s"}
+      target_ci_halfwidth_N: {type: ["number", "null"], exclusiveMinimum: 0, default: null, description: "adaptive precision: after study.realisations sheets per velocity, add batches of study.batch_size until the 95 % confidence half-width of the mean peak force is below this, N (null: a fixed study.realisations)"}
+      max_realisations: {type: ["integer", "null"], minimum: 1, maximum: 1000000, default: null, description: "adaptive precision: at most this many realisations per velocity (required with study.target_ci_halfwidth_N; at least study.realisations)"}
       runtime_min_per_realisation: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 10, description: "workflow: scheduler runtime estimate per realisation, minutes (a simulate job asks for 5 + batch count x this)"}
   sheet:
     type: object
@@ -93,6 +95,7 @@ properties:
       newton_tol: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 1.0e-8, description: "hht-newton: relative residual force"}
       newton_max_iter: {type: integer, minimum: 1, maximum: 1000, default: 20}
       energy_tolerance: {type: number, exclusiveMinimum: 0, default: 0.5, description: "divergence if energy exceeds work by this fraction of the work (plus a floor)"}
+      max_steps: {type: integer, minimum: 1, maximum: 1000000000000000, default: 100000000, description: "pre-flight: refuse a run of more time steps (1e8: ~4,000 x the paper's longest run of 26,065 steps)"}
       n_snapshots: {type: integer, minimum: 0, maximum: 1000, default: 6, description: "crack-pattern snapshots per run (plus the peak)"}
   tradeoff:
     # Optional, no default: a config without it (the paper study) is unchanged. The

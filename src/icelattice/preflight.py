@@ -1,0 +1,294 @@
+"""Pre-flight: estimate a run's steps, memory and time before anything big is allocated.
+
+:func:`estimate_run` reads only the config (and, when it exists, the sheet: its
+exact node and element counts and spacing); with no sheet the counts come from
+:func:`lattice_counts`, the exact counts of the regular lattice
+:func:`icelattice.geometry.triangular_lattice` would build (the perturbation
+moves nodes, never adds or removes any), computed in O(1) without building it.
+So a 10 km x 10 km sheet or a velocity of 1e-9 m/s is judged in microseconds.
+
+:func:`check` refuses (raises :class:`PreflightError`, a
+:class:`~icelattice.config.ConfigError`: one line, exit status 2 on the command
+line) a run that needs more than ``solver.max_steps`` time steps or more
+memory than the machine has available (:func:`available_memory_bytes`).
+
+The model (calibration in the constants below, each with its source):
+
+- steps: ``ceil(end_time / dt)`` as :func:`icelattice.simulate.simulate` counts
+  them, ``dt = solver.dt_factor * h sqrt(rho / E)``, ``end_time =
+  loading.end_time_s`` or ``loading.displacement_m / v``;
+- memory (bytes): the process baseline (Python, numpy, scipy, pandas, numba
+  and its compiled kernels) + per node and per element arrays of the sheet and
+  the run + the history (``n_steps / record_every + 2`` rows of
+  ``len(HISTORY_COLUMNS)`` float64, held as the array, the DataFrame and the
+  Parquet write's Arrow copy) + the snapshots (``n_snapshots + 2`` copies of
+  the positions, then their table);
+- CPU time (s): ``n_steps * (c0 + n_nodes * c * (n_nodes / N_ref)^(p - 1))``
+  with the per-node-step cost ``c`` of the integrator measured on the paper's
+  run, its fixed per-step cost ``c0`` and the scaling exponent ``p`` of
+  ``benchmarks/bench_scaling.py`` (see :data:`NS_PER_NODE_STEP`), plus the
+  start-up.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+from .config import ConfigError
+
+#: CPU time per time step = fixed cost + ns per node x nodes x (nodes / N_REF_NODES)^(p - 1).
+#: Node cost: benchmarks/README.md, re-measurement of 2026-12-13 08:18 (commit
+#: b5d1377), full ``icelattice run --velocity 0.1 --seed 1`` on the paper sheet
+#: (3,321 nodes, 26,065 steps): HHT runtime_s 15.8 s = 606 us/step, explicit
+#: 4.82 s = 185 us/step; minus the fixed cost, per node: HHT 172 ns, explicit 47 ns.
+#: Fixed cost per step (dispatch, books, contact bookkeeping): measured for this
+#: module on 36- and 300-node sheets (thread CPU time, min of 3, 2026-12-16): HHT 43 and
+#: 100 us/step, explicit 34 and 63 us/step -> intercepts 35 and 30 us. hht-newton has no
+#: benchmark figure: taken as 2 x HHT (two to three solves per step at the default
+#: newton_tol; the trade-off study's wall times put it at 1.5-3 x HHT).
+NS_PER_NODE_STEP = {"hht": 172.0, "explicit": 47.0, "hht-newton": 344.0}
+US_PER_STEP = {"hht": 35.0, "explicit": 30.0, "hht-newton": 70.0}
+#: Node count of the calibration run above.
+N_REF_NODES = 3321
+#: Exponent of time/step ~ N^p (benchmarks/README.md, bench_scaling, cpu, all sizes).
+SCALING_EXPONENT = 1.08
+#: Start-up and output writing of one run, s (bench_paper_run: process wall - runtime_s, 2.8-2.9 s).
+STARTUP_S = 3.0
+
+#: Resident memory of a process that imported the package and loaded its numba
+#: kernels, bytes (measured: VmRSS 338 MiB after a first small run on the
+#: development machine).
+PROCESS_BASELINE_BYTES = 350 * 2**20
+#: Bytes per node of the sheet and of the run's node arrays (state, forces,
+#: matrix diagonal blocks, lip candidates and cell list), and per element
+#: (endpoints, constants, masks, matrix values, lip pairs). Source:
+#: bench_scaling's ~1.2 kB per node resident at ~3 elements per node, split
+#: 300 B per node + 250 B per element; checked against a measured peak in
+#: tests/test_preflight.py.
+BYTES_PER_NODE = 300
+BYTES_PER_ELEMENT = 250
+#: Fixed memory of a run beyond its arrays (the Parquet writer's Arrow buffers, pandas
+#: frames of the breaks and summary), bytes: intercept of the measured peak against the
+#: history size on a 36-node sheet (24.5 MB at 7.2 MB of history, 59 MB at 47.5 MB).
+RUN_OVERHEAD_BYTES = 16 * 2**20
+#: Copies of the history a run holds at its peak: the float64 array, the
+#: DataFrame built from it and the Arrow table of the Parquet write.
+HISTORY_COPIES = 3
+#: Copies of a snapshot table at its peak (the per-snapshot frames and their concatenation).
+SNAPSHOT_COPIES = 2
+#: len(icelattice.simulate.HISTORY_COLUMNS), float64 each (not imported: the pre-flight must
+#: not load numba and the solver; tests/test_preflight.py checks the two agree).
+N_HISTORY_COLUMNS = 19
+#: Columns of the snapshot table (snapshot, step, time_s, is_peak, node, x_m, y_m), 8 bytes each.
+SNAPSHOT_COLUMNS = 7
+#: Default safety margin: a run may use at most this fraction of the available memory.
+MEMORY_FRACTION = 0.8
+
+
+class PreflightError(ConfigError):
+    """A run refused before it starts: too many steps or too much memory (message names the keys)."""
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """What one run will need. Memory in bytes, times in s.
+
+    source : ``"config"`` (counts of the regular lattice) or ``"sheet"`` (the sheet's own).
+    memory_parts : bytes by component (baseline, overhead, nodes, elements, history, snapshots).
+    """
+
+    velocity_m_s: float
+    integrator: str
+    n_nodes: int
+    n_elements: int
+    spacing_m: float
+    dt_s: float
+    end_time_s: float
+    n_steps: int
+    n_records: int
+    memory_bytes: int
+    cpu_time_s: float
+    source: str
+    memory_parts: dict = field(default_factory=dict)
+
+    @property
+    def data_bytes(self) -> int:
+        """Memory of the run's own arrays (the estimate without the process baseline)."""
+        return self.memory_bytes - self.memory_parts.get("baseline", 0)
+
+    def line(self) -> str:
+        """One line for run.log and ``icelattice run --dry-run``."""
+        return (f"pre-flight ({self.source}): v = {self.velocity_m_s:g} m/s, {self.n_nodes:,} nodes, "
+                f"{self.n_elements:,} elements, {self.integrator}, dt {self.dt_s:.4g} s, "
+                f"{self.n_steps:,} steps to t = {self.end_time_s:.4g} s, {self.n_records:,} history "
+                f"rows; memory ~{format_bytes(self.memory_bytes)} (run arrays "
+                f"{format_bytes(self.data_bytes)}), CPU time ~{format_seconds(self.cpu_time_s)}")
+
+
+def format_bytes(n: float) -> str:
+    """``1536 -> '1.5 KiB'``."""
+    n = float(n)
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if abs(n) < 1024 or unit == "PiB":
+            return f"{n:.3g} {unit}" if unit != "B" else f"{int(n)} B"
+        n /= 1024
+    return f"{n:.3g} PiB"
+
+
+def format_seconds(s: float) -> str:
+    """A duration in s, min, h, days or years, three significant digits."""
+    for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("h", 3600), ("min", 60)):
+        if s >= size:
+            return f"{s / size:.3g} {unit}"
+    return f"{s:.3g} s"
+
+
+def lattice_counts(length_m: float, width_m: float, spacing_m: float,
+                   orientation: str = "y") -> tuple[int, int]:
+    """(nodes, elements) of :func:`icelattice.geometry.triangular_lattice`, without building it.
+
+    ``n_stack`` lines across the stacking direction (period h sqrt(3)/2) plus
+    one, ``m`` node gaps along each line: even lines carry ``m + 1`` nodes, odd
+    lines ``m``; elements join successive nodes of a line and each odd-line
+    node to two nodes of each neighbouring line.
+    """
+    stack, line = (length_m, width_m) if orientation == "y" else (width_m, length_m)
+    n_stack = max(1, int(round(stack / (spacing_m * math.sqrt(3.0) / 2.0))))
+    m = max(1, int(round(line / spacing_m)))
+    n_even, n_odd = n_stack // 2 + 1, (n_stack + 1) // 2
+    nodes = n_even * (m + 1) + n_odd * m
+    along = n_even * m + n_odd * (m - 1)
+    across = 2 * m * (n_odd + n_stack // 2)
+    return nodes, along + across
+
+
+def run_steps(config: Mapping, velocity_m_s: float, spacing_m: float | None = None) -> tuple[float, float, int]:
+    """(dt_s, end_time_s, n_steps) of a run, as :func:`icelattice.scene.build_scene` and ``simulate`` set them."""
+    mat, lo, so = config["material"], config["loading"], config["solver"]
+    h = float(config["sheet"]["spacing_m"] if spacing_m is None else spacing_m)
+    dt = so["dt_factor"] * h * math.sqrt(mat["density_kg_m3"] / mat["youngs_modulus_Pa"])
+    end = float(lo["end_time_s"]) if lo["end_time_s"] is not None else lo["displacement_m"] / float(velocity_m_s)
+    return dt, end, int(math.ceil(end / dt - 1e-9))
+
+
+def estimate_run(config: Mapping, velocity_m_s: float, sheet=None) -> Estimate:
+    """Steps, memory and CPU time of one run of ``config`` at ``velocity_m_s``.
+
+    ``sheet`` (a :class:`~icelattice.sheet.Sheet`, optional) gives the exact
+    counts and spacing; without it they come from the config (:func:`lattice_counts`).
+    """
+    sh, so = config["sheet"], config["solver"]
+    if sheet is not None:
+        n, e, h, source = int(sheet.n_nodes), int(sheet.n_elements), float(sheet.spacing_m), "sheet"
+    else:
+        h = float(sh["spacing_m"])
+        n, e = lattice_counts(sh["length_m"], sh["width_m"], h, sh["orientation"])
+        source = "config"
+    dt, end, steps = run_steps(config, velocity_m_s, h)
+    records = steps // int(so["record_every"]) + 2
+    parts = {
+        "baseline": PROCESS_BASELINE_BYTES,
+        "overhead": RUN_OVERHEAD_BYTES,
+        "nodes": BYTES_PER_NODE * n,
+        "elements": BYTES_PER_ELEMENT * e,
+        "history": HISTORY_COPIES * 8 * N_HISTORY_COLUMNS * records,
+        "snapshots": SNAPSHOT_COPIES * 8 * SNAPSHOT_COLUMNS * (int(so["n_snapshots"]) + 2) * n,
+    }
+    integ = so["integrator"]
+    ns = NS_PER_NODE_STEP[integ] * (max(n, 1) / N_REF_NODES) ** (SCALING_EXPONENT - 1.0)
+    cpu = STARTUP_S + steps * (US_PER_STEP[integ] * 1e-6 + n * ns * 1e-9)
+    return Estimate(velocity_m_s=float(velocity_m_s), integrator=integ, n_nodes=n, n_elements=e,
+                    spacing_m=h, dt_s=dt, end_time_s=end, n_steps=steps, n_records=records,
+                    memory_bytes=int(sum(parts.values())), cpu_time_s=cpu, source=source,
+                    memory_parts=parts)
+
+
+def available_memory_bytes() -> int | None:
+    """Memory this process may still use, bytes: the smaller of MemAvailable and the cgroup's room.
+
+    ``/proc/meminfo`` (MemAvailable), else ``os.sysconf`` (available pages),
+    and the cgroup v2 limit (``memory.max - memory.current``) when one is set.
+    None if nothing can be read.
+    """
+    found = []
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                found.append(int(line.split()[1]) * 1024)
+                break
+    except (OSError, ValueError, IndexError):
+        pass
+    if not found:
+        try:
+            found.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+        except (ValueError, OSError, AttributeError):
+            pass
+    try:
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        if limit != "max":
+            current = int(Path("/sys/fs/cgroup/memory.current").read_text().strip())
+            found.append(max(int(limit) - current, 0))
+    except (OSError, ValueError):
+        pass
+    return min(found) if found else None
+
+
+def check(estimate: Estimate, config: Mapping, *, available_bytes: int | None = None,
+          memory_fraction: float = MEMORY_FRACTION) -> None:
+    """Raise :class:`PreflightError` if the run needs more than ``solver.max_steps`` steps or the memory.
+
+    ``available_bytes`` defaults to :func:`available_memory_bytes` (no memory
+    check if that is unknown); the run may use ``memory_fraction`` of it.
+    """
+    so = config["solver"]
+    max_steps = int(so["max_steps"])
+    if estimate.n_steps > max_steps:
+        end_key = "loading.end_time_s" if config["loading"]["end_time_s"] is not None else \
+            "loading.displacement_m / velocity"
+        raise PreflightError(
+            f"run refused: {estimate.n_steps:,} time steps (t = {estimate.end_time_s:.4g} s from "
+            f"{end_key}, v = {estimate.velocity_m_s:g} m/s, dt = {estimate.dt_s:.4g} s from "
+            f"solver.dt_factor = {so['dt_factor']:g} and sheet.spacing_m = {estimate.spacing_m:g}) "
+            f"exceed solver.max_steps = {max_steps:,}")
+    avail = available_memory_bytes() if available_bytes is None else int(available_bytes)
+    if avail is not None and estimate.memory_bytes > memory_fraction * avail:
+        big = max(("nodes", "elements", "history", "snapshots"), key=lambda k: estimate.memory_parts[k])
+        keys = {"nodes": "sheet.length_m x sheet.width_m / sheet.spacing_m^2",
+                "elements": "sheet.length_m x sheet.width_m / sheet.spacing_m^2",
+                "history": "the steps (loading, solver.dt_factor) / solver.record_every",
+                "snapshots": "solver.n_snapshots x the nodes"}[big]
+        raise PreflightError(
+            f"run refused: it needs ~{format_bytes(estimate.memory_bytes)} of memory "
+            f"({estimate.n_nodes:,} nodes, {estimate.n_records:,} history rows; most for the {big}: "
+            f"{keys}), more than {memory_fraction:.0%} of the {format_bytes(avail)} available")
+
+
+def preflight(config: Mapping, velocity_m_s: float, sheet=None, **kw) -> Estimate:
+    """:func:`estimate_run` then :func:`check`; returns the estimate of a run that may go ahead."""
+    est = estimate_run(config, velocity_m_s, sheet)
+    check(est, config, **kw)
+    return est
+
+
+def study_estimate(config: Mapping) -> dict:
+    """CPU time of a whole velocity study from its config, s.
+
+    Returns ``{"per_velocity": [Estimate, ...], "cpu_s": total for
+    study.realisations per velocity, "cpu_max_s": total for
+    study.max_realisations (adaptive precision; equal to cpu_s without a
+    target)}``. Every velocity's run is also checked (:func:`check`), so a
+    study one of whose runs cannot fit is refused before any job.
+    """
+    st = config["study"]
+    ests = []
+    for v in st["velocities_m_s"]:
+        est = estimate_run(config, v)
+        check(est, config)
+        ests.append(est)
+    n = int(st["realisations"])
+    n_max = int(st.get("max_realisations") or n) if st.get("target_ci_halfwidth_N") is not None else n
+    one = sum(e.cpu_time_s for e in ests)
+    return {"per_velocity": ests, "cpu_s": n * one, "cpu_max_s": n_max * one}
