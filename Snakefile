@@ -11,6 +11,7 @@
 #   study_config          results/config.yaml, the resolved config every job reads
 #   sample  v{vi}_b{b}    results/sheets/v{vi}_b{b}/r{ri:05d}.parquet
 #   simulate v{vi}_b{b}   results/runs/v{vi}_b{b}/{summary.parquet, r{ri:05d}/...}
+#   precision v{vi}_b{b}  (only with study.target_ci_halfwidth_N) results/precision/*: stop or add a batch
 #   aggregate             results/{summary,statistics,history_bands}.parquet
 #   plots                 results/plots/*.png
 # Logs in results/logs/, benchmarks in results/benchmarks/.
@@ -32,6 +33,7 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/sample.smk"
 include: "workflow/rules/simulate.smk"
 include: "workflow/rules/aggregate.smk"
+include: "workflow/rules/precision.smk"
 include: "workflow/rules/plots.smk"
 # Speed-versus-accuracy trade-off study (config/tradeoff.yaml): `snakemake -j2 tradeoff`,
 # rules in workflow/rules/tradeoff.smk.

@@ -112,12 +112,18 @@ def cmd_aggregate(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         return _fail("aggregate", str(exc))
     out_dir = Path(args.out_dir)
+    st = cfg["study"]
+    adaptive = st["target_ci_halfwidth_N"] is not None  # each velocity ran its own number
     try:
         summary = study.aggregate([Path(d) if Path(d).suffix == ".parquet" else Path(d) / "summary.parquet"
                                    for d in args.batch_dirs],
-                                  expected_realisations=cfg["study"]["realisations"],
-                                  velocities_m_s=cfg["study"]["velocities_m_s"])
+                                  expected_realisations=None if adaptive else st["realisations"],
+                                  velocities_m_s=st["velocities_m_s"])
         stats = study.statistics(summary)
+        if adaptive:
+            stats = study.precision_statistics(stats, summary, target_N=st["target_ci_halfwidth_N"],
+                                               n_max=st["max_realisations"], batch_size=st["batch_size"],
+                                               n_first=st["realisations"])
         bands = study.history_bands(study.history_paths(summary), cfg["study"]["history_grid_s"])
     except ValueError as exc:
         return _fail("aggregate", str(exc))

@@ -342,3 +342,109 @@ def history_bands(history_paths_by_velocity: Mapping[float, Sequence[str | os.Pa
         return pd.DataFrame({c: pd.Series(dtype="int64" if c == "n_runs" else "float64")
                              for c in HISTORY_BAND_COLUMNS})
     return pd.concat(frames, ignore_index=True)
+
+
+# --------------------------------------------------------------------------- adaptive precision
+
+#: ``stop_reason`` of a velocity of an adaptive study (``study.target_ci_halfwidth_N`` set).
+STOP_TARGET = "target_reached"
+STOP_MAX = "max_realisations"
+STOP_NOT_YET = "not_stopped"
+#: The columns :func:`precision_statistics` adds to the statistics of an adaptive study.
+PRECISION_COLUMNS = ("ci_halfwidth_peak_force_N", "target_ci_halfwidth_N", "max_realisations",
+                     "n_batches", "stop_reason")
+
+
+def study_batches(n_first: int, batch_size: int, n_max: int | None = None) -> list[tuple[int, int]]:
+    """``(first, count)`` of every batch a velocity may run, in order.
+
+    The first wave is :func:`batches` ``(n_first, batch_size)`` (today's study);
+    with ``n_max`` (adaptive precision) further batches of ``batch_size``
+    realisations follow, from ``n_first`` on, the last one cut so that no
+    velocity gets more than ``n_max`` realisations. Realisation ``r`` keeps its
+    seed :func:`realisation_seed` whichever batch runs it.
+    """
+    out = batches(n_first, batch_size)
+    if n_max is not None:
+        if int(n_max) != n_max or n_max < n_first:
+            raise ValueError(f"n_max must be an integer >= n_first = {n_first}, got {n_max!r}")
+        out += [(first, min(int(batch_size), int(n_max) - first))
+                for first in range(int(n_first), int(n_max), int(batch_size))]
+    return out
+
+
+def ci_halfwidth(values) -> float:
+    """Half-width of the two-sided 95 % confidence interval of the mean (NaN below two values)."""
+    mean, lo, hi = mean_ci95(values)
+    return 0.5 * (hi - lo) if math.isfinite(lo) else math.nan
+
+
+def precision_state(peak_forces_ok, n_total: int, target_N: float, n_max: int) -> dict:
+    """Where one velocity of an adaptive study stands after ``n_total`` realisations.
+
+    ``peak_forces_ok`` are the peak forces (N) of its successful realisations;
+    failed ones count towards ``n_max``, not towards the interval. Returns
+    ``ci_halfwidth_peak_force_N`` and ``stop_reason``: :data:`STOP_TARGET` when
+    the half-width is below ``target_N``, else :data:`STOP_MAX` once ``n_total
+    >= n_max``, else :data:`STOP_NOT_YET` (the study adds a batch).
+    """
+    x = np.asarray(peak_forces_ok, dtype=float)
+    half = ci_halfwidth(x[np.isfinite(x)])
+    if math.isfinite(half) and half < float(target_N):
+        reason = STOP_TARGET
+    elif int(n_total) >= int(n_max):
+        reason = STOP_MAX
+    else:
+        reason = STOP_NOT_YET
+    return {"ci_halfwidth_peak_force_N": half, "stop_reason": reason}
+
+
+def _peaks_ok(grp: pd.DataFrame) -> np.ndarray:
+    ok = grp[grp["status"] == "ok"]
+    return ok["peak_force_N"].to_numpy(dtype=float)
+
+
+def precision_statistics(stats: pd.DataFrame, summary: pd.DataFrame, *, target_N: float,
+                         n_max: int, batch_size: int, n_first: int) -> pd.DataFrame:
+    """``stats`` (:func:`statistics`) with the precision an adaptive study reached, per velocity.
+
+    Adds ``ci_halfwidth_peak_force_N`` (N), ``target_ci_halfwidth_N`` (N),
+    ``max_realisations``, ``n_batches`` (batches run, first wave included) and
+    ``stop_reason`` (see :func:`precision_state`).
+    """
+    plan = study_batches(n_first, batch_size, n_max)
+    ends = np.cumsum([c for _, c in plan])
+    out = stats.copy()
+    rows = []
+    for v in out["velocity_m_s"]:
+        grp = summary[np.isclose(summary["velocity_m_s"], v, rtol=1e-12, atol=0)]
+        st = precision_state(_peaks_ok(grp), len(grp), target_N, n_max)
+        rows.append((st["ci_halfwidth_peak_force_N"], float(target_N), int(n_max),
+                     int(np.searchsorted(ends, len(grp)) + 1), st["stop_reason"]))
+    for k, col in enumerate(PRECISION_COLUMNS):
+        out[col] = [r[k] for r in rows]
+    out["max_realisations"] = out["max_realisations"].astype("int64")
+    out["n_batches"] = out["n_batches"].astype("int64")
+    out["stop_reason"] = out["stop_reason"].astype(str)
+    return out
+
+
+def precision_decision(batch_summary_paths: Iterable[str | os.PathLike], *, velocity_index: int,
+                       batch_index: int, target_N: float, n_max: int) -> dict:
+    """After batch ``batch_index`` of a velocity: run another batch, or stop, and why.
+
+    Reads the velocity's batch summaries 0..``batch_index`` and returns
+    ``{"velocity_index", "batch_index", "n_total", "n_ok",
+    "ci_halfwidth_peak_force_N", "target_ci_halfwidth_N", "max_realisations",
+    "stop_reason", "continue"}`` (``continue`` is True while the stop reason is
+    :data:`STOP_NOT_YET`). The workflow's ``precision`` checkpoint writes it as JSON.
+    """
+    frames = [read_parquet_checked(p, SUMMARY_REQUIRED) for p in batch_summary_paths]
+    summary = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=SUMMARY_REQUIRED)
+    st = precision_state(_peaks_ok(summary), len(summary), target_N, n_max)
+    half = st["ci_halfwidth_peak_force_N"]
+    return {"velocity_index": int(velocity_index), "batch_index": int(batch_index),
+            "n_total": int(len(summary)), "n_ok": int((summary["status"] == "ok").sum()),
+            "ci_halfwidth_peak_force_N": half if math.isfinite(half) else None,
+            "target_ci_halfwidth_N": float(target_N), "max_realisations": int(n_max),
+            "stop_reason": st["stop_reason"], "continue": st["stop_reason"] == STOP_NOT_YET}

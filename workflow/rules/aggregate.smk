@@ -3,22 +3,25 @@
 # results/history_bands.parquet (force-history median and 5-95 % band per velocity).
 
 
-rule aggregate:
-    """Study summary, per-velocity statistics and force-history bands."""
-    input:
-        cfg=STUDY_CONFIG,
-        runs=all_batch_summaries,
-    output:
-        **study_tables(),
-    log:
-        "results/logs/aggregate.log",
-    benchmark:
-        "results/benchmarks/aggregate.tsv"
-    threads: 1
-    conda:
-        "../envs/icelattice.yaml"
-    resources:
-        mem_mb=4000,
-        runtime=30,
-    shell:
-        "icelattice aggregate --config {input.cfg} --out-dir results {input.runs} > {log} 2>&1"
+# With study.target_ci_halfwidth_N the adaptive study's aggregate (precision.smk) replaces it.
+if STUDY["target_ci_halfwidth_N"] is None:
+
+    rule aggregate:
+        """Study summary, per-velocity statistics and force-history bands."""
+        input:
+            cfg=STUDY_CONFIG,
+            runs=all_batch_summaries,
+        output:
+            **study_tables(),
+        log:
+            "results/logs/aggregate.log",
+        benchmark:
+            "results/benchmarks/aggregate.tsv"
+        threads: 1
+        conda:
+            "../envs/icelattice.yaml"
+        resources:
+            mem_mb=4000,
+            runtime=30,
+        shell:
+            "icelattice aggregate --config {input.cfg} --out-dir results {input.runs} > {log} 2>&1"

@@ -166,7 +166,13 @@ onsuccess:
 CFG = _resolve_or_exit(config)
 STUDY = CFG["study"]
 VELOCITIES = list(STUDY["velocities_m_s"])
-BATCHES = icestudy.batches(STUDY["realisations"], STUDY["batch_size"])
+# every batch a velocity may run: the first wave, plus (adaptive precision, precision.smk)
+# the batches up to study.max_realisations; without a target exactly the first wave
+BATCHES = icestudy.study_batches(
+    STUDY["realisations"],
+    STUDY["batch_size"],
+    STUDY["max_realisations"] if STUDY["target_ci_halfwidth_N"] is not None else None,
+)
 CONFIG_HASH = config_hash(CFG)
 CONFIG_JSON = json.dumps(CFG, sort_keys=True)
 PHYSICS_HASH = config_hash(physics_config(CFG))
@@ -311,3 +317,113 @@ def write_study_config(config_json, path, log_path, expected_hash=None):
 localrules:
     study_config,
     run_config,
+
+
+# ---------------------------------------------------------------- adaptive precision
+# (rules in precision.smk; only with study.target_ci_halfwidth_N)
+
+from icelattice.parquet_io import write_text_atomic
+
+PRECISION_TARGET = STUDY["target_ci_halfwidth_N"]
+N_FIRST_BATCHES = len(icestudy.batches(STUDY["realisations"], STUDY["batch_size"]))
+
+
+def precision_decision_file(vi, b):
+    return f"{RESULTS}/precision/v{int(vi)}_b{int(b)}.json"
+
+
+def precision_list_file(vi):
+    return f"{RESULTS}/precision/v{int(vi)}_batches.txt"
+
+
+def precision_checkpoint_inputs(wildcards):
+    """The batch summaries 0..{b} of velocity {vi} (batch_slice checks that {b} exists)."""
+    batch_slice(wildcards)
+    vi, b = int(wildcards.vi), int(wildcards.b)
+    if b < N_FIRST_BATCHES - 1:
+        raise WorkflowError(
+            f"precision v{vi}_b{b}: the first decision is after batch {N_FIRST_BATCHES - 1}"
+        )
+    return [batch_summary(vi, k) for k in range(b + 1)]
+
+
+def precision_stop_batch(vi):
+    """The last batch velocity {vi} runs: walk its precision checkpoints from the first wave on."""
+    b = N_FIRST_BATCHES - 1
+    while True:
+        with open(checkpoints.precision.get(vi=vi, b=b).output[0]) as fh:
+            decision = json.load(fh)
+        if not decision["continue"] or b + 1 >= len(BATCHES):
+            return b
+        b += 1
+
+
+def precision_final_inputs(wildcards):
+    vi = int(wildcards.vi)
+    b = precision_stop_batch(vi)
+    return {
+        "decision": precision_decision_file(vi, b),
+        "runs": [batch_summary(vi, k) for k in range(b + 1)],
+    }
+
+
+def write_precision_decision(input, output, log, wildcards, params):
+    """What a precision checkpoint does: the decision after batch {b} of velocity {vi}, as JSON."""
+    d = icestudy.precision_decision(
+        input,
+        velocity_index=int(wildcards.vi),
+        batch_index=int(wildcards.b),
+        target_N=params.target,
+        n_max=params.n_max,
+    )
+    write_text_atomic(json.dumps(d, indent=1) + "\n", output[0])
+    with open(log[0], "w") as fh:
+        print(json.dumps(d), file=fh)
+
+
+def write_precision_list(input, output, log, wildcards):
+    """What precision_final does: the batch summaries velocity {vi} ran, one per line."""
+    with open(input.decision) as fh:
+        d = json.load(fh)
+    write_text_atomic("".join(f"{p}\n" for p in input.runs), output[0])
+    with open(log[0], "w") as fh:
+        print(
+            f"v{wildcards.vi}: {d['n_total']} realisations ({d['n_ok']} ok), 95 % CI half-width "
+            f"{d['ci_halfwidth_peak_force_N']} N (target {d['target_ci_halfwidth_N']} N): "
+            f"{d['stop_reason']}",
+            file=fh,
+        )
+
+
+# ---------------------------------------------------------------- pre-flight of the study
+# Every velocity's run is estimated from the config and checked (solver.max_steps, the
+# machine's memory) when the workflow is read, before any job (icelattice.preflight),
+# and the estimated CPU time of the study is printed (also by `snakemake -n`). A study
+# one of whose runs cannot fit stops here, in one line.
+
+
+def study_preflight():
+    from icelattice.preflight import PreflightError, format_bytes, format_seconds, study_estimate
+
+    try:
+        est = study_estimate(CFG)
+    except PreflightError as exc:
+        sys.exit(f"icelattice workflow: {exc}")
+    runs = est["per_velocity"]
+    steps = [e.n_steps for e in runs]
+    count = f"{STUDY['realisations']}"
+    cpu = format_seconds(est["cpu_s"])
+    if PRECISION_TARGET is not None:
+        count = f"{STUDY['realisations']}-{STUDY['max_realisations']} (adaptive)"
+        cpu = f"{cpu} to {format_seconds(est['cpu_max_s'])}"
+    print(
+        f"icelattice workflow: pre-flight: {len(runs)} velocities x {count} realisations of "
+        f"{runs[0].n_nodes:,} nodes, {min(steps):,}-{max(steps):,} steps and up to "
+        f"{format_bytes(max(e.memory_bytes for e in runs))} per run; estimated CPU time of the "
+        f"study {cpu} (calibration: icelattice.preflight)",
+        file=sys.stderr,
+    )
+
+
+if workflow.is_main_process:
+    study_preflight()
