@@ -10,8 +10,9 @@ labels with units and a legend. Forces are shown in MN, times in s.
   5-95 % band over realisations (the paper's Figure 10, statistically);
 - :func:`plot_convergence`: running mean of the peak force and its 95 % CI as
   realisations are added, one panel per velocity;
-- :func:`plot_crack_gallery`: final crack pattern of realisation 0 per
-  velocity, drawn by :func:`icelattice.plotting.draw_crack_pattern`.
+- :func:`plot_crack_gallery`: crack patterns of realisation 0 per velocity,
+  at the end of the run and at the force peak side by side, each with its
+  time, drawn by :func:`icelattice.plotting.draw_crack_pattern`.
 
 :func:`make_study_plots` reads a study's results folder and writes them all.
 """
@@ -187,8 +188,13 @@ def plot_force_histories(bands: pd.DataFrame, path, paper: pd.DataFrame | None =
 
 # --------------------------------------------------------------------------- convergence
 
-def plot_convergence(summary: pd.DataFrame, path, paper: pd.DataFrame | None = PAPER_TABLE2) -> Path:
-    """Running mean peak force (MN) and its 95 % CI against the number of realisations, per velocity."""
+def plot_convergence(summary: pd.DataFrame, path, paper: pd.DataFrame | None = PAPER_TABLE2,
+                     target_N: float | None = None) -> Path:
+    """Running mean peak force (MN) and its 95 % CI against the number of realisations, per velocity.
+
+    ``target_N`` (adaptive precision, ``study.target_ci_halfwidth_N``): the
+    target half-width is drawn around each velocity's final mean.
+    """
     sns.set_theme(style="whitegrid", context="notebook")
     conv = convergence(summary, "peak_force_N")
     vs = sorted(float(v) for v in summary["velocity_m_s"].unique())
@@ -209,6 +215,11 @@ def plot_convergence(summary: pd.DataFrame, path, paper: pd.DataFrame | None = P
                     label="mean of the first n")
             ax.axhline(c["mean"].iloc[-1] / 1e6, color=col, ls="--", lw=1,
                        label=f"final mean {c['mean'].iloc[-1] / 1e6:.3g} MN")
+            if target_N is not None:
+                for sign in (-1, 1):
+                    ax.axhline((c["mean"].iloc[-1] + sign * target_N) / 1e6, color="0.3", ls=":", lw=1,
+                               label=f"final mean +/- target half-width {target_N / 1e6:.3g} MN"
+                               if sign > 0 else None)
         else:
             ax.text(0.5, 0.5, "no successful realisation", transform=ax.transAxes, ha="center")
         if paper is not None:
@@ -249,19 +260,21 @@ def _draw_crack_pattern():
 
 
 def plot_crack_gallery(panels: Sequence[Mapping], path) -> Path:
-    """Gallery of crack patterns, one panel per velocity.
+    """Gallery of crack patterns: one row per velocity, its end state (left) and its state at the peak (right).
 
-    Each panel is a mapping with ``velocity_m_s``, ``title`` (second line of
-    the panel title) and either the drawing data ``positions_m`` (N, 2),
-    ``elements`` (E, 2), ``broken_mask`` (E,), ``structure_segments`` (S, 2, 2),
-    or ``message`` (why there is nothing to draw).
+    ``panels`` come in the order of :func:`crack_panels` (end, peak) per
+    velocity, filled row by row into two columns. Each panel is a mapping with
+    ``velocity_m_s``, ``title`` (the lines under the velocity: state and its
+    time) and either the drawing data ``positions_m`` (N, 2), ``elements``
+    (E, 2), ``broken_mask`` (E,), ``structure_segments`` (S, 2, 2), or
+    ``message`` (why there is nothing to draw).
     """
     draw = _draw_crack_pattern()
     sns.set_theme(style="white", context="notebook")
     n = max(len(panels), 1)
-    ncols = min(n, 2)
+    ncols = min(n, len(GALLERY_STATES))
     nrows = math.ceil(n / ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(6.4 * ncols, 4.4 * nrows + 0.8), squeeze=False,
+    fig, axes = plt.subplots(nrows, ncols, figsize=(6.4 * ncols, 4.8 * nrows + 0.9), squeeze=False,
                              layout="constrained")
     legend_handles = None
     for k, p in enumerate(panels):
@@ -293,8 +306,9 @@ def plot_crack_gallery(panels: Sequence[Mapping], path) -> Path:
         }
     fig.legend(list(legend_handles.values()), list(legend_handles.keys()), loc="outside lower center",
                markerscale=4, ncol=len(legend_handles), fontsize=9, frameon=False)
-    fig.suptitle("Crack patterns at the end of the run (realisation 0 of each velocity; "
-                 "the sheet is pushed from the left)", fontsize=12)
+    fig.suptitle("Crack patterns of realisation 0 of each velocity: at the end of the run (left) and "
+                 "at the peak force (right);\nthe sheet is pushed from the left against the structure",
+                 fontsize=12)
     return _save(fig, path)
 
 
@@ -308,39 +322,76 @@ def read_sheet_checked(sheet_path):
         raise ValueError(f"sheet file {str(sheet_path)!r} cannot be read: {exc}") from None
 
 
-def crack_panel(velocity_m_s: float, run_dir, sheet_path, config: Mapping, *,
-                status: str = "ok", realisation: int = 0) -> dict:
-    """The gallery panel of one run: its final snapshot, the elements broken by then, the structure."""
+#: The two states of each run the gallery shows, left to right: (key, label).
+GALLERY_STATES = (("end", "end of the run"), ("peak", "at the force peak"))
+
+
+def crack_panels(velocity_m_s: float, run_dir, sheet_path, config: Mapping, *,
+                 status: str = "ok", realisation: int = 0,
+                 peak_force_N: float | None = None) -> list[dict]:
+    """The gallery panels of one run: its end state and its state at the force peak, in that order.
+
+    End: the snapshot of the last step the run took (the run's last regular
+    snapshot, ``is_peak`` False, largest step), as the paper's Figs. 9 and
+    11-14 show the sheets after crushing. Peak: the snapshot ``simulate``
+    stores at the step of the peak force (``is_peak`` True). Each panel has the
+    elements broken by its time, the structure and a title with the time (and
+    the peak force); see :func:`plot_crack_gallery` for the keys.
+    """
     run_dir = Path(run_dir)
     snap_file, breaks_file = run_dir / "snapshots.parquet", run_dir / "breaks.parquet"
     head = f"realisation {realisation}"
-    if not snap_file.exists():
-        return {"velocity_m_s": velocity_m_s, "title": head,
-                "message": f"no snapshot written (run status: {status})"}
-    snaps = read_parquet_checked(snap_file, ("snapshot", "time_s", "node", "x_m", "y_m"))
-    if snaps.empty:
-        return {"velocity_m_s": velocity_m_s, "title": head,
-                "message": f"no snapshot written (run status: {status})"}
-    last = snaps[snaps["snapshot"] == snaps["snapshot"].max()].sort_values("node")
-    t = float(last["time_s"].iloc[0])
+    snaps = None
+    if snap_file.exists():
+        snaps = read_parquet_checked(snap_file, ("snapshot", "step", "time_s", "is_peak", "node", "x_m", "y_m"))
+    if snaps is None or snaps.empty:
+        return [{"velocity_m_s": velocity_m_s, "title": f"{head}, {label}",
+                 "message": f"no snapshot written (run status: {status})"} for _, label in GALLERY_STATES]
     sheet = read_sheet_checked(sheet_path)
     elements = np.asarray(sheet.elements)
-    n_nodes = int(last["node"].max()) + 1
-    pos = np.full((n_nodes, 2), np.nan)
-    pos[last["node"].to_numpy(dtype=np.int64)] = last[["x_m", "y_m"]].to_numpy(dtype=float)
-    broken = np.zeros(len(elements), dtype=bool)
-    if breaks_file.exists():
-        br = read_parquet_checked(breaks_file, ("time_s", "element"))
-        hit = br.loc[br["time_s"] <= t * (1 + 1e-12) + 1e-12, "element"].to_numpy(dtype=np.int64)
-        broken[hit[(hit >= 0) & (hit < len(elements))]] = True
+    br = read_parquet_checked(breaks_file, ("time_s", "element")) if breaks_file.exists() else None
     from icelattice.plotting import structure_segments_for_sheet
 
     segments = structure_segments_for_sheet(dict(config), sheet)
-    title = f"{head}, t = {t:.3g} s, {int(broken.sum())} of {len(elements)} elements broken"
-    if status != "ok":
-        title += f" (run status: {status})"
-    return {"velocity_m_s": velocity_m_s, "title": title, "positions_m": pos, "elements": elements,
-            "broken_mask": broken, "structure_segments": segments}
+    per = snaps.groupby("snapshot", sort=True).first()[["step", "time_s", "is_peak"]]
+    regular = per[~per["is_peak"].astype(bool)]
+    chosen = {"end": regular["step"].idxmax() if len(regular) else per.index.max(),
+              "peak": per.index[per["is_peak"].astype(bool)].max() if per["is_peak"].any() else None}
+    panels = []
+    for key, label in GALLERY_STATES:
+        q = chosen[key]
+        if q is None:
+            panels.append({"velocity_m_s": velocity_m_s, "title": f"{head}, {label}",
+                           "message": "no peak snapshot written"})
+            continue
+        one = snaps[snaps["snapshot"] == q].sort_values("node")
+        t = float(one["time_s"].iloc[0])
+        pos = np.full((int(one["node"].max()) + 1, 2), np.nan)
+        pos[one["node"].to_numpy(dtype=np.int64)] = one[["x_m", "y_m"]].to_numpy(dtype=float)
+        broken = np.zeros(len(elements), dtype=bool)
+        if br is not None:
+            hit = br.loc[br["time_s"] <= t * (1 + 1e-12) + 1e-12, "element"].to_numpy(dtype=np.int64)
+            broken[hit[(hit >= 0) & (hit < len(elements))]] = True
+        title = f"{head}, {label}: t = {t:.3g} s"
+        if key == "peak" and peak_force_N is not None and np.isfinite(peak_force_N):
+            title += f", F = {peak_force_N / 1e6:.3g} MN"
+        title += f"\n{int(broken.sum())} of {len(elements)} elements broken"
+        if status != "ok":
+            title += f" (run status: {status})"
+        panels.append({"velocity_m_s": velocity_m_s, "title": title, "state": key, "time_s": t,
+                       "positions_m": pos, "elements": elements, "broken_mask": broken,
+                       "structure_segments": segments})
+    return panels
+
+
+def crack_panel(velocity_m_s: float, run_dir, sheet_path, config: Mapping, *,
+                status: str = "ok", realisation: int = 0, state: str = "end") -> dict:
+    """One panel of :func:`crack_panels`: ``state`` ``"end"`` (the run's end) or ``"peak"``."""
+    keys = [k for k, _ in GALLERY_STATES]
+    if state not in keys:
+        raise ValueError(f"state must be one of {keys}, got {state!r}")
+    return crack_panels(velocity_m_s, run_dir, sheet_path, config, status=status,
+                        realisation=realisation)[keys.index(state)]
 
 
 # --------------------------------------------------------------------------- all of them
@@ -362,7 +413,8 @@ def make_study_plots(config: Mapping, results_dir, out_dir, *, sheets_dir=None) 
         plot_peak_force(summary, out_dir / PLOT_FILES["peak_force"]),
         plot_time_of_peak(summary, out_dir / PLOT_FILES["time_of_peak"]),
         plot_force_histories(bands, out_dir / PLOT_FILES["force_histories"]),
-        plot_convergence(summary, out_dir / PLOT_FILES["convergence"]),
+        plot_convergence(summary, out_dir / PLOT_FILES["convergence"],
+                         target_N=(config.get("study") or {}).get("target_ci_halfwidth_N")),
     ]
     panels = []
     for v in sorted(summary["velocity_m_s"].unique()):
@@ -372,7 +424,7 @@ def make_study_plots(config: Mapping, results_dir, out_dir, *, sheets_dir=None) 
         if not run_dir.is_absolute():
             run_dir = results_dir / run_dir
         sheet = sheets_dir / run_dir.parent.name / f"{run_dir.name}.parquet"
-        panels.append(crack_panel(float(v), run_dir, sheet, config, status=str(r["status"]),
-                                  realisation=int(r["realisation"])))
+        panels += crack_panels(float(v), run_dir, sheet, config, status=str(r["status"]),
+                               realisation=int(r["realisation"]), peak_force_N=float(r["peak_force_N"]))
     out.append(plot_crack_gallery(panels, out_dir / PLOT_FILES["crack_patterns"]))
     return out
