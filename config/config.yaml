@@ -11,6 +11,8 @@ study:
   batch_size: 1                  # realisations per workflow job (sample and simulate)
   history_grid_s: 0.05           # time grid of the force-history bands, s
   runtime_min_per_realisation: 10   # scheduler estimate; a simulate job asks for 5 + count x this, min
+  target_ci_halfwidth_N: null    # adaptive precision: add batches until the 95 % CI half-width of the mean peak force is below this, N
+  max_realisations: null         # adaptive precision: at most this many per velocity (required with a target)
 
 sheet:
   length_m: 70.0                 # along the push direction x
@@ -64,3 +66,4 @@ solver:
   newton_max_iter: 20
   energy_tolerance: 0.5          # divergence when energy exceeds work by this fraction (plus a floor)
   n_snapshots: 6                 # crack-pattern snapshots per run (plus the peak)
+  max_steps: 100000000           # pre-flight: refuse a run of more time steps (~4,000 x the paper's longest run)
