@@ -295,6 +295,15 @@ def plot_crack_gallery(panels: Sequence[Mapping], path) -> Path:
         ax.set_title(f"v = {p['velocity_m_s']:g} m/s\n{p.get('title', '')}", fontsize=10)
     for ax in axes.flat[len(panels):]:
         ax.set_visible(False)
+    for r in range(nrows):  # the states of one run on the same axes, so that they compare
+        drawn = [axes[r, c] for c in range(ncols) if r * ncols + c < len(panels)
+                 and "message" not in panels[r * ncols + c]]
+        if len(drawn) > 1:
+            xs = np.array([a.get_xlim() for a in drawn])
+            ys = np.array([a.get_ylim() for a in drawn])
+            for a in drawn:
+                a.set_xlim(xs[:, 0].min(), xs[:, 1].max())
+                a.set_ylim(ys[:, 0].min(), ys[:, 1].max())
     for ax in axes.flat[:len(panels)]:
         if ax.get_legend() is not None:
             ax.get_legend().remove()
