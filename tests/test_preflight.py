@@ -189,3 +189,23 @@ def test_memory_estimate_is_within_a_factor_1_5_of_the_measured_peak(overrides):
     m = json.loads(res.stdout.strip().splitlines()[-1])
     ratio = m["estimated"] / m["measured"]
     assert 1 / 1.5 <= ratio <= 1.5, m
+
+
+def test_run_batch_is_refused_before_reading_its_sheets(capsys, tmp_path):
+    rc = main(["run-batch", "--set", "study.velocities_m_s=[1e-9]", "--velocity-index", "0",
+               "--sheets", str(tmp_path / "no-such-folder"), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "solver.max_steps" in err and "no-such-folder" not in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_dry_run_of_a_sheet_file_uses_its_counts(capsys, tmp_path):
+    from icelattice.sampling import sample_sheet
+    from icelattice.sheet_io import write_sheet
+
+    cfg = resolve_config({}, TINY)
+    write_sheet(sample_sheet(cfg, 2), tmp_path / "s.parquet", {"seed": 2})
+    args = ["run", "--dry-run", "--sheet", str(tmp_path / "s.parquet"), "--out", str(tmp_path / "o")]
+    assert main(args + [f"--set={s}" for s in TINY]) == 0
+    assert "pre-flight (sheet): v = 0.1 m/s, 36 nodes" in capsys.readouterr().out
+    assert not (tmp_path / "o").exists()
