@@ -73,7 +73,8 @@ def _refusal(argv, capsys, tmp_path):
     (["run", "--velocity", "1e-9"], ["2,606,430,175,714 time steps", "solver.max_steps = 100,000,000",
                                      "loading.displacement_m / velocity", "solver.dt_factor"]),
     (["run", "--set", "sheet.length_m=10000", "--set", "sheet.width_m=10000"],
-     ["115,485,774 nodes", "of memory", "sheet.length_m x sheet.width_m / sheet.spacing_m^2", "available"]),
+     ["115,485,774 nodes", "of memory", "sheet.length_m x sheet.width_m / sheet.spacing_m^2",
+      "solver.n_snapshots", "available"]),
 ])
 def test_impossible_runs_are_refused_at_once(argv, fragments, capsys, tmp_path):
     rc, cap, cpu, peak, out = _refusal(argv, capsys, tmp_path)
@@ -128,6 +129,10 @@ def test_max_steps_and_memory_checks(tmp_path):
     with pytest.raises(PreflightError, match="of memory"):
         check(est, ok, available_bytes=est.memory_bytes)  # more than 80 % of it
     assert preflight(ok, 0.5, available_bytes=10 * est.memory_bytes).n_steps == 21
+    long = resolve_config({}, ["sheet.length_m=6", "sheet.width_m=4", "loading.end_time_s=9e4",
+                               "solver.record_every=1"])  # 9.4e7 steps, a history row each
+    with pytest.raises(PreflightError, match=r"history's 93,831,.* rows: .*solver.record_every"):
+        check(estimate_run(long, 0.5), long, available_bytes=2**30)
 
 
 def test_study_estimate_sums_the_runs():

@@ -255,15 +255,17 @@ def check(estimate: Estimate, config: Mapping, *, available_bytes: int | None = 
             f"exceed solver.max_steps = {max_steps:,}")
     avail = available_memory_bytes() if available_bytes is None else int(available_bytes)
     if avail is not None and estimate.memory_bytes > memory_fraction * avail:
-        big = max(("nodes", "elements", "history", "snapshots"), key=lambda k: estimate.memory_parts[k])
-        keys = {"nodes": "sheet.length_m x sheet.width_m / sheet.spacing_m^2",
-                "elements": "sheet.length_m x sheet.width_m / sheet.spacing_m^2",
-                "history": "the steps (loading, solver.dt_factor) / solver.record_every",
-                "snapshots": "solver.n_snapshots x the nodes"}[big]
+        parts = estimate.memory_parts
+        per_node = parts["nodes"] + parts["elements"] + parts["snapshots"]
+        if per_node >= parts["history"]:
+            big = (f"the sheet's {estimate.n_nodes:,} nodes: sheet.length_m x sheet.width_m / "
+                   f"sheet.spacing_m^2, times solver.n_snapshots + 2 snapshots")
+        else:
+            big = (f"the history's {estimate.n_records:,} rows: the steps (loading, solver.dt_factor) "
+                   f"/ solver.record_every")
         raise PreflightError(
-            f"run refused: it needs ~{format_bytes(estimate.memory_bytes)} of memory "
-            f"({estimate.n_nodes:,} nodes, {estimate.n_records:,} history rows; most for the {big}: "
-            f"{keys}), more than {memory_fraction:.0%} of the {format_bytes(avail)} available")
+            f"run refused: it needs ~{format_bytes(estimate.memory_bytes)} of memory (most for "
+            f"{big}), more than {memory_fraction:.0%} of the {format_bytes(avail)} available")
 
 
 def preflight(config: Mapping, velocity_m_s: float, sheet=None, **kw) -> Estimate:

@@ -352,7 +352,7 @@ def crack_panels(velocity_m_s: float, run_dir, sheet_path, config: Mapping, *,
     head = f"realisation {realisation}"
     snaps = None
     if snap_file.exists():
-        snaps = read_parquet_checked(snap_file, ("snapshot", "step", "time_s", "is_peak", "node", "x_m", "y_m"))
+        snaps = read_parquet_checked(snap_file, ("snapshot", "time_s", "node", "x_m", "y_m"))
     if snaps is None or snaps.empty:
         return [{"velocity_m_s": velocity_m_s, "title": f"{head}, {label}",
                  "message": f"no snapshot written (run status: {status})"} for _, label in GALLERY_STATES]
@@ -362,9 +362,12 @@ def crack_panels(velocity_m_s: float, run_dir, sheet_path, config: Mapping, *,
     from icelattice.plotting import structure_segments_for_sheet
 
     segments = structure_segments_for_sheet(dict(config), sheet)
-    per = snaps.groupby("snapshot", sort=True).first()[["step", "time_s", "is_peak"]]
+    if "is_peak" not in snaps.columns:  # a snapshot table without the peak's (older or other code)
+        snaps = snaps.assign(is_peak=False)
+    order = "step" if "step" in snaps.columns else "time_s"
+    per = snaps.groupby("snapshot", sort=True).first()[list(dict.fromkeys([order, "time_s", "is_peak"]))]
     regular = per[~per["is_peak"].astype(bool)]
-    chosen = {"end": regular["step"].idxmax() if len(regular) else per.index.max(),
+    chosen = {"end": regular[order].idxmax() if len(regular) else per.index.max(),
               "peak": per.index[per["is_peak"].astype(bool)].max() if per["is_peak"].any() else None}
     panels = []
     for key, label in GALLERY_STATES:

@@ -417,7 +417,7 @@ def study_preflight():
         count = f"{STUDY['realisations']}-{STUDY['max_realisations']} (adaptive)"
         cpu = f"{cpu} to {format_seconds(est['cpu_max_s'])}"
     print(
-        f"icelattice workflow: pre-flight: {len(runs)} velocities x {count} realisations of "
+        f"icelattice pre-flight: {len(runs)} velocities x {count} realisations of "
         f"{runs[0].n_nodes:,} nodes, {min(steps):,}-{max(steps):,} steps and up to "
         f"{format_bytes(max(e.memory_bytes for e in runs))} per run; estimated CPU time of the "
         f"study {cpu} (calibration: icelattice.preflight)",
