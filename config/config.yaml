@@ -12,6 +12,8 @@ study:
   history_grid_s: 0.05           # time grid of the force-history bands, s
   psd_segment_s: 2.0             # Welch segment of the contact-force spectra, s (resolution 0.5 Hz)
   runtime_min_per_realisation: 10   # scheduler estimate; a simulate job asks for 5 + count x this, min
+  target_ci_halfwidth_N: null    # adaptive precision: add batches until the 95 % CI half-width of the mean peak force is below this, N
+  max_realisations: null         # adaptive precision: at most this many per velocity (required with a target)
 
 sheet:
   length_m: 70.0                 # along the push direction x
@@ -65,3 +67,4 @@ solver:
   newton_max_iter: 20
   energy_tolerance: 0.05         # diverged when the energy residual (energy created) exceeds this fraction of the energy put in
   n_snapshots: 6                 # crack-pattern snapshots per run (plus the peak)
+  max_steps: 100000000           # pre-flight: refuse a run of more time steps (~4,000 x the paper's longest run)

@@ -23,6 +23,8 @@ properties:
       batch_size: {type: integer, minimum: 1, maximum: 100000, default: 10, description: "realisations run by one workflow job (10: a job of the paper study lasts 0.5-3 min, so start-up, about 2 s a job, stays below 2 %)"}
       history_grid_s: {type: number, exclusiveMinimum: 0, default: 0.05, description: "time grid of the per-velocity force-history bands, s"}
       psd_segment_s: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 2.0, description: "Welch segment of the contact-force spectra, s (frequency resolution 1/segment; cut to a record shorter than it)"}
+      target_ci_halfwidth_N: {type: ["number", "null"], exclusiveMinimum: 0, default: null, description: "adaptive precision: after study.realisations sheets per velocity, add batches of study.batch_size until the 95 % confidence half-width of the mean peak force is below this, N (null: a fixed study.realisations)"}
+      max_realisations: {type: ["integer", "null"], minimum: 1, maximum: 1000000, default: null, description: "adaptive precision: at most this many realisations per velocity (required with study.target_ci_halfwidth_N; at least study.realisations)"}
       runtime_min_per_realisation: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 10, description: "workflow: scheduler runtime estimate per realisation, minutes (a simulate job asks for 5 + batch count x this)"}
   sheet:
     type: object
@@ -94,6 +96,7 @@ properties:
       newton_tol: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 1.0e-8, description: "hht-newton: relative residual force"}
       newton_max_iter: {type: integer, minimum: 1, maximum: 1000, default: 20}
       energy_tolerance: {type: number, exclusiveMinimum: 0, default: 0.05, description: "status diverged if the energy residual (energy the integrator created) exceeds this fraction of the energy put in (plus a floor); good runs measured <= 1.2e-5 at dt = T_crit/10 and < 4 % at the dt extremes"}
+      max_steps: {type: integer, minimum: 1, maximum: 1000000000000000, default: 100000000, description: "pre-flight: refuse a run of more time steps (1e8: ~4,000 x the paper's longest run of 26,065 steps)"}
       n_snapshots: {type: integer, minimum: 0, maximum: 1000, default: 6, description: "crack-pattern snapshots per run (plus the peak)"}
   tradeoff:
     # Optional, no default: a config without it (the paper study) is unchanged. The
