@@ -64,10 +64,12 @@ def c_for(zeta):
     return 2.0 * zeta * math.sqrt(K * M / 2.0)
 
 
-def run_two_nodes(integrator, alpha, zeta, dt, n_steps, u0=1e-3):
+def run_two_nodes(integrator, alpha, zeta, dt, n_steps, u0=1e-3, energy_tolerance=None):
     """Stretch u (n+1,) at every step, time (n+1,), history; started stretched by u0 at rest."""
     sh, d = two_nodes(c_for(zeta))
     scene = build_scene(CFG, sh, 1e-9)
+    if energy_tolerance is not None:
+        scene.energy_tolerance = energy_tolerance
     scene.contact_enabled = scene.lips_enabled = False
     scene.integrator, scene.alpha, scene.dt_s = integrator, alpha, dt
     scene.cg_tol = 1e-13  # the recurrence is compared to 1e-9: solve far below that
@@ -300,7 +302,11 @@ def test_explicit_stepper_is_stable_below_and_diverges_above_the_damped_limit(mo
     zeta = 1.0
     limit = 2.0 / OMEGA * (math.sqrt(2.0) - 1.0)
     monkeypatch.setattr(explicit_mod, "stable_time_step", lambda *a, **k: np.inf)
-    u, _, res = run_two_nodes("explicit", 0.0, zeta, 0.99 * limit, 3000)
+    # at omega dt = 0.82 the books' kinetic energy (velocities at full steps) differs from
+    # the scheme's conserved shadow energy by O((omega dt)^2 / 4) ~ 17 %: the 5 % residual
+    # stop is not a stability criterion there, so it is lifted for the stable run; the
+    # unstable one must still be caught, by the default stop
+    u, _, res = run_two_nodes("explicit", 0.0, zeta, 0.99 * limit, 3000, energy_tolerance=10.0)
     assert res.status == "ok" and np.abs(u[-100:]).max() < 1e-6 * 1e-3
     sh, _ = two_nodes(c_for(zeta))
     scene = build_scene(CFG, sh, 1e-9)

@@ -315,11 +315,14 @@ def _energy_floor(scene: Scene) -> float:
     fraction of the energy put in counts, so that the first steps of a run starting from
     rest (energy put in ~0) are not flagged. One element's strain energy at 1e-3 of its
     breaking elongation, ``k (1e-3 dl_lim)^2 / 2``: far below the energy of a single
-    break, far above the round-off of the books."""
+    break, far above the round-off of the books. An unbreakable element (``dl_lim = inf``)
+    counts with 1 % of its length (the paper's critical elongation), so the floor stays
+    finite and the check stays on."""
     sh = scene.sheet
     if sh.n_elements == 0:
         return 1e-12
-    return float(0.5 * np.max(sh.k_N_m) * (1e-3 * np.max(sh.dl_lim_m)) ** 2)
+    dl = np.where(np.isfinite(sh.dl_lim_m), sh.dl_lim_m, 0.01 * sh.l0_m)
+    return float(0.5 * np.max(sh.k_N_m) * (1e-3 * np.max(dl)) ** 2)
 
 
 def _breaks_frame(model: Model, scene: Scene) -> pd.DataFrame:
