@@ -147,3 +147,143 @@ properties:
           newton_tolerance: {spacing_m: [1.0], integrator: ["hht-newton"], dt_factor: [0.1], newton_tol: [1.0e-3, 1.0e-5]}
           lip_stiffness: {spacing_m: [1.0], integrator: ["hht", "explicit"], dt_factor: [0.1], lip_stiffness_factor: [0.3, 3.0]}
           search_skin: {spacing_m: [1.0], integrator: ["hht", "explicit"], dt_factor: [0.1], search_skin_factor: [0.1, 1.0]}
+  sensitivity:
+    # Optional, no default: a config without it is unchanged. The defaults of its keys are the
+    # study of config/sensitivity.yaml (`snakemake -j2 sensitivity`, icelattice.sensitivity).
+    type: object
+    additionalProperties: false
+    description: "global sensitivity study: SALib Morris screening of the explored config keys, then Sobol indices of the few that matter, several common sheets per design point"
+    properties:
+      seed: {type: integer, minimum: 0, default: 2008, description: "seed of the SALib samplers and bootstraps (the sheets' seeds are study.seed's)"}
+      sheets: {type: integer, minimum: 1, maximum: 1000, default: 3, description: "common sheets per design point and velocity (the same seeds at every point)"}
+      parameters:
+        type: object
+        description: "explored config keys: section.key -> [low, high] (two numbers: a continuous range) or a list of choices; checked against this schema by icelattice.sensitivity"
+        additionalProperties: {type: array}
+        default:
+          material.weak_factor: [0.05, 0.5]
+          material.weak_cluster_radius_m: [0.0, 10.0]
+          material.weak_fraction: [0.05, 0.2]
+          contact.lip_distance_factor: [0.95, 1.0]
+          contact.lip_stiffness_factor: [0.3, 3.0]
+          material.cov_strength: [0.05, 0.3]
+          material.cov_stiffness: [0.05, 0.3]
+          sheet.perturbation: [0.1, 0.3]
+          material.damping_ratio: [0.005, 0.05]
+          sheet.orientation: ["y", "x"]
+          sheet.flat_faces: [true, false]
+          loading.initial_motion: ["edge", "sheet"]
+          material.calibration: ["paper", "youngs"]
+      fixed:
+        type: object
+        description: "config keys fixed at these values at every design point (section.key -> value): the cheap solver setting"
+        default: {solver.integrator: explicit, solver.dt_factor: 0.2}
+      trend_velocities_m_s: {type: array, minItems: 2, maxItems: 2, items: {type: number, exclusiveMinimum: 0, maximum: 50}, default: [0.2, 0.1], description: "peak_force_median_ratio = median peak at the first / at the second velocity"}
+      points_per_job: {type: integer, minimum: 1, maximum: 100000, default: 2, description: "design points run by one workflow job (all velocities and sheets)"}
+      runtime_min_per_point: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 2, description: "workflow: scheduler runtime estimate per design point, minutes"}
+      bootstrap: {type: integer, minimum: 10, maximum: 100000, default: 1000, description: "bootstrap resamples of the confidence intervals"}
+      morris:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          trajectories: {type: integer, minimum: 2, maximum: 10000, default: 8}
+          levels: {type: integer, minimum: 2, maximum: 100, default: 4, description: "Morris grid levels (even)"}
+      sobol:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          parameters: {type: ["array", "null"], items: {type: string}, default: null, description: "keys of the Sobol stage; null: the top Morris-ranked ones"}
+          top: {type: integer, minimum: 1, maximum: 100, default: 3, description: "Sobol stage: this many parameters, by the Morris ranking (when parameters is null)"}
+          base_samples: {type: integer, minimum: 0, maximum: 100000, default: 8, description: "Saltelli base sample N: N (k + 2) points; 0: no Sobol stage"}
+  calibrate:
+    # Optional, no default: the defaults of its keys are config/calibrate.yaml's
+    # (`snakemake -j2 calibrate`, icelattice.calibration).
+    type: object
+    additionalProperties: false
+    description: "history matching against target peak forces and times of peak (Table 2): GP emulators, implausibility, successive waves, confirmation study of the best point"
+    properties:
+      seed: {type: integer, minimum: 0, default: 2008, description: "seed of the designs, candidates and GP optimiser restarts"}
+      sheets: {type: integer, minimum: 2, maximum: 1000, default: 3, description: "common sheets per design point and velocity (>= 2: the sheet-to-sheet variance)"}
+      parameters:
+        type: object
+        description: "calibrated config keys (as sensitivity.parameters)"
+        additionalProperties: {type: array}
+        default:
+          contact.lip_distance_factor: [0.97, 1.0]
+          material.weak_factor: [0.05, 0.5]
+          material.weak_cluster_radius_m: [0.0, 10.0]
+          material.cov_strength: [0.05, 0.3]
+      fixed:
+        type: object
+        description: "config keys fixed at every wave's design point (the cheap solver setting)"
+        default: {solver.integrator: explicit, solver.dt_factor: 0.2}
+      targets:
+        type: array
+        minItems: 1
+        description: "observed peak force and time of peak per velocity; every study velocity needs a row"
+        items:
+          type: object
+          additionalProperties: false
+          required: [velocity_m_s, peak_force_N, time_of_peak_s]
+          properties:
+            velocity_m_s: {type: number, exclusiveMinimum: 0, maximum: 50}
+            peak_force_N: {type: number, exclusiveMinimum: 0}
+            time_of_peak_s: {type: number, exclusiveMinimum: 0}
+        default:
+          - {velocity_m_s: 0.1, peak_force_N: 1.898e+6, time_of_peak_s: 3.43}
+          - {velocity_m_s: 0.2, peak_force_N: 3.122e+6, time_of_peak_s: 3.38}
+          - {velocity_m_s: 0.3, peak_force_N: 2.678e+6, time_of_peak_s: 1.81}
+          - {velocity_m_s: 0.4, peak_force_N: 2.914e+6, time_of_peak_s: 1.76}
+          - {velocity_m_s: 0.5, peak_force_N: 2.670e+6, time_of_peak_s: 1.71}
+      matched: {type: array, minItems: 1, items: {enum: ["peak_force_N", "time_of_peak_s"]}, default: ["peak_force_N", "time_of_peak_s"], description: "quantities matched (an output per quantity and velocity)"}
+      observation_rel_sd:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: "observation error standard deviation as a fraction of the target (V_obs = (rel_sd z)^2)"
+        properties:
+          peak_force_N: {type: number, minimum: 0, maximum: 10, default: 0.05}
+          time_of_peak_s: {type: number, minimum: 0, maximum: 10, default: 0.1}
+      waves: {type: integer, minimum: 1, maximum: 20, default: 3, description: "history-matching waves"}
+      first_wave_points: {type: integer, minimum: 3, maximum: 100000, default: 24, description: "Latin hypercube design points of wave 0"}
+      wave_points: {type: integer, minimum: 1, maximum: 100000, default: 12, description: "design points of each later wave, drawn from the not-yet-ruled-out candidates"}
+      candidates: {type: integer, minimum: 10, maximum: 10000000, default: 20000, description: "Latin hypercube candidates screened by the emulators each wave"}
+      cutoff: {type: number, exclusiveMinimum: 0, maximum: 100, default: 3.0, description: "a point is ruled out when its implausibility exceeds this (Pukelsheim's 3 sigma)"}
+      implausibility_order: {type: integer, minimum: 1, maximum: 10, default: 1, description: "1: the largest implausibility over the outputs; 2: the second largest; ..."}
+      points_per_job: {type: integer, minimum: 1, maximum: 100000, default: 1}
+      runtime_min_per_point: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 10}
+      confirmation:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: "the confirmation study of the best point (a default study in results/calibration/confirmation/)"
+        properties:
+          realisations: {type: integer, minimum: 1, maximum: 100000, default: 30}
+          batch_size: {type: integer, minimum: 1, maximum: 100000, default: 1}
+          fixed: {type: object, default: {solver.integrator: hht, solver.dt_factor: 0.1}, description: "config keys of the confirmation (the paper's solver setting)"}
+  settings_statistics:
+    # Optional, no default: the defaults of its keys are config/settings_statistics.yaml's
+    # (`snakemake -j2 settings_statistics`, icelattice.settings_statistics).
+    type: object
+    additionalProperties: false
+    description: "solver settings judged by the error of the study's statistics: N common sheets per velocity at each setting and the reference"
+    properties:
+      sheets: {type: integer, minimum: 2, maximum: 100000, default: 40, description: "common sheets per velocity (the study's realisations 0..N-1)"}
+      sheets_per_job: {type: integer, minimum: 1, maximum: 100000, default: 5}
+      reference: {type: object, default: {solver.integrator: explicit, solver.dt_factor: 0.0125}, description: "the reference setting (config keys)"}
+      settings:
+        type: object
+        minProperties: 1
+        description: "named settings (names: lower case, digits, _, -), each a mapping of config keys"
+        additionalProperties: {type: object}
+        default:
+          explicit_dt0.2: {solver.integrator: explicit, solver.dt_factor: 0.2}
+          explicit_dt0.1: {solver.integrator: explicit, solver.dt_factor: 0.1}
+          hht_dt0.1: {solver.integrator: hht, solver.dt_factor: 0.1}
+          hht_dt0.2: {solver.integrator: hht, solver.dt_factor: 0.2}
+      targets: {type: array, minItems: 1, items: {type: number, exclusiveMinimum: 0, maximum: 1}, default: [0.01, 0.05, 0.2], description: "error targets of the median peak force (fractions) for the recommendation table"}
+      bootstrap: {type: integer, minimum: 10, maximum: 1000000, default: 2000}
+      seed: {type: integer, minimum: 0, default: 2008, description: "bootstrap seed"}
+      runtime_min_per_sheet: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 2}

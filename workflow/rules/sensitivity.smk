@@ -1,0 +1,194 @@
+# Global sensitivity study: `snakemake -j2 sensitivity` (icelattice.sensitivity).
+#
+#   snakemake -j2 sensitivity                                             # config/sensitivity.yaml
+#   snakemake -j2 sensitivity --configfile config/sensitivity_smoke.yaml  # tiny (tests)
+#   snakemake sensitivity --report sensitivity.html                       # plots with captions
+#
+# Physics: the main config; the `sensitivity` section: the config's own, else
+# config/sensitivity.yaml's. Checked at parse time (schema, explored keys and ranges).
+# Jobs ({stage}: morris | sobol; {first}-{last}: a chunk of sensitivity.points_per_job points):
+#   sensitivity_config        results/sensitivity/config.yaml (resolved, read by every job)
+#   sensitivity_design_morris results/sensitivity/design_morris.parquet (SALib Morris sample)
+#   sensitivity_run           results/sensitivity/runs/{stage}/c{first}-{last}.parquet, run folders
+#                             results/sensitivity/runs/{stage}/p<point>/v<vi>/r<sheet>/
+#   sensitivity_analyse       results/sensitivity/stages/{stage}/{runs,outputs,indices}.parquet
+#   sensitivity_design_sobol  (checkpoint) results/sensitivity/design_sobol.parquet: the top
+#                             Morris-ranked parameters (or sensitivity.sobol.parameters)
+#   sensitivity_collect       results/sensitivity/{runs,outputs,indices}.parquet
+#   sensitivity_plots         results/sensitivity/plots/{morris,indices,response}.png
+
+from icelattice.sensitivity.plan import resolve_plan as _resolve_plan
+
+
+def _plan_or_exit(name, default_name):
+    try:
+        return _resolve_plan(config, name, os.path.join(workflow.basedir, "config", default_name))
+    except ConfigError as exc:
+        sys.exit("icelattice workflow: " + " ".join(str(exc).split()).replace("invalid configuration: ", ""))
+
+
+def point_chunks(n_points, per_job):
+    """(first, last) point ranges (inclusive) of the jobs running n_points design points."""
+    return [(a, min(a + per_job, n_points) - 1) for a in range(0, n_points, per_job)]
+
+
+SENS_PLAN = _plan_or_exit("sensitivity", "sensitivity.yaml")
+SENS = SENS_PLAN.section
+SENS_DIR = f"{RESULTS}/sensitivity"
+SENS_CONFIG = f"{SENS_DIR}/config.yaml"
+SENS_N_MORRIS = SENS["morris"]["trajectories"] * (len(SENS_PLAN.parameters) + 1)
+SENS_STAGES = ["morris"] + (["sobol"] if SENS["sobol"]["base_samples"] > 0 else [])
+
+
+def sens_chunk_tables(stage, n_points):
+    return [f"{SENS_DIR}/runs/{stage}/c{a}-{b}.parquet"
+            for a, b in point_chunks(n_points, SENS["points_per_job"])]
+
+
+def sens_stage_tables(wildcards):
+    if wildcards.stage == "morris":
+        return sens_chunk_tables("morris", SENS_N_MORRIS)
+    import pandas as pd
+
+    design = checkpoints.sensitivity_design_sobol.get().output[0]
+    return sens_chunk_tables("sobol", len(pd.read_parquet(design, columns=["point"])))
+
+
+def sens_run_runtime(wildcards):
+    n = int(wildcards.last) - int(wildcards.first) + 1
+    return int(5 + n * SENS["runtime_min_per_point"])
+
+
+wildcard_constraints:
+    stage=r"morris|sobol",
+    first=r"\d+",
+    last=r"\d+",
+
+
+localrules:
+    sensitivity,
+    sensitivity_config,
+
+
+rule sensitivity:
+    """The sensitivity study: runs, indices and plots."""
+    input:
+        f"{SENS_DIR}/indices.parquet",
+        f"{SENS_DIR}/runs.parquet",
+        expand(f"{SENS_DIR}/plots/{{name}}.png", name=["morris", "indices", "response"]),
+
+
+rule sensitivity_config:
+    """The resolved sensitivity configuration (physics plus the sensitivity section)."""
+    output:
+        SENS_CONFIG,
+    params:
+        config_json=json.dumps(SENS_PLAN.config, sort_keys=True),
+    log:
+        f"{RESULTS}/logs/sensitivity/config.log",
+    run:
+        write_study_config(params.config_json, output[0], log[0])
+
+
+rule sensitivity_design_morris:
+    """SALib Morris trajectories over every explored parameter."""
+    input:
+        cfg=SENS_CONFIG,
+    output:
+        f"{SENS_DIR}/design_morris.parquet",
+    log:
+        f"{RESULTS}/logs/sensitivity/design_morris.log",
+    shell:
+        "icelattice sensitivity-design --config {input.cfg} --stage morris --out {output} > {log} 2>&1"
+
+
+rule sensitivity_run:
+    """Design points {first}..{last} of stage {stage}: common sheets at every velocity."""
+    input:
+        cfg=SENS_CONFIG,
+        design=f"{SENS_DIR}/design_{{stage}}.parquet",
+    output:
+        f"{SENS_DIR}/runs/{{stage}}/c{{first}}-{{last}}.parquet",
+    log:
+        f"{RESULTS}/logs/sensitivity/run_{{stage}}_c{{first}}-{{last}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/sensitivity/run_{{stage}}_c{{first}}-{{last}}.tsv"
+    threads: 1
+    conda:
+        "../envs/icelattice.yaml"
+    resources:
+        mem_mb=2000,
+        runtime=sens_run_runtime,
+    shell:
+        "export NUMBA_NUM_THREADS={threads} OMP_NUM_THREADS={threads} OPENBLAS_NUM_THREADS={threads}; "
+        "icelattice design-run --config {input.cfg} --section sensitivity --design {input.design} "
+        "--points {wildcards.first}-{wildcards.last} --run-dir {SENS_DIR}/runs/{wildcards.stage} "
+        "--out {output} > {log} 2>&1"
+
+
+rule sensitivity_analyse:
+    """Per-point outputs and the stage's SALib indices."""
+    input:
+        cfg=SENS_CONFIG,
+        design=f"{SENS_DIR}/design_{{stage}}.parquet",
+        tables=sens_stage_tables,
+    output:
+        runs=f"{SENS_DIR}/stages/{{stage}}/runs.parquet",
+        outputs=f"{SENS_DIR}/stages/{{stage}}/outputs.parquet",
+        indices=f"{SENS_DIR}/stages/{{stage}}/indices.parquet",
+    log:
+        f"{RESULTS}/logs/sensitivity/analyse_{{stage}}.log",
+    shell:
+        "icelattice sensitivity-analyse --config {input.cfg} --stage {wildcards.stage} "
+        "--design {input.design} --out-dir $(dirname {output.runs}) {input.tables} > {log} 2>&1"
+
+
+checkpoint sensitivity_design_sobol:
+    """SALib Sobol (Saltelli) sample over the parameters that matter (Morris ranking or the list)."""
+    input:
+        cfg=SENS_CONFIG,
+        morris=f"{SENS_DIR}/stages/morris/indices.parquet",
+    output:
+        f"{SENS_DIR}/design_sobol.parquet",
+    log:
+        f"{RESULTS}/logs/sensitivity/design_sobol.log",
+    shell:
+        "icelattice sensitivity-design --config {input.cfg} --stage sobol "
+        "--morris-indices {input.morris} --out {output} > {log} 2>&1"
+
+
+rule sensitivity_collect:
+    """results/sensitivity/{runs,outputs,indices}.parquet over the stages."""
+    input:
+        expand(f"{SENS_DIR}/stages/{{stage}}/indices.parquet", stage=SENS_STAGES),
+    output:
+        runs=f"{SENS_DIR}/runs.parquet",
+        outputs=f"{SENS_DIR}/outputs.parquet",
+        indices=f"{SENS_DIR}/indices.parquet",
+    log:
+        f"{RESULTS}/logs/sensitivity/collect.log",
+    params:
+        dirs=expand(f"{SENS_DIR}/stages/{{stage}}", stage=SENS_STAGES),
+    shell:
+        "icelattice sensitivity-collect --out-dir {SENS_DIR} {params.dirs} > {log} 2>&1"
+
+
+rule sensitivity_plots:
+    """Morris mu*/sigma, indices with intervals, response curves."""
+    input:
+        cfg=SENS_CONFIG,
+        indices=f"{SENS_DIR}/indices.parquet",
+        runs=f"{SENS_DIR}/runs.parquet",
+    output:
+        morris=report(f"{SENS_DIR}/plots/morris.png", caption="../report/sensitivity_morris.rst",
+                      category="Sensitivity", labels={"figure": "Morris mu*/sigma"}),
+        indices=report(f"{SENS_DIR}/plots/indices.png", caption="../report/sensitivity_indices.rst",
+                       category="Sensitivity", labels={"figure": "indices"}),
+        response=report(f"{SENS_DIR}/plots/response.png", caption="../report/sensitivity_response.rst",
+                        category="Sensitivity", labels={"figure": "response curves"}),
+    log:
+        f"{RESULTS}/logs/sensitivity/plots.log",
+    shell:
+        "export MPLBACKEND=Agg; "
+        "icelattice sensitivity-plots --config {input.cfg} --results {SENS_DIR} "
+        "--out $(dirname {output.morris}) > {log} 2>&1"
