@@ -38,6 +38,8 @@ include: "workflow/rules/plots.smk"
 include: "workflow/rules/tradeoff.smk"
 # Sensitivity study (config/sensitivity.yaml): `snakemake -j2 sensitivity`.
 include: "workflow/rules/sensitivity.smk"
+# History-matching calibration (config/calibrate.yaml): `snakemake -j2 calibrate`.
+include: "workflow/rules/calibrate.smk"
 
 
 rule all:

@@ -271,6 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_study_commands(sub)
     from .cli_tradeoff import add_tradeoff_commands; add_tradeoff_commands(sub)  # noqa: E702
     from .sensitivity.cli import add_sensitivity_commands; add_sensitivity_commands(sub)  # noqa: E702
+    from .calibration.cli import add_calibration_commands; add_calibration_commands(sub)  # noqa: E702
     return parser
 
 
