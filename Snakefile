@@ -40,6 +40,9 @@ include: "workflow/rules/tradeoff.smk"
 include: "workflow/rules/sensitivity.smk"
 # History-matching calibration (config/calibrate.yaml): `snakemake -j2 calibrate`.
 include: "workflow/rules/calibrate.smk"
+# Solver settings by the error of the statistics (config/settings_statistics.yaml):
+# `snakemake -j2 settings_statistics`.
+include: "workflow/rules/settings_statistics.smk"
 
 
 rule all:

@@ -272,6 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .cli_tradeoff import add_tradeoff_commands; add_tradeoff_commands(sub)  # noqa: E702
     from .sensitivity.cli import add_sensitivity_commands; add_sensitivity_commands(sub)  # noqa: E702
     from .calibration.cli import add_calibration_commands; add_calibration_commands(sub)  # noqa: E702
+    from .cli_settings_statistics import add_settings_statistics_commands; add_settings_statistics_commands(sub)  # noqa: E702,E501
     return parser
 
 

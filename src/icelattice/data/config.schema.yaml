@@ -270,7 +270,7 @@ properties:
     additionalProperties: false
     description: "solver settings judged by the error of the study's statistics: N common sheets per velocity at each setting and the reference"
     properties:
-      sheets: {type: integer, minimum: 2, maximum: 100000, default: 40, description: "common sheets per velocity (the study's realisations 0..N-1)"}
+      sheets: {type: integer, minimum: 2, maximum: 100000, default: 50, description: "common sheets per velocity (the study's realisations 0..N-1)"}
       sheets_per_job: {type: integer, minimum: 1, maximum: 100000, default: 5}
       reference: {type: object, default: {solver.integrator: explicit, solver.dt_factor: 0.0125}, description: "the reference setting (config keys)"}
       settings:
