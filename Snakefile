@@ -36,6 +36,8 @@ include: "workflow/rules/plots.smk"
 # Speed-versus-accuracy trade-off study (config/tradeoff.yaml): `snakemake -j2 tradeoff`,
 # rules in workflow/rules/tradeoff.smk.
 include: "workflow/rules/tradeoff.smk"
+# Sensitivity, calibration and settings statistics: their set-up, then their rules.
+include: "workflow/rules/design_jobs.smk"
 # Sensitivity study (config/sensitivity.yaml): `snakemake -j2 sensitivity`.
 include: "workflow/rules/sensitivity.smk"
 # History-matching calibration (config/calibrate.yaml): `snakemake -j2 calibrate`.

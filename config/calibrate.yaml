@@ -12,7 +12,7 @@
 # Cost (measured like config/sensitivity.yaml: 11 s per point and sheet over the 5 velocities
 # at explicit T_crit/5): waves 24 + 12 + 12 = 48 points x 3 sheets x 11 s = 1,600 job-s, about
 # 14 min with -j2; the confirmation at HHT T_crit/10, 30 sheets x 5 velocities, is the default
-# study's size (16.5 min measured, README): about 35 min in all.
+# study's size (16.5 min measured, README): about 30 min in all.
 
 calibrate:
   seed: 2008

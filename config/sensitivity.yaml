@@ -14,7 +14,8 @@
 #   Morris: 8 trajectories x (13 + 1) = 112 points -> 3,700 s.
 #   Sobol: top 3 by the Morris ranking, N = 8 -> 8 x (3 + 2) = 40 points -> 1,320 s.
 #   Jobs: 56 + 20 of 2 points, ~5 s start-up each -> 380 s.
-#   Total 5,400 job-s / 2 cores = 45 min; 2,040 runs. The margin to 60 min covers load.
+#   Total 5,400 job-s / 2 cores = 45 min; 152 points x 3 sheets x 5 velocities = 2,280 runs.
+#   The margin to 60 min covers the load of the shared machine.
 #
 # Ranges (see README, "Sensitivity and calibration"): around the calibrated defaults, to the
 # values the hand calibration found physical or reported.

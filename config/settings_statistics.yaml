@@ -16,7 +16,7 @@
 # = 47: N = 50. The 1 % target cannot be certified by any N this machine affords (N ~ 190 for
 # +-1 %): the table will then say "only the reference", honestly. The paired Wilcoxon test
 # (on the per-sheet differences, sd_d) detects a 2 % bias at N = 50 with power
-# 1 - Phi(1.96 - 0.02 sqrt(50 x 0.955) / 0.04) = 0.94. The 5 %/95 % quantiles rest on 2-3
+# 1 - Phi(1.96 - 0.02 sqrt(50 x 0.955) / 0.04) = 0.93. The 5 %/95 % quantiles rest on 2-3
 # sheets each side at N = 50: reported with their (wide) intervals, not recommended on.
 #
 # Cost (not run yet): time stepping is proportional to the steps; measured explicit T_crit/5:

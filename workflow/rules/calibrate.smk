@@ -19,68 +19,6 @@
 #   {summary,statistics,history_bands}.parquet, plots/, sheets/, runs/ as the default study's
 #   calibrate_confirm_check  results/calibration/confirmation/table2_check.{parquet,md}
 
-from icelattice.calibration.history import targets_table as _cal_targets
-
-CAL_PLAN = _plan_or_exit("calibrate", "calibrate.yaml")
-CAL = CAL_PLAN.section
-try:
-    _cal_targets(CAL, CAL_PLAN.base["study"]["velocities_m_s"])
-except ConfigError as exc:
-    sys.exit("icelattice workflow: " + str(exc))
-CAL_DIR = f"{RESULTS}/calibration"
-CAL_CONFIG = f"{CAL_DIR}/config.yaml"
-CAL_BEST = f"{CAL_DIR}/best.yaml"
-CONF_DIR = f"{CAL_DIR}/confirmation"
-CONF_BATCHES = icestudy.batches(CAL["confirmation"]["realisations"], CAL["confirmation"]["batch_size"])
-
-
-def cal_design(wave):
-    return f"{CAL_DIR}/design_w{int(wave)}.parquet"
-
-
-def cal_wave_tables(wave):
-    """The run tables of one wave (after its design checkpoint has run)."""
-    import pandas as pd
-
-    n = len(pd.read_parquet(checkpoints.calibrate_design.get(wave=int(wave)).output[0], columns=["point"]))
-    return [f"{CAL_DIR}/runs/w{int(wave)}/c{a}-{b}.parquet" for a, b in point_chunks(n, CAL["points_per_job"])]
-
-
-def cal_inputs_before(wave):
-    """Designs and run tables of waves 0 .. wave-1."""
-    designs = [cal_design(k) for k in range(int(wave))]
-    tables = [t for k in range(int(wave)) for t in cal_wave_tables(k)]
-    return {"designs": designs, "tables": tables}
-
-
-def cal_design_inputs(wildcards):
-    return cal_inputs_before(int(wildcards.wave))
-
-
-def cal_all_inputs(wildcards):
-    return cal_inputs_before(CAL["waves"])
-
-
-def cal_run_runtime(wildcards):
-    return int(5 + (int(wildcards.last) - int(wildcards.first) + 1) * CAL["runtime_min_per_point"])
-
-
-def conf_batch(wildcards):
-    b = int(wildcards.b)
-    if not (0 <= int(wildcards.vi) < len(VELOCITIES)) or not (0 <= b < len(CONF_BATCHES)):
-        raise WorkflowError(f"confirmation job v{wildcards.vi}_b{b} is outside the study")
-    return CONF_BATCHES[b]
-
-
-def conf_runs(wildcards=None):
-    return [f"{CONF_DIR}/runs/{icestudy.batch_id(vi, b)}/summary.parquet"
-            for vi in range(len(VELOCITIES)) for b in range(len(CONF_BATCHES))]
-
-
-def conf_gallery(kind):
-    b0 = icestudy.batch_of(0, CAL["confirmation"]["batch_size"])
-    return [f"{CONF_DIR}/{kind}/{icestudy.batch_id(vi, b0)}" for vi in range(len(VELOCITIES))]
-
 
 wildcard_constraints:
     wave=r"\d+",
@@ -123,6 +61,8 @@ checkpoint calibrate_design:
         f"{CAL_DIR}/design_w{{wave}}.parquet",
     log:
         f"{RESULTS}/logs/calibration/design_w{{wave}}.log",
+    conda:
+        "../envs/icelattice.yaml"
     shell:
         "icelattice calibrate-design --config {input.cfg} --wave {wildcards.wave} "
         "--designs {input.designs} --runs {input.tables} --out {output} > {log} 2>&1"
@@ -145,10 +85,12 @@ rule calibrate_run:
     resources:
         mem_mb=2000,
         runtime=cal_run_runtime,
+    params:
+        run_dir=lambda w, output: os.path.dirname(output[0]),
     shell:
         "export NUMBA_NUM_THREADS={threads} OMP_NUM_THREADS={threads} OPENBLAS_NUM_THREADS={threads}; "
         "icelattice design-run --config {input.cfg} --section calibrate --design {input.design} "
-        "--points {wildcards.first}-{wildcards.last} --run-dir {CAL_DIR}/runs/w{wildcards.wave} "
+        "--points {wildcards.first}-{wildcards.last} --run-dir {params.run_dir} "
         "--out {output} > {log} 2>&1"
 
 
@@ -165,9 +107,13 @@ rule calibrate_analyse:
         best=CAL_BEST,
     log:
         f"{RESULTS}/logs/calibration/analyse.log",
+    params:
+        out_dir=lambda w, output: os.path.dirname(output.waves),
+    conda:
+        "../envs/icelattice.yaml"
     shell:
         "icelattice calibrate-analyse --config {input.cfg} --designs {input.designs} "
-        "--runs {input.tables} --out-dir {CAL_DIR} > {log} 2>&1"
+        "--runs {input.tables} --out-dir {params.out_dir} > {log} 2>&1"
 
 
 rule calibrate_plots:
@@ -182,9 +128,13 @@ rule calibrate_plots:
                    category="Calibration", labels={"figure": "emulator LOO"}),
     log:
         f"{RESULTS}/logs/calibration/plots.log",
+    params:
+        results=lambda w, input: os.path.dirname(input.waves),
+    conda:
+        "../envs/icelattice.yaml"
     shell:
         "export MPLBACKEND=Agg; "
-        "icelattice calibrate-plots --config {input.cfg} --results {CAL_DIR} "
+        "icelattice calibrate-plots --config {input.cfg} --results {params.results} "
         "--out $(dirname {output.region}) > {log} 2>&1"
 
 
@@ -229,8 +179,12 @@ rule calibrate_confirm_aggregate:
         **{k: f"{CONF_DIR}/{v}" for k, v in icestudy.STUDY_TABLES.items()},
     log:
         f"{RESULTS}/logs/calibration/confirmation/aggregate.log",
+    params:
+        out_dir=lambda w, output: os.path.dirname(output.summary),
+    conda:
+        "../envs/icelattice.yaml"
     shell:
-        "icelattice aggregate --config {input.cfg} --out-dir {CONF_DIR} {input.runs} > {log} 2>&1"
+        "icelattice aggregate --config {input.cfg} --out-dir {params.out_dir} {input.runs} > {log} 2>&1"
 
 
 rule calibrate_confirm_plots:
@@ -244,10 +198,16 @@ rule calibrate_confirm_plots:
         [f"{CONF_DIR}/plots/{v}" for v in icestudy.PLOT_FILES.values()],
     log:
         f"{RESULTS}/logs/calibration/confirmation/plots.log",
+    params:
+        results=lambda w, input: os.path.dirname(input.tables[0]),
+        sheets=lambda w, input: os.path.dirname(input.sheets[0]),
+        out=lambda w, output: os.path.dirname(output[0]),
+    conda:
+        "../envs/icelattice.yaml"
     shell:
         "export MPLBACKEND=Agg; "
-        "icelattice study-plots --config {input.cfg} --results {CONF_DIR} --out {CONF_DIR}/plots "
-        "--sheets {CONF_DIR}/sheets > {log} 2>&1"
+        "icelattice study-plots --config {input.cfg} --results {params.results} --out {params.out} "
+        "--sheets {params.sheets} > {log} 2>&1"
 
 
 rule calibrate_confirm_check:
@@ -260,6 +220,8 @@ rule calibrate_confirm_check:
                category="Calibration", labels={"table": "Table 2 band check"}),
     log:
         f"{RESULTS}/logs/calibration/confirmation/check.log",
+    conda:
+        "../envs/icelattice.yaml"
     shell:
         "icelattice calibrate-check --config {input.cfg} --statistics {input.statistics} "
         "--out {output} > {log} 2>&1"

@@ -17,47 +17,6 @@
 #   sensitivity_collect       results/sensitivity/{runs,outputs,indices}.parquet
 #   sensitivity_plots         results/sensitivity/plots/{morris,indices,response}.png
 
-from icelattice.sensitivity.plan import resolve_plan as _resolve_plan
-
-
-def _plan_or_exit(name, default_name):
-    try:
-        return _resolve_plan(config, name, os.path.join(workflow.basedir, "config", default_name))
-    except ConfigError as exc:
-        sys.exit("icelattice workflow: " + " ".join(str(exc).split()).replace("invalid configuration: ", ""))
-
-
-def point_chunks(n_points, per_job):
-    """(first, last) point ranges (inclusive) of the jobs running n_points design points."""
-    return [(a, min(a + per_job, n_points) - 1) for a in range(0, n_points, per_job)]
-
-
-SENS_PLAN = _plan_or_exit("sensitivity", "sensitivity.yaml")
-SENS = SENS_PLAN.section
-SENS_DIR = f"{RESULTS}/sensitivity"
-SENS_CONFIG = f"{SENS_DIR}/config.yaml"
-SENS_N_MORRIS = SENS["morris"]["trajectories"] * (len(SENS_PLAN.parameters) + 1)
-SENS_STAGES = ["morris"] + (["sobol"] if SENS["sobol"]["base_samples"] > 0 else [])
-
-
-def sens_chunk_tables(stage, n_points):
-    return [f"{SENS_DIR}/runs/{stage}/c{a}-{b}.parquet"
-            for a, b in point_chunks(n_points, SENS["points_per_job"])]
-
-
-def sens_stage_tables(wildcards):
-    if wildcards.stage == "morris":
-        return sens_chunk_tables("morris", SENS_N_MORRIS)
-    import pandas as pd
-
-    design = checkpoints.sensitivity_design_sobol.get().output[0]
-    return sens_chunk_tables("sobol", len(pd.read_parquet(design, columns=["point"])))
-
-
-def sens_run_runtime(wildcards):
-    n = int(wildcards.last) - int(wildcards.first) + 1
-    return int(5 + n * SENS["runtime_min_per_point"])
-
 
 wildcard_constraints:
     stage=r"morris|sobol",
@@ -98,6 +57,8 @@ rule sensitivity_design_morris:
         f"{SENS_DIR}/design_morris.parquet",
     log:
         f"{RESULTS}/logs/sensitivity/design_morris.log",
+    conda:
+        "../envs/icelattice.yaml"
     shell:
         "icelattice sensitivity-design --config {input.cfg} --stage morris --out {output} > {log} 2>&1"
 
@@ -119,10 +80,12 @@ rule sensitivity_run:
     resources:
         mem_mb=2000,
         runtime=sens_run_runtime,
+    params:
+        run_dir=lambda w, output: os.path.dirname(output[0]),
     shell:
         "export NUMBA_NUM_THREADS={threads} OMP_NUM_THREADS={threads} OPENBLAS_NUM_THREADS={threads}; "
         "icelattice design-run --config {input.cfg} --section sensitivity --design {input.design} "
-        "--points {wildcards.first}-{wildcards.last} --run-dir {SENS_DIR}/runs/{wildcards.stage} "
+        "--points {wildcards.first}-{wildcards.last} --run-dir {params.run_dir} "
         "--out {output} > {log} 2>&1"
 
 
@@ -138,6 +101,8 @@ rule sensitivity_analyse:
         indices=f"{SENS_DIR}/stages/{{stage}}/indices.parquet",
     log:
         f"{RESULTS}/logs/sensitivity/analyse_{{stage}}.log",
+    conda:
+        "../envs/icelattice.yaml"
     shell:
         "icelattice sensitivity-analyse --config {input.cfg} --stage {wildcards.stage} "
         "--design {input.design} --out-dir $(dirname {output.runs}) {input.tables} > {log} 2>&1"
@@ -152,6 +117,8 @@ checkpoint sensitivity_design_sobol:
         f"{SENS_DIR}/design_sobol.parquet",
     log:
         f"{RESULTS}/logs/sensitivity/design_sobol.log",
+    conda:
+        "../envs/icelattice.yaml"
     shell:
         "icelattice sensitivity-design --config {input.cfg} --stage sobol "
         "--morris-indices {input.morris} --out {output} > {log} 2>&1"
@@ -168,9 +135,12 @@ rule sensitivity_collect:
     log:
         f"{RESULTS}/logs/sensitivity/collect.log",
     params:
+        out_dir=lambda w, output: os.path.dirname(output.runs),
         dirs=expand(f"{SENS_DIR}/stages/{{stage}}", stage=SENS_STAGES),
+    conda:
+        "../envs/icelattice.yaml"
     shell:
-        "icelattice sensitivity-collect --out-dir {SENS_DIR} {params.dirs} > {log} 2>&1"
+        "icelattice sensitivity-collect --out-dir {params.out_dir} {params.dirs} > {log} 2>&1"
 
 
 rule sensitivity_plots:
@@ -188,7 +158,11 @@ rule sensitivity_plots:
                         category="Sensitivity", labels={"figure": "response curves"}),
     log:
         f"{RESULTS}/logs/sensitivity/plots.log",
+    params:
+        results=lambda w, input: os.path.dirname(input.indices),
+    conda:
+        "../envs/icelattice.yaml"
     shell:
         "export MPLBACKEND=Agg; "
-        "icelattice sensitivity-plots --config {input.cfg} --results {SENS_DIR} "
+        "icelattice sensitivity-plots --config {input.cfg} --results {params.results} "
         "--out $(dirname {output.morris}) > {log} 2>&1"

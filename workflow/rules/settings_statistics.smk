@@ -14,46 +14,6 @@
 #   settings_statistics_analyse  results/settings_statistics/{summary,settings_statistics,
 #                                recommendation}.parquet, recommendation.md, plots/settings_statistics.png
 
-import re
-
-import yaml as _yaml
-
-from icelattice import settings_statistics as _ss
-from icelattice.sensitivity.plan import section_from as _section_from
-from icelattice.sensitivity.parameters import NOT_EXPLORABLE as _NOT_EXPLORABLE
-
-try:
-    _SS_RAW = _section_from(config, "settings_statistics",
-                            os.path.join(workflow.basedir, "config", "settings_statistics.yaml"))
-    SS_CFG = resolve_config(dict(config) | {"settings_statistics": _SS_RAW})
-    SS = SS_CFG["settings_statistics"]
-    SS_SETTINGS = _ss.check_settings(SS)
-except ConfigError as exc:
-    sys.exit("icelattice workflow: " + " ".join(str(exc).split()).replace("invalid configuration: ", ""))
-SS_DIR = f"{RESULTS}/settings_statistics"
-_SS_BASE = {k: v for k, v in SS_CFG.items() if k == "study" or k not in _NOT_EXPLORABLE}
-_SS_BASE["study"] = dict(_SS_BASE["study"], realisations=SS["sheets"], batch_size=SS["sheets_per_job"])
-SS_BASE_JSON = json.dumps(_SS_BASE, sort_keys=True)
-SS_BATCHES = icestudy.batches(SS["sheets"], SS["sheets_per_job"])
-
-
-def ss_batch(wildcards):
-    b = int(wildcards.b)
-    if not (0 <= int(wildcards.vi) < len(VELOCITIES)) or not (0 <= b < len(SS_BATCHES)):
-        raise WorkflowError(f"settings_statistics job v{wildcards.vi}_b{b} is outside the study")
-    return SS_BATCHES[b]
-
-
-def ss_set_args(wildcards):
-    keys = SS_SETTINGS[wildcards.ssetting]
-    return " ".join("--set " + shlex.quote(f"{k}={_yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}")
-                    for k, v in keys.items())
-
-
-def ss_summaries(wildcards=None):
-    return [f"{SS_DIR}/runs/{s}/{icestudy.batch_id(vi, b)}/summary.parquet"
-            for s in SS_SETTINGS for vi in range(len(VELOCITIES)) for b in range(len(SS_BATCHES))]
-
 
 wildcard_constraints:
     ssetting="|".join(re.escape(s) for s in SS_SETTINGS) if SS_SETTINGS else "reference",
@@ -141,6 +101,10 @@ rule settings_statistics_analyse:
                     category="Settings statistics", labels={"figure": "shifts"}),
     log:
         f"{RESULTS}/logs/settings_statistics/analyse.log",
+    params:
+        out_dir=lambda w, output: os.path.dirname(output.table),
+    conda:
+        "../envs/icelattice.yaml"
     shell:
         "export MPLBACKEND=Agg; "
-        "icelattice settings-statistics --config {input.cfg} --out-dir {SS_DIR} {input.runs} > {log} 2>&1"
+        "icelattice settings-statistics --config {input.cfg} --out-dir {params.out_dir} {input.runs} > {log} 2>&1"
