@@ -188,3 +188,14 @@ def test_bad_calibrate_config_fails_in_one_line_before_any_job(repo, tmp_path):
     err = [ln for ln in (proc.stdout + proc.stderr).splitlines() if "icelattice workflow:" in ln]
     assert len(err) == 1 and "calibrate.targets" in err[0] and "0.2 m/s" in err[0], proc.stderr
     assert "Traceback" not in proc.stderr and not (tmp_path / "results").exists()
+
+
+def test_other_velocities_refuse_only_the_calibrate_target(repo, tmp_path):
+    cfg = tmp_path / "v.yaml"
+    cfg.write_text("study:\n  velocities_m_s: [0.1, 0.15]\n")
+    # the default study does not need targets: it plans as usual
+    proc = snakemake(repo, tmp_path, "-n", "--configfile", str(cfg))
+    assert "simulate" in proc.stdout and "icelattice workflow:" not in proc.stdout + proc.stderr
+    proc = snakemake(repo, tmp_path, "-n", "calibrate", "--configfile", str(cfg), check=False)
+    err = [ln for ln in (proc.stdout + proc.stderr).splitlines() if "icelattice workflow:" in ln]
+    assert proc.returncode != 0 and len(err) == 1 and "0.15 m/s" in err[0]

@@ -32,6 +32,7 @@ localrules:
 rule calibrate:
     """History matching, best point and its confirmation study."""
     input:
+        target_check(CAL_CHECKS),  # checks that depend on the main config, before any job
         f"{CAL_DIR}/waves.parquet",
         CAL_BEST,
         expand(f"{CAL_DIR}/plots/{{name}}.png", name=["region", "loo"]),

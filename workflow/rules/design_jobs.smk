@@ -8,6 +8,7 @@
 # ---------------------------------------------------------------- sensitivity
 
 from icelattice.sensitivity.plan import resolve_plan as _resolve_plan
+from icelattice.sensitivity.points import check_trend_velocities
 
 
 def _one_line(exc):
@@ -15,10 +16,36 @@ def _one_line(exc):
 
 
 def _plan_or_exit(name, default_name):
+    """The section's plan; its own errors stop the workflow here (any target), errors that
+    depend on the main config wait until the target is requested (target_check)."""
     try:
-        return _resolve_plan(config, name, os.path.join(workflow.basedir, "config", default_name))
+        return _resolve_plan(config, name, os.path.join(workflow.basedir, "config", default_name),
+                             strict=False)
     except ConfigError as exc:
         sys.exit(f"icelattice workflow: {_one_line(exc)}")
+
+
+def target_check(checks):
+    """An input function for a target rule: runs ``checks`` (callables raising ConfigError)
+    while the DAG is built, before any job; a failure stops the workflow in one line."""
+
+    def inputs(wildcards):
+        for check in checks:
+            try:
+                check()
+            except ConfigError as exc:
+                sys.exit(f"icelattice workflow: {_one_line(exc)}")
+        return []
+
+    return inputs
+
+
+def deferred(plan):
+    def check():
+        if plan.deferred_error:
+            raise ConfigError(plan.deferred_error)
+
+    return check
 
 
 def point_chunks(n_points, per_job):
@@ -28,6 +55,9 @@ def point_chunks(n_points, per_job):
 
 SENS_PLAN = _plan_or_exit("sensitivity", "sensitivity.yaml")
 SENS = SENS_PLAN.section
+SENS_CHECKS = [deferred(SENS_PLAN),
+               lambda: check_trend_velocities(SENS["trend_velocities_m_s"], VELOCITIES,
+                                              where="sensitivity.trend_velocities_m_s")]
 SENS_DIR = f"{RESULTS}/sensitivity"
 SENS_CONFIG = f"{SENS_DIR}/config.yaml"
 SENS_N_MORRIS = SENS["morris"]["trajectories"] * (len(SENS_PLAN.parameters) + 1)
@@ -59,10 +89,7 @@ from icelattice.calibration.history import targets_table as _cal_targets
 
 CAL_PLAN = _plan_or_exit("calibrate", "calibrate.yaml")
 CAL = CAL_PLAN.section
-try:
-    _cal_targets(CAL, CAL_PLAN.base["study"]["velocities_m_s"])
-except ConfigError as exc:
-    sys.exit(f"icelattice workflow: {_one_line(exc)}")
+CAL_CHECKS = [deferred(CAL_PLAN), lambda: _cal_targets(CAL, CAL_PLAN.base["study"]["velocities_m_s"])]
 CAL_DIR = f"{RESULTS}/calibration"
 CAL_CONFIG = f"{CAL_DIR}/config.yaml"
 CAL_BEST = f"{CAL_DIR}/best.yaml"
@@ -141,6 +168,21 @@ _SS_BASE = {k: v for k, v in SS_CFG.items() if k == "study" or k not in _NOT_EXP
 _SS_BASE["study"] = dict(_SS_BASE["study"], realisations=SS["sheets"], batch_size=SS["sheets_per_job"])
 SS_BASE_JSON = json.dumps(_SS_BASE, sort_keys=True)
 SS_BATCHES = icestudy.batches(SS["sheets"], SS["sheets_per_job"])
+
+
+def _ss_check_settings():
+    """Every setting (and the reference) on the main config must give a valid config."""
+    from icelattice.sensitivity.parameters import set_keys
+
+    for name, keys in SS_SETTINGS.items():
+        try:
+            resolve_config(set_keys(_SS_BASE, keys))
+        except ConfigError as exc:
+            raise ConfigError(f"config key 'settings_statistics.settings.{name}' gives an invalid "
+                              f"config: {_one_line(exc)}") from None
+
+
+SS_CHECKS = [_ss_check_settings]
 
 
 def ss_batch(wildcards):

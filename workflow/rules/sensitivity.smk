@@ -32,6 +32,7 @@ localrules:
 rule sensitivity:
     """The sensitivity study: runs, indices and plots."""
     input:
+        target_check(SENS_CHECKS),  # checks that depend on the main config, before any job
         f"{SENS_DIR}/indices.parquet",
         f"{SENS_DIR}/runs.parquet",
         expand(f"{SENS_DIR}/plots/{{name}}.png", name=["morris", "indices", "response"]),

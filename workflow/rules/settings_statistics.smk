@@ -27,6 +27,7 @@ localrules:
 rule settings_statistics:
     """Shift of the study's statistics per solver setting, recommendation table, plot."""
     input:
+        target_check(SS_CHECKS),  # checks that depend on the main config, before any job
         f"{SS_DIR}/settings_statistics.parquet",
         f"{SS_DIR}/recommendation.md",
 

@@ -29,6 +29,9 @@ class Plan:
     section: dict
     base: dict
     parameters: list[Parameter]
+    #: with ``strict=False``: the error of a check that depends on the main config (the fixed
+    #: keys or a range end making it inconsistent), reported when the target is requested
+    deferred_error: str | None = None
 
 
 def section_from(raw: Mapping, name: str, default_file: str | Path | None) -> dict:
@@ -52,15 +55,31 @@ def base_config(config: Mapping, fixed: Mapping, *, where: str) -> dict:
 
 
 def resolve_plan(raw: Mapping, name: str, default_file: str | Path | None = None,
-                 fixed_key: str = "fixed") -> Plan:
-    """Resolve and check section ``name`` of the raw config (see the module docstring)."""
+                 fixed_key: str = "fixed", *, strict: bool = True) -> Plan:
+    """Resolve and check section ``name`` of the raw config (see the module docstring).
+
+    ``strict=False`` (the workflow at parse time, when the target may not be requested): the
+    section's own errors still raise, those that depend on the main config are kept in
+    :attr:`Plan.deferred_error` (the workflow reports them when the target is requested).
+    """
     sec = section_from(raw, name, default_file)
     full = dict(raw) | {name: sec}
     cfg = resolve_config(full)
     section = cfg[name]
-    base = base_config(cfg, section.get(fixed_key) or {}, where=f"{name}.{fixed_key}")
-    params = parse_parameters(section.get("parameters"), where=f"{name}.parameters", base=base)
-    return Plan(name=name, config=cfg, section=section, base=base, parameters=params)
+    where = f"{name}.{fixed_key}"
+    parse_fixed(section.get(fixed_key) or {}, where=where)  # the section's own check
+    params = parse_parameters(section.get("parameters"), where=f"{name}.parameters")
+    deferred = None
+    try:
+        base = base_config(cfg, section.get(fixed_key) or {}, where=where)
+        parse_parameters(section.get("parameters"), where=f"{name}.parameters", base=base)
+    except ConfigError as exc:
+        if strict:
+            raise
+        deferred = " ".join(str(exc).split())
+        base = base_config(cfg, {}, where=where)
+    return Plan(name=name, config=cfg, section=section, base=base, parameters=params,
+                deferred_error=deferred)
 
 
 def design_parameters(plan: Plan, design: pd.DataFrame) -> list[Parameter]:
