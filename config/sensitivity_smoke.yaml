@@ -28,7 +28,7 @@ sensitivity:
     sheet.flat_faces: [true, false]
   fixed: {solver.integrator: explicit, solver.dt_factor: 0.2}
   trend_velocities_m_s: [0.5, 0.2]
-  points_per_job: 4
+  points_per_job: 8                # one run job per stage
   runtime_min_per_point: 1
   bootstrap: 50
   morris: {trajectories: 2, levels: 4}

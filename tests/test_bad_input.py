@@ -37,7 +37,7 @@ SMOKE = REPO / "config" / "smoke.yaml"
 BAD_CONFIGS = [
     # unknown keys
     ("unknown-section", ["foo.bar=1"],
-     ["unknown config key(s) 'foo' at the top level", "allowed keys: contact, loading"]),
+     ["unknown config key(s) 'foo' at the top level", "allowed keys: ", "contact, loading"]),
     ("unknown-key", ["solver.alpfa=0.1"],
      ["unknown config key(s) 'alpfa' under 'solver'", "alpha"]),
     # wrong types

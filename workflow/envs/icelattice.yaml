@@ -19,6 +19,8 @@ dependencies:
   - matplotlib >=3.7
   - jsonschema >=4.0
   - pyyaml >=6.0
+  - salib >=1.4
+  - scikit-learn >=1.3
   - pip
   - pip:
       - "-e ../.."

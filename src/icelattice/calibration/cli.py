@@ -230,7 +230,7 @@ def add_calibration_commands(sub) -> None:
     p.add_argument("--out-dir", required=True)
     p.set_defaults(func=cmd_analyse)
 
-    p = sub.add_parser("calibrate-check", help="targets inside the confirmation study's 5-95 % bands")
+    p = sub.add_parser("calibrate-check", help="targets inside the confirmation study bands (5-95 percent)")
     cfg(p)
     p.add_argument("--statistics", required=True)
     p.add_argument("--out", required=True)
