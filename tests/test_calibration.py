@@ -199,3 +199,44 @@ def test_other_velocities_refuse_only_the_calibrate_target(repo, tmp_path):
     proc = snakemake(repo, tmp_path, "-n", "calibrate", "--configfile", str(cfg), check=False)
     err = [ln for ln in (proc.stdout + proc.stderr).splitlines() if "icelattice workflow:" in ln]
     assert proc.returncode != 0 and len(err) == 1 and "0.15 m/s" in err[0]
+
+
+def test_waves_refocus_a_region_ruled_out_once_stays_out():
+    from icelattice.calibration.cli import refocused
+    from icelattice.sensitivity.plan import Plan
+
+    params = parse_parameters({"material.weak_factor": [0.01, 1.0]}, where="t")
+    sec = _section(targets=[{"velocity_m_s": 0.1, "peak_force_N": 1.5e6, "time_of_peak_s": 1.1}],
+                   matched=["peak_force_N"])
+    plan = Plan("calibrate", {}, sec, {"study": {"velocities_m_s": [0.1]}}, params)
+    X0 = np.linspace(0.05, 0.95, 6)[:, None]
+    X1 = np.array([[0.45], [0.5], [0.55]])
+    frames, runs = [], {}
+    for w, X in ((0, X0), (1, X1)):
+        d = design_table(params, X)
+        d.insert(0, "wave", w)
+        frames.append(d)
+        for p, x in zip(d["point"], X[:, 0]):
+            # wave 0: f = 1e6 (1 + x); wave 1 reports a different (shifted) response, so its
+            # own emulator alone would admit other x, but wave 0's ruled-out region stays out
+            f = 1e6 * (1 + x) if w == 0 else 1e6 * (1.5 + 0.0 * x)
+            runs[(w, p)] = [f - 1e4, f, f + 1e4]
+    design = pd.concat(frames, ignore_index=True)
+    rows = [{"wave": w, "point": p, "velocity_m_s": 0.1, "realisation": r, "peak_force_N": f,
+             "time_of_peak_s": 1.0, "status": "ok"} for (w, p), fs in runs.items() for r, f in enumerate(fs)]
+    runs = pd.DataFrame(rows)
+    cand = np.linspace(0.01, 1.0, 200)[:, None]
+    ev0, _ = refocused(plan, design, runs, cand, 0)
+    ev1, em1 = refocused(plan, design, runs, cand, 1)
+    alone = em1.evaluate(cand, cutoff=3.0)["non_implausible"].to_numpy()
+    both = ev1["non_implausible"].to_numpy()
+    assert both.sum() > 0
+    assert not np.any(both & ~ev0["non_implausible"].to_numpy())  # never outside wave 0's region
+    assert np.array_equal(both, alone & ev0["non_implausible"].to_numpy())
+    # wave 0's region by hand: |1.5e6 - 1e6 (1 + x)| <= 3 sqrt(V_obs + V_ens) with
+    # V_obs = (0.05 x 1.5e6)^2 = 5.625e9 and V_ens = 1e8 (sd 1e4): x in 0.5 -+ 0.2270 =
+    # [0.2730, 0.7270]; tolerance: the candidate grid step (0.005) plus the emulator variance
+    # of a linear function fitted on 6 points (a small widening)
+    half = 3 * np.sqrt(5.625e9 + 1e8) / 1e6
+    x0 = cand[ev0["non_implausible"].to_numpy(), 0]
+    assert x0.min() == pytest.approx(0.5 - half, abs=0.01) and x0.max() == pytest.approx(0.5 + half, abs=0.01)

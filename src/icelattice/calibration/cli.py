@@ -64,6 +64,24 @@ def _emulators(plan, design, runs):
     return targets, ens, Emulators(plan.parameters, design, ens, targets, seed=plan.section["seed"])
 
 
+def refocused(plan, design, runs, cand, last_wave: int):
+    """Evaluate candidates with the emulators of waves 0..``last_wave`` (each fitted on the waves
+    up to it): the last one's columns, and ``non_implausible`` only where *every* wave's
+    emulators leave the candidate in (history matching's refocusing: a region ruled out once
+    stays out). Returns (table, emulators of the last wave)."""
+    sec = plan.section
+    keep = np.ones(len(cand), dtype=bool)
+    ev = em = None
+    for j in sorted(int(w) for w in design["wave"].unique() if int(w) <= last_wave):
+        if not (design["wave"] == j).any():
+            continue
+        _, _, em = _emulators(plan, design[design["wave"] <= j], runs[runs["wave"] <= j])
+        ev = em.evaluate(cand, order=sec["implausibility_order"], cutoff=sec["cutoff"])
+        keep &= ev["non_implausible"].to_numpy()
+    ev["non_implausible"] = keep
+    return ev, em
+
+
 def _candidates(plan, n, seed):
     from SALib.sample import latin
 
@@ -90,9 +108,8 @@ def cmd_design(args) -> int:
             X = np.zeros((0, len(plan.parameters)))
             how = f"no points: wave {k - 1} had none (the whole space was ruled out)"
         else:
-            _, _, em = _emulators(plan, design, runs)
             cand = _candidates(plan, sec["candidates"], sec["seed"] + 7919 * k)
-            ev = em.evaluate(cand, order=sec["implausibility_order"], cutoff=sec["cutoff"])
+            ev, em = refocused(plan, design, runs, cand, k - 1)
             from .history import choose_points
 
             X = choose_points(cand, ev["non_implausible"].to_numpy(), sec["wave_points"], sec["seed"] + k)
@@ -146,9 +163,8 @@ def cmd_analyse(args) -> int:
         tables.append(t)
     waves = pd.concat(tables, ignore_index=True)
     waves["observed_implausibility"] = observed_implausibility(waves, targets, sec["implausibility_order"])
-    _, _, em = _emulators(plan, design, runs)
     cand = _candidates(plan, sec["candidates"], sec["seed"] + 104729)
-    ev = em.evaluate(cand, order=sec["implausibility_order"], cutoff=sec["cutoff"])
+    ev, em = refocused(plan, design, runs, cand, int(design["wave"].max()))
     from ..sensitivity.points import design_table
 
     region = pd.concat([design_table(plan.parameters, cand), ev], axis=1)

@@ -15,7 +15,9 @@ each in the paper, so its scatter is the ensemble's, not the mean's):
 
 ``V_obs,j = (calibrate.observation_rel_sd[quantity] * z_j)^2``. The point's implausibility is
 the ``calibrate.implausibility_order``-th largest ``I_j`` (1: the largest); it is ruled out
-when that exceeds ``calibrate.cutoff``. A design point with a run that is not ``ok`` is kept in
+when that exceeds ``calibrate.cutoff``. Waves refocus: wave ``k`` draws its points from the
+candidates that the emulators of *every* earlier wave (each fitted on the waves up to it) leave
+in, so a region ruled out once stays out (``icelattice.calibration.cli.refocused``). A design point with a run that is not ``ok`` is kept in
 the tables with its status and left out of the emulators (counted in ``n_excluded``).
 """
 from __future__ import annotations
