@@ -9,7 +9,7 @@
 #   one design point at the cheap setting (explicit, dt = T_crit/5) on the paper scene, one
 #   sheet at each of the 5 velocities, measured 2026-12-16 (load ~3.6 from other agents):
 #   11.0 s wall in one process (time loops 3.87 + 1.62 + 1.63 + 1.34 + 1.46 s; 13,033 steps
-#   at 0.1 m/s), sampling and run files included (python /tmp point.py, see README).
+#   at 0.1 m/s), sampling and run files included (python benchmarks/bench_design_point.py).
 #   3 sheets per point -> 33 s per design point.
 #   Morris: 8 trajectories x (13 + 1) = 112 points -> 3,700 s.
 #   Sobol: top 3 by the Morris ranking, N = 8 -> 8 x (3 + 2) = 40 points -> 1,320 s.
