@@ -7,7 +7,8 @@ import sys
 from pathlib import Path
 
 from .config import load_config
-from .parquet_io import write_parquet_atomic, write_text_atomic
+from .atomic_io import write_text_atomic
+from .parquet_io import write_parquet_atomic
 
 
 def cmd_settings_statistics(args) -> int:

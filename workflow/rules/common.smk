@@ -217,7 +217,7 @@ localrules:
 # ---------------------------------------------------------------- adaptive precision
 # (rules in precision.smk; only with study.target_ci_halfwidth_N)
 
-from icelattice.parquet_io import write_text_atomic
+from icelattice.atomic_io import write_text_atomic
 
 PRECISION_TARGET = STUDY["target_ci_halfwidth_N"]
 N_FIRST_BATCHES = len(icestudy.batches(STUDY["realisations"], STUDY["batch_size"]))

@@ -19,7 +19,8 @@ import numpy as np
 import pandas as pd
 
 from ..config import load_config
-from ..parquet_io import read_parquet_checked, read_parquet_metadata, write_parquet_atomic, write_text_atomic
+from ..atomic_io import write_text_atomic
+from ..parquet_io import read_parquet_checked, read_parquet_metadata, write_parquet_atomic
 
 
 def _plan(path):
@@ -137,7 +138,7 @@ def best_config(plan, values: dict) -> dict:
 
 
 def cmd_analyse(args) -> int:
-    from ..study import write_config_atomic
+    from ..config import write_config_atomic
     from .history import observed_implausibility
 
     plan = _plan(args.config)
@@ -216,7 +217,7 @@ def cmd_check(args) -> int:
 
 
 def cmd_plots(args) -> int:
-    from ..cli_study import stamp_png
+    from ..atomic_io import stamp_png
     from .plots import make_calibration_plots
 
     paths = make_calibration_plots(args.results, args.out, _plan(args.config))

@@ -145,7 +145,7 @@ def cmd_collect(args) -> int:
 
 
 def cmd_plots(args) -> int:
-    from ..cli_study import stamp_png
+    from ..atomic_io import stamp_png
     from .plots import make_sensitivity_plots
 
     paths = make_sensitivity_plots(args.results, args.out)
