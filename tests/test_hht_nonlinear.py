@@ -55,6 +55,9 @@ def spin(integrator, refine, omega, alpha=0.0):
     n = N0 * refine
     s.n_snapshots, s.record_every = N_SNAP, n
     s.cg_tol = 1e-12
+    # the one-solve scheme creates 2 Omega^2 dt t of the energy (what these tests measure):
+    # 5.1 % at Omega = 5 and DT0 over 0.5 s, which the default 5 % energy stop would end
+    s.energy_tolerance = np.inf
     r = sh.positions_m - sh.positions_m.mean(axis=0)
     res = simulate(s, v0=omega * np.c_[-r[:, 1], r[:, 0]], n_steps=n)
     sn = res.snapshots[~res.snapshots.is_peak].sort_values(["snapshot", "node"])

@@ -7,12 +7,9 @@
 
 # ---------------------------------------------------------------- sensitivity
 
+from icelattice.config import ConfigError, one_line_error
 from icelattice.sensitivity.plan import resolve_plan as _resolve_plan
 from icelattice.sensitivity.points import check_trend_velocities
-
-
-def _one_line(exc):
-    return " ".join(str(exc).split()).replace("invalid configuration: ", "")
 
 
 def _plan_or_exit(name, default_name):
@@ -22,7 +19,7 @@ def _plan_or_exit(name, default_name):
         return _resolve_plan(config, name, os.path.join(workflow.basedir, "config", default_name),
                              strict=False)
     except ConfigError as exc:
-        sys.exit(f"icelattice workflow: {_one_line(exc)}")
+        sys.exit(f"icelattice workflow: {one_line_error(exc)}")
 
 
 def target_check(checks):
@@ -34,7 +31,7 @@ def target_check(checks):
             try:
                 check()
             except ConfigError as exc:
-                sys.exit(f"icelattice workflow: {_one_line(exc)}")
+                sys.exit(f"icelattice workflow: {one_line_error(exc)}")
         return []
 
     return inputs
@@ -162,7 +159,7 @@ try:
     SS = SS_CFG["settings_statistics"]
     SS_SETTINGS = _ss.check_settings(SS)
 except ConfigError as exc:
-    sys.exit(f"icelattice workflow: {_one_line(exc)}")
+    sys.exit(f"icelattice workflow: {one_line_error(exc)}")
 SS_DIR = f"{RESULTS}/settings_statistics"
 _SS_BASE = {k: v for k, v in SS_CFG.items() if k == "study" or k not in _NOT_EXPLORABLE}
 _SS_BASE["study"] = dict(_SS_BASE["study"], realisations=SS["sheets"], batch_size=SS["sheets_per_job"])
@@ -179,7 +176,7 @@ def _ss_check_settings():
             resolve_config(set_keys(_SS_BASE, keys))
         except ConfigError as exc:
             raise ConfigError(f"config key 'settings_statistics.settings.{name}' gives an invalid "
-                              f"config: {_one_line(exc)}") from None
+                              f"config: {one_line_error(exc)}") from None
 
 
 SS_CHECKS = [_ss_check_settings]
