@@ -74,18 +74,47 @@ def pcg(diag, off, elements, ctype, cnorm, b, x, tol, max_iter, r, z, p, q, dinv
     diag, off, elements: the matrix (:class:`~icelattice.assembly.SystemMatrix`);
     see :func:`pcg_pairs` for the rest.
     """
-    return pcg_pairs(diag, off, elements, _NO_PAIRS, _NO_BLOCKS, 0, ctype, cnorm, b, x, tol,
-                     max_iter, r, z, p, q, dinv)
+    return pcg_pairs(diag, off, elements, _NO_PAIRS, _NO_BLOCKS, _NO_ORDER, 0, ctype, cnorm,
+                     b, x, tol, max_iter, r, z, p, q, dinv)
 
 
 _NO_PAIRS = np.zeros((0, 2), dtype=np.int64)
 _NO_BLOCKS = np.zeros((0, 3))
+_NO_ORDER = np.zeros(0, dtype=np.int64)
+
+
+@njit(cache=True, boundscheck=False)
+def pair_order(pairs, pblk, n_pairs, count, order):
+    """The pairs with a nonzero block, ordered by their first node: for :func:`pcg_pairs`.
+
+    pairs (P, 2) with ``pairs[q, 0] < pairs[q, 1]`` (as the lip lists store them), pblk
+    (P, 3); the first ``n_pairs`` are looked at. Writes the indices of the pairs whose block
+    is nonzero (a pushing lip pair has ``pblk xx + yy > 0``, any other an all-zero block)
+    to ``order[:n_act]``, sorted by ``pairs[q, 0]`` (stable counting sort: O(N + P), no
+    allocation); count (N + 1,) int64 is work space. Returns ``n_act``.
+    """
+    n = count.shape[0] - 1
+    for i in range(n + 1):
+        count[i] = 0
+    for q in range(n_pairs):
+        if pblk[q, 0] + pblk[q, 2] > 0.0:
+            count[pairs[q, 0] + 1] += 1
+    for i in range(n):
+        count[i + 1] += count[i]
+    n_act = count[n]
+    for q in range(n_pairs):
+        if pblk[q, 0] + pblk[q, 2] > 0.0:
+            i = pairs[q, 0]
+            order[count[i]] = q
+            count[i] += 1
+    return n_act
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
-def _pair_matvec(pairs, pblk, n_pairs, x, y):
+def _pair_matvec(pairs, pblk, order, n_act, x, y):
     """y -= the off-diagonal pair blocks times x (their diagonal is in ``diag``)."""
-    for q in range(n_pairs):
+    for k in range(n_act):
+        q = order[k]
         i = pairs[q, 0]
         j = pairs[q, 1]
         bxx = pblk[q, 0]
@@ -102,16 +131,94 @@ def _pair_matvec(pairs, pblk, n_pairs, x, y):
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
-def pcg_pairs(diag, off, elements, pairs, pblk, n_pairs, ctype, cnorm, b, x, tol, max_iter,
-              r, z, p, q, dinv):
+def _sweep_forward(dinv, pairs, pblk, order, n_act, z):
+    """Forward pair sweep of the preconditioner, in place on z (N, 2) = r: solves
+    ``(D + L) w = r`` for ``t = D w`` (the final ``w = D^+ t`` is left to the caller),
+    ``t_j += B_p D_i^+ t_i`` over the pairs in ``order`` (first node ascending: t_i is
+    final when pair (i, j) is reached, since every pair ending at i starts at a node < i)."""
+    for k in range(n_act):
+        q = order[k]
+        i = pairs[q, 0]
+        j = pairs[q, 1]
+        w0 = dinv[i, 0] * z[i, 0] + dinv[i, 1] * z[i, 1]
+        w1 = dinv[i, 1] * z[i, 0] + dinv[i, 2] * z[i, 1]
+        z[j, 0] += pblk[q, 0] * w0 + pblk[q, 1] * w1
+        z[j, 1] += pblk[q, 1] * w0 + pblk[q, 2] * w1
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def _sweep_backward(dinv, pairs, pblk, order, n_act, r, z):
+    """Backward pair sweep, in place on z = D^+ t: ``z_i += D_i^+ B_p z_j`` over the pairs
+    in reverse ``order`` (z_j is final when pair (i, j) is reached: every pair starting at
+    j > i came before). Returns the change of ``r . z`` it made."""
+    drz = 0.0
+    for k in range(n_act - 1, -1, -1):
+        q = order[k]
+        i = pairs[q, 0]
+        j = pairs[q, 1]
+        s0 = pblk[q, 0] * z[j, 0] + pblk[q, 1] * z[j, 1]
+        s1 = pblk[q, 1] * z[j, 0] + pblk[q, 2] * z[j, 1]
+        d0 = dinv[i, 0] * s0 + dinv[i, 1] * s1
+        d1 = dinv[i, 1] * s0 + dinv[i, 2] * s1
+        z[i, 0] += d0
+        z[i, 1] += d1
+        drz += r[i, 0] * d0 + r[i, 1] * d1
+    return drz
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def precondition(dinv, pairs, pblk, order, n_act, r, z):
+    """z = M^+ r (both (N, 2)); returns ``r . z``.
+
+    Without pairs (``n_act = 0``) M is the block-Jacobi part D (:func:`block_jacobi`,
+    ``dinv`` = D^+). With pairs it is the symmetric Gauss-Seidel preconditioner of the
+    pair coupling on top of it, ``M = (D + L) D^+ (D + L^T)``, L the strictly lower
+    (node order) off-diagonal pair blocks ``-B_p`` of the projected matrix: one forward
+    and one backward sweep over the ``n_act`` pairs in ``order`` (:func:`pair_order`).
+    Written as sweeps, ``M^+ = E^T D^+ E`` with ``E = E_K ... E_1`` the forward sweep's
+    elementary updates ``E_k = I + e_j B_k D_i^+ e_i^T`` (i != j, so det E_k = 1) and the
+    backward sweep their transposes in reverse: symmetric, and positive definite on the
+    unconstrained subspace (D^+ is), for any order of the pairs, as CG needs; the order
+    only decides whether it is exactly symmetric Gauss-Seidel. z is projected (every
+    term passes through D^+, which is). The element coupling stays with CG: the lip friction
+    dashpots (tangential, ~ m_red (1 - alpha) gamma per pair) couple the lips' nodes as
+    strongly as their masses, the elements (~ a_k k) much more weakly at dt ~ T_crit/10.
+    """
+    for i in range(r.shape[0]):
+        z[i, 0] = r[i, 0]
+        z[i, 1] = r[i, 1]
+    return _precondition_copied(dinv, pairs, pblk, order, n_act, r, z)
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def _precondition_copied(dinv, pairs, pblk, order, n_act, r, z):
+    """:func:`precondition` with z already holding a copy of r."""
+    n = r.shape[0]
+    _sweep_forward(dinv, pairs, pblk, order, n_act, z)
+    rz = 0.0
+    for i in range(n):
+        t0 = z[i, 0]
+        t1 = z[i, 1]
+        z0 = dinv[i, 0] * t0 + dinv[i, 1] * t1
+        z1 = dinv[i, 1] * t0 + dinv[i, 2] * t1
+        z[i, 0] = z0
+        z[i, 1] = z1
+        rz += r[i, 0] * z0 + r[i, 1] * z1
+    return rz + _sweep_backward(dinv, pairs, pblk, order, n_act, r, z)
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def pcg_pairs(diag, off, elements, pairs, pblk, order, n_act, ctype, cnorm, b, x, tol,
+              max_iter, r, z, p, q, dinv):
     """:func:`pcg` on the element matrix plus extra node-pair blocks (crack lips).
 
     diag (N, 3) must already hold the pairs' diagonal share
     (:func:`icelattice.contact.lips.pair_diag`); pairs (P, 2), pblk (P, 3): the pair
-    blocks, the first ``n_pairs`` used (the off-diagonal block of a pair is ``-pblk``);
-    r, z, p, q : (N, 2) and
-    dinv : (N, 3) work arrays. Converged when
-    ``||P(b - A x)|| <= tol * ||P b||``.
+    blocks (the off-diagonal block of a pair is ``-pblk``); order (n_act,): the pairs
+    with a nonzero block, by first node (:func:`pair_order`); r, z, p, q : (N, 2) and
+    dinv : (N, 3) work arrays. Preconditioner: block Jacobi, with the symmetric
+    Gauss-Seidel sweeps over the pairs when there are any (:func:`precondition`).
+    Converged when ``||P(b - A x)|| <= tol * ||P b||``.
 
     Returns (iterations, relative residual); iterations = -1 if not converged.
     """
@@ -119,7 +226,7 @@ def pcg_pairs(diag, off, elements, pairs, pblk, n_pairs, ctype, cnorm, b, x, tol
     block_jacobi(diag, ctype, cnorm, dinv)
     project(x, ctype, cnorm)
     matvec(diag, off, elements, x, q)
-    _pair_matvec(pairs, pblk, n_pairs, x, q)
+    _pair_matvec(pairs, pblk, order, n_act, x, q)
     for i in range(n):
         z[i, 0] = b[i, 0]
         z[i, 1] = b[i, 1]
@@ -139,16 +246,13 @@ def pcg_pairs(diag, off, elements, pairs, pblk, n_pairs, ctype, cnorm, b, x, tol
     thresh = tol * tol * bnorm2
     if rnorm2 <= thresh:
         return 0, np.sqrt(rnorm2 / bnorm2)
-    rz = 0.0
+    rz = precondition(dinv, pairs, pblk, order, n_act, r, z)
     for i in range(n):
-        z0 = dinv[i, 0] * r[i, 0] + dinv[i, 1] * r[i, 1]
-        z1 = dinv[i, 1] * r[i, 0] + dinv[i, 2] * r[i, 1]
-        p[i, 0] = z0
-        p[i, 1] = z1
-        rz += r[i, 0] * z0 + r[i, 1] * z1
+        p[i, 0] = z[i, 0]
+        p[i, 1] = z[i, 1]
     for it in range(1, max_iter + 1):
         matvec(diag, off, elements, p, q)
-        _pair_matvec(pairs, pblk, n_pairs, p, q)
+        _pair_matvec(pairs, pblk, order, n_act, p, q)
         project(q, ctype, cnorm)
         pq = 0.0
         for i in range(n):
@@ -158,21 +262,37 @@ def pcg_pairs(diag, off, elements, pairs, pblk, n_pairs, ctype, cnorm, b, x, tol
         alpha = rz / pq
         rnorm2 = 0.0
         rz_new = 0.0
-        for i in range(n):
-            x[i, 0] += alpha * p[i, 0]
-            x[i, 1] += alpha * p[i, 1]
-            r0 = r[i, 0] - alpha * q[i, 0]
-            r1 = r[i, 1] - alpha * q[i, 1]
-            r[i, 0] = r0
-            r[i, 1] = r1
-            rnorm2 += r0 * r0 + r1 * r1
-            z0 = dinv[i, 0] * r0 + dinv[i, 1] * r1
-            z1 = dinv[i, 1] * r0 + dinv[i, 2] * r1
-            z[i, 0] = z0
-            z[i, 1] = z1
-            rz_new += r0 * z0 + r1 * z1
-        if rnorm2 <= thresh:
-            return it, np.sqrt(rnorm2 / bnorm2)
+        if n_act == 0:
+            # block Jacobi only: z = D^+ r fused into the update
+            for i in range(n):
+                x[i, 0] += alpha * p[i, 0]
+                x[i, 1] += alpha * p[i, 1]
+                r0 = r[i, 0] - alpha * q[i, 0]
+                r1 = r[i, 1] - alpha * q[i, 1]
+                r[i, 0] = r0
+                r[i, 1] = r1
+                rnorm2 += r0 * r0 + r1 * r1
+                z0 = dinv[i, 0] * r0 + dinv[i, 1] * r1
+                z1 = dinv[i, 1] * r0 + dinv[i, 2] * r1
+                z[i, 0] = z0
+                z[i, 1] = z1
+                rz_new += r0 * z0 + r1 * z1
+            if rnorm2 <= thresh:
+                return it, np.sqrt(rnorm2 / bnorm2)
+        else:
+            for i in range(n):
+                x[i, 0] += alpha * p[i, 0]
+                x[i, 1] += alpha * p[i, 1]
+                r0 = r[i, 0] - alpha * q[i, 0]
+                r1 = r[i, 1] - alpha * q[i, 1]
+                r[i, 0] = r0
+                r[i, 1] = r1
+                z[i, 0] = r0
+                z[i, 1] = r1
+                rnorm2 += r0 * r0 + r1 * r1
+            if rnorm2 <= thresh:
+                return it, np.sqrt(rnorm2 / bnorm2)
+            rz_new = _precondition_copied(dinv, pairs, pblk, order, n_act, r, z)
         beta = rz_new / rz
         rz = rz_new
         for i in range(n):

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..forces import linearised_forces
 from ..contact.lips import lip_friction_at, pair_apply, pair_diag
-from ..linsolve import pcg, pcg_pairs, project
+from ..linsolve import pair_order, pcg, pcg_pairs, project
 from .kernels import add_into, axpby, hht_rhs, newmark_correct, newmark_predict, residual_hht
 
 
@@ -68,6 +68,9 @@ class HHT:
         self.dx_unused = np.zeros((n, 2))
         self.dinv = np.zeros((n, 3))
         self.diag_w = np.zeros((n, 3))  # the matrix diagonal with the lip pairs' share
+        self.pcount = np.zeros(n + 1, dtype=np.int64)  # pair_order's work space
+        self.porder = np.zeros(0, dtype=np.int64)  # the pushing lip pairs, by first node
+        self.n_porder = 0
         self.n_lip = 0
         self.cg_iterations = 0
         self.newton_iterations = 0
@@ -98,11 +101,13 @@ class HHT:
         m, mat = self.m, self.m.matrix
         if self.n_lip:
             lp = m.lips
+            # the element matrix is re-assembled between Newton iterations: diagonal share
+            # of the pairs each solve
             pair_diag(mat.diag, lp.pairs, lp.pblk, self.n_lip, self.diag_w)
-            it, res = pcg_pairs(self.diag_w, mat.off,
-                                mat.elements, lp.pairs, lp.pblk, self.n_lip, m.ctype, m.cnorm,
-                                rhs, x, self.cg_tol, self.cg_max_iter, self.r, self.z, self.p,
-                                self.q, self.dinv)
+            it, res = pcg_pairs(self.diag_w, mat.off, mat.elements, lp.pairs, lp.pblk,
+                                self.porder, self.n_porder, m.ctype, m.cnorm, rhs, x,
+                                self.cg_tol, self.cg_max_iter, self.r, self.z, self.p, self.q,
+                                self.dinv)
         else:
             it, res = pcg(mat.diag, mat.off, mat.elements, m.ctype, m.cnorm, rhs, x,
                           self.cg_tol, self.cg_max_iter, self.r, self.z, self.p, self.q,
@@ -123,8 +128,15 @@ class HHT:
         self.n_lip = 0
         if m.lips_enabled and m.lips.active:
             a_k, a_c, _ = m.matrix_coefficients
-            m.lips.forces_implicit(self.xt, self.vt, m.alive, self.fl, self.ffl, a_k, a_c)
-            self.n_lip = m.lips.n_pairs
+            lp = m.lips
+            lp.forces_implicit(self.xt, self.vt, m.alive, self.fl, self.ffl, a_k, a_c)
+            self.n_lip = lp.n_pairs
+            if self.n_lip:
+                # the pushing pairs in the order the preconditioner's sweeps take them
+                if self.porder.shape[0] < lp.pairs.shape[0]:
+                    self.porder = np.zeros(lp.pairs.shape[0], dtype=np.int64)
+                self.n_porder = pair_order(lp.pairs, lp.pblk, self.n_lip, self.pcount,
+                                           self.porder)
 
     def _lip_friction_applied(self, v):
         """ffl = the lip friction the step applied on its n+1 side: the linearised
