@@ -10,6 +10,12 @@ NORMAL_FIXED, the component along the unit normal ``cnorm[i]`` is prescribed to
 zero (contact, slipping); FULLY_FIXED, both components prescribed to zero
 (sticking contact, pushed edge). CG runs on the
 projected operator ``P A P`` whose solution has zero constrained components.
+
+Preconditioner: the per-node 2x2 blocks (block Jacobi); with crack-lip pairs in
+the matrix (:func:`pcg_pairs`) also one symmetric Gauss-Seidel sweep pair over
+the pair blocks (:func:`precondition`), which see the strong coupling of the
+lips' friction dashpots that block Jacobi misses (paper scene, 0.5 m/s: 8.2 ->
+4.2 iterations per solve, at the same criterion).
 """
 from __future__ import annotations
 

@@ -18,9 +18,14 @@ and friction (as the tangential dashpot that gives the capped Coulomb force
 there) in the step's matrix, on extra node-pair blocks. So they act at the new
 state, implicitly, like the elements, and the friction works against the new
 relative velocity: it cannot create energy at large steps (held at the
-predicted state only, it created 25-49 % of the energy put in at dt = T_crit). Linear systems: projected block-Jacobi CG warm-started from the
-extrapolated acceleration (:mod:`icelattice.linsolve`); at dt ~ T_crit/10 the
-matrix is mass-dominated and CG needs a handful of iterations.
+predicted state only, it created 25-49 % of the energy put in at dt = T_crit).
+
+Linear systems: projected CG warm-started from the extrapolated acceleration
+(:mod:`icelattice.linsolve`), preconditioned by block Jacobi plus symmetric
+Gauss-Seidel sweeps over the pushing lip pairs (their friction dashpots couple
+the lips' nodes as strongly as the masses: block Jacobi alone needed twice the
+iterations); at dt ~ T_crit/10 the matrix is mass-dominated and CG needs a
+handful of iterations.
 """
 from __future__ import annotations
 
