@@ -137,26 +137,32 @@ def _pair_matvec(pairs, pblk, order, n_act, x, y):
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
-def _sweep_forward(dinv, pairs, pblk, order, n_act, z):
-    """Forward pair sweep of the preconditioner, in place on z (N, 2) = r: solves
-    ``(D + L) w = r`` for ``t = D w`` (the final ``w = D^+ t`` is left to the caller),
-    ``t_j += B_p D_i^+ t_i`` over the pairs in ``order`` (first node ascending: t_i is
-    final when pair (i, j) is reached, since every pair ending at i starts at a node < i)."""
+def _sweep_forward(dinv, pairs, pblk, order, n_act, r, z):
+    """Forward pair sweep, in place on z (N, 2) = D^+ r: makes z = w, the solution of
+    ``(D + L) w = r``: ``w_j += D_j^+ B_p w_i`` over the pairs in ``order`` (first node
+    ascending: w_i is final when pair (i, j) is reached, since every pair ending at i
+    starts at a node < i). Returns the change of ``r . z`` it made."""
+    drz = 0.0
     for k in range(n_act):
         q = order[k]
         i = pairs[q, 0]
         j = pairs[q, 1]
-        w0 = dinv[i, 0] * z[i, 0] + dinv[i, 1] * z[i, 1]
-        w1 = dinv[i, 1] * z[i, 0] + dinv[i, 2] * z[i, 1]
-        z[j, 0] += pblk[q, 0] * w0 + pblk[q, 1] * w1
-        z[j, 1] += pblk[q, 1] * w0 + pblk[q, 2] * w1
+        s0 = pblk[q, 0] * z[i, 0] + pblk[q, 1] * z[i, 1]
+        s1 = pblk[q, 1] * z[i, 0] + pblk[q, 2] * z[i, 1]
+        d0 = dinv[j, 0] * s0 + dinv[j, 1] * s1
+        d1 = dinv[j, 1] * s0 + dinv[j, 2] * s1
+        z[j, 0] += d0
+        z[j, 1] += d1
+        drz += r[j, 0] * d0 + r[j, 1] * d1
+    return drz
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def _sweep_backward(dinv, pairs, pblk, order, n_act, r, z):
-    """Backward pair sweep, in place on z = D^+ t: ``z_i += D_i^+ B_p z_j`` over the pairs
-    in reverse ``order`` (z_j is final when pair (i, j) is reached: every pair starting at
-    j > i came before). Returns the change of ``r . z`` it made."""
+    """Backward pair sweep, in place on z = w: makes z the solution of
+    ``(D + L^T) z = D w``: ``z_i += D_i^+ B_p z_j`` over the pairs in reverse ``order``
+    (z_j is final when pair (i, j) is reached: every pair starting at j > i came before).
+    Returns the change of ``r . z`` it made."""
     drz = 0.0
     for k in range(n_act - 1, -1, -1):
         q = order[k]
@@ -173,44 +179,43 @@ def _sweep_backward(dinv, pairs, pblk, order, n_act, r, z):
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def _pair_sweeps(dinv, pairs, pblk, order, n_act, r, z):
+    """z = D^+ r on entry; the pair sweeps of :func:`precondition`; returns their change
+    of ``r . z``."""
+    if n_act == 0:
+        return 0.0
+    drz = _sweep_forward(dinv, pairs, pblk, order, n_act, r, z)
+    return drz + _sweep_backward(dinv, pairs, pblk, order, n_act, r, z)
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def precondition(dinv, pairs, pblk, order, n_act, r, z):
     """z = M^+ r (both (N, 2)); returns ``r . z``.
 
     Without pairs (``n_act = 0``) M is the block-Jacobi part D (:func:`block_jacobi`,
     ``dinv`` = D^+). With pairs it is the symmetric Gauss-Seidel preconditioner of the
     pair coupling on top of it, ``M = (D + L) D^+ (D + L^T)``, L the strictly lower
-    (node order) off-diagonal pair blocks ``-B_p`` of the projected matrix: one forward
-    and one backward sweep over the ``n_act`` pairs in ``order`` (:func:`pair_order`).
-    Written as sweeps, ``M^+ = E^T D^+ E`` with ``E = E_K ... E_1`` the forward sweep's
-    elementary updates ``E_k = I + e_j B_k D_i^+ e_i^T`` (i != j, so det E_k = 1) and the
-    backward sweep their transposes in reverse: symmetric, and positive definite on the
-    unconstrained subspace (D^+ is), for any order of the pairs, as CG needs; the order
-    only decides whether it is exactly symmetric Gauss-Seidel. z is projected (every
-    term passes through D^+, which is). The element coupling stays with CG: the lip friction
-    dashpots (tangential, ~ m_red (1 - alpha) gamma per pair) couple the lips' nodes as
-    strongly as their masses, the elements (~ a_k k) much more weakly at dt ~ T_crit/10.
+    (node order) off-diagonal pair blocks ``-B_p`` of the projected matrix: z = D^+ r,
+    then one forward and one backward sweep over the ``n_act`` pairs in ``order``
+    (:func:`pair_order`), each touching only the pairs' nodes.
+    Written as sweeps, ``M^+ = F D^+ F^T`` with ``F = F_1 ... F_K`` the backward sweep's
+    elementary updates ``F_k = I + e_i D_i^+ B_k e_j^T`` (i != j, so det F_k = 1) and the
+    forward sweep their transposes ``F_k^T`` (through D^+) in the opposite order:
+    symmetric, and positive definite on the unconstrained subspace (D^+ is), for any order
+    of the pairs, as CG needs; the order only decides whether it is exactly symmetric
+    Gauss-Seidel. z is projected (every term passes through D^+, which is). The element
+    coupling stays with CG: the lip friction dashpots (tangential, ~ m_red (1 - alpha)
+    gamma per pair) couple the lips' nodes as strongly as their masses, the elements
+    (~ a_k k) much more weakly at dt ~ T_crit/10.
     """
-    for i in range(r.shape[0]):
-        z[i, 0] = r[i, 0]
-        z[i, 1] = r[i, 1]
-    return _precondition_copied(dinv, pairs, pblk, order, n_act, r, z)
-
-
-@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
-def _precondition_copied(dinv, pairs, pblk, order, n_act, r, z):
-    """:func:`precondition` with z already holding a copy of r."""
-    n = r.shape[0]
-    _sweep_forward(dinv, pairs, pblk, order, n_act, z)
     rz = 0.0
-    for i in range(n):
-        t0 = z[i, 0]
-        t1 = z[i, 1]
-        z0 = dinv[i, 0] * t0 + dinv[i, 1] * t1
-        z1 = dinv[i, 1] * t0 + dinv[i, 2] * t1
+    for i in range(r.shape[0]):
+        z0 = dinv[i, 0] * r[i, 0] + dinv[i, 1] * r[i, 1]
+        z1 = dinv[i, 1] * r[i, 0] + dinv[i, 2] * r[i, 1]
         z[i, 0] = z0
         z[i, 1] = z1
         rz += r[i, 0] * z0 + r[i, 1] * z1
-    return rz + _sweep_backward(dinv, pairs, pblk, order, n_act, r, z)
+    return rz + _pair_sweeps(dinv, pairs, pblk, order, n_act, r, z)
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
@@ -268,37 +273,22 @@ def pcg_pairs(diag, off, elements, pairs, pblk, order, n_act, ctype, cnorm, b, x
         alpha = rz / pq
         rnorm2 = 0.0
         rz_new = 0.0
-        if n_act == 0:
-            # block Jacobi only: z = D^+ r fused into the update
-            for i in range(n):
-                x[i, 0] += alpha * p[i, 0]
-                x[i, 1] += alpha * p[i, 1]
-                r0 = r[i, 0] - alpha * q[i, 0]
-                r1 = r[i, 1] - alpha * q[i, 1]
-                r[i, 0] = r0
-                r[i, 1] = r1
-                rnorm2 += r0 * r0 + r1 * r1
-                z0 = dinv[i, 0] * r0 + dinv[i, 1] * r1
-                z1 = dinv[i, 1] * r0 + dinv[i, 2] * r1
-                z[i, 0] = z0
-                z[i, 1] = z1
-                rz_new += r0 * z0 + r1 * z1
-            if rnorm2 <= thresh:
-                return it, np.sqrt(rnorm2 / bnorm2)
-        else:
-            for i in range(n):
-                x[i, 0] += alpha * p[i, 0]
-                x[i, 1] += alpha * p[i, 1]
-                r0 = r[i, 0] - alpha * q[i, 0]
-                r1 = r[i, 1] - alpha * q[i, 1]
-                r[i, 0] = r0
-                r[i, 1] = r1
-                z[i, 0] = r0
-                z[i, 1] = r1
-                rnorm2 += r0 * r0 + r1 * r1
-            if rnorm2 <= thresh:
-                return it, np.sqrt(rnorm2 / bnorm2)
-            rz_new = _precondition_copied(dinv, pairs, pblk, order, n_act, r, z)
+        for i in range(n):
+            x[i, 0] += alpha * p[i, 0]
+            x[i, 1] += alpha * p[i, 1]
+            r0 = r[i, 0] - alpha * q[i, 0]
+            r1 = r[i, 1] - alpha * q[i, 1]
+            r[i, 0] = r0
+            r[i, 1] = r1
+            rnorm2 += r0 * r0 + r1 * r1
+            z0 = dinv[i, 0] * r0 + dinv[i, 1] * r1
+            z1 = dinv[i, 1] * r0 + dinv[i, 2] * r1
+            z[i, 0] = z0
+            z[i, 1] = z1
+            rz_new += r0 * z0 + r1 * z1
+        if rnorm2 <= thresh:
+            return it, np.sqrt(rnorm2 / bnorm2)
+        rz_new += _pair_sweeps(dinv, pairs, pblk, order, n_act, r, z)
         beta = rz_new / rz
         rz = rz_new
         for i in range(n):
