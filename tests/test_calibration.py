@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from _workflow import copy_workflow
-from test_sensitivity import snakemake
+from _workflow import run_snakemake as snakemake
 
 from icelattice.calibration.emulator import Emulator
 from icelattice.calibration.history import (Emulators, band_check, combined, ensembles,

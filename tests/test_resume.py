@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from _workflow import copy_workflow
+from _workflow import copy_workflow, workflow_env
 
 from icelattice import study
 from icelattice.cli import main
@@ -32,11 +32,7 @@ TIMING = {"runtime_s", "time_per_step_s", "setup_s"}  # wall-clock columns: diff
 
 
 def _env():
-    env = dict(os.environ)
-    env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env.get("PATH", "")
-    env.setdefault("MPLBACKEND", "Agg")
-    env.pop("ICELATTICE_FAULT_INJECTION", None)
-    return env
+    return workflow_env(always_prepend=True, drop=("ICELATTICE_FAULT_INJECTION",))
 
 
 def _default_sigint():

@@ -14,7 +14,6 @@
 """
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 import sys
@@ -23,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from _workflow import copy_workflow
+from _workflow import copy_workflow, workflow_env
 from PIL import Image
 
 from icelattice import __version__, study
@@ -246,11 +245,7 @@ def test_every_output_records_version_config_hash_and_seed(sheets, tmp_path, mon
 # --------------------------------------------------------------------------- end to end
 
 def _env(**extra):
-    env = dict(os.environ)
-    env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env.get("PATH", "")
-    env.setdefault("MPLBACKEND", "Agg")
-    env.update(extra)
-    return env
+    return workflow_env(always_prepend=True, **extra)
 
 
 def test_workflow_with_a_diverging_realisation_completes(tmp_path):

@@ -3,17 +3,13 @@ Sobol analysis on functions with known indices, and `snakemake -j2 sensitivity` 
 config end to end (every rule, the Names contract of indices.parquet and runs.parquet)."""
 from __future__ import annotations
 
-import os
-import shutil
-import subprocess
-import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 from _workflow import copy_workflow
+from _workflow import run_snakemake as snakemake
 
 from icelattice.config import ConfigError, defaults, load_config, read_yaml
 from icelattice.sensitivity.parameters import parse_parameters, point_config
@@ -160,24 +156,6 @@ def test_point_outputs_use_the_study_statistics_and_the_trend():
 
 
 # ------------------------------------------------------------------ the workflow
-
-
-def _env():
-    env = dict(os.environ)
-    if shutil.which("icelattice", path=env.get("PATH")) is None:
-        env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env.get("PATH", "")
-    env.setdefault("MPLBACKEND", "Agg")
-    return env
-
-
-def snakemake(repo: Path, workdir: Path, *args: str, check: bool = True):
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(repo / "Snakefile"),
-           "--directory", str(workdir), *args]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=900)
-    if check and proc.returncode != 0:
-        logs = "\n".join(f"== {p}\n{p.read_text()}" for p in sorted(workdir.glob("results/logs/**/*.log")))
-        raise AssertionError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}\n{logs}")
-    return proc
 
 
 @pytest.fixture(scope="module")

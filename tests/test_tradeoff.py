@@ -4,17 +4,13 @@ temporary copy of the workflow (one module-scoped run; ~20-40 s on 2 cores)."""
 from __future__ import annotations
 
 import math
-import os
-import shutil
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from _workflow import copy_workflow
+from _workflow import copy_workflow, job_counts as _job_counts, run_snakemake
 
 from icelattice import tradeoff as to
 from icelattice.config import ConfigError, config_hash, defaults, load_config, resolve_config
@@ -248,34 +244,9 @@ def test_tradeoff_table_recommendation_and_spacing(tmp_path):
 
 # --------------------------------------------------------------------------- workflow
 
-def _env():
-    env = dict(os.environ)
-    if shutil.which("icelattice", path=env.get("PATH")) is None:
-        env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env.get("PATH", "")
-    env.setdefault("MPLBACKEND", "Agg")
-    return env
-
-
 def snakemake(repo: Path, workdir: Path, *args: str, check: bool = True):
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(repo / "Snakefile"),
-           "--directory", str(workdir), *args]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=600)
-    if check and proc.returncode != 0:
-        logs = "\n".join(f"== {p}\n{p.read_text()}"
-                         for p in sorted(workdir.glob("results/logs/tradeoff/**/*.log")))
-        raise AssertionError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stdout}\n"
-                             f"{proc.stderr}\n{logs}")
-    return proc
-
-
-def _job_counts(stdout: str) -> dict:
-    table = stdout.split("Job stats:")[1].split("\n\n")[0]
-    out = {}
-    for line in table.splitlines():
-        parts = line.split()
-        if len(parts) == 2 and parts[1].isdigit():
-            out[parts[0]] = int(parts[1])
-    return out
+    return run_snakemake(repo, workdir, *args, check=check, timeout=600,
+                         log_glob="results/logs/tradeoff/**/*.log")
 
 
 @pytest.fixture(scope="module")

@@ -7,16 +7,15 @@ numbers as the local run.
 """
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from _workflow import copy_workflow
+from _workflow import copy_workflow, run_snakemake
+from _workflow import workflow_env as _env
 
 from icelattice import study
 from icelattice.config import config_hash, defaults, load_config
@@ -26,14 +25,6 @@ REPO = Path(__file__).resolve().parents[1]
 SMOKE = load_config(REPO / "config" / "smoke.yaml")
 N_V = len(SMOKE["study"]["velocities_m_s"])
 N_B = len(study.batches(SMOKE["study"]["realisations"], SMOKE["study"]["batch_size"]))
-
-
-def _env():
-    env = dict(os.environ)
-    if shutil.which("icelattice", path=env.get("PATH")) is None:  # the venv's console script
-        env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env.get("PATH", "")
-    env.setdefault("MPLBACKEND", "Agg")
-    return env
 
 
 def _solver_cli_ready() -> bool:
@@ -47,13 +38,8 @@ def _solver_cli_ready() -> bool:
 
 
 def snakemake(repo: Path, workdir: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(repo / "Snakefile"),
-           "--directory", str(workdir), "--configfile", str(repo / "config" / "smoke.yaml"), *args]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=600)
-    if check and proc.returncode != 0:
-        logs = "\n".join(f"== {p}\n{p.read_text()}" for p in sorted(workdir.glob("results/logs/**/*.log")))
-        raise AssertionError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}\n{logs}")
-    return proc
+    return run_snakemake(repo, workdir, "--configfile", str(repo / "config" / "smoke.yaml"), *args,
+                         check=check, timeout=600)
 
 
 @pytest.fixture(scope="module")

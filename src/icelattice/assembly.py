@@ -66,6 +66,20 @@ class SystemMatrix:
         return sp.csr_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n))
 
 
+@njit(inline="always")
+def sub_coupling(i, j, bxx, bxy, byy, x, y):
+    """y_i -= B x_j and y_j -= B x_i for the symmetric 2x2 block B = [[bxx, bxy], [bxy, byy]]
+    that couples nodes i and j (the off-diagonal block of the pair is -B)."""
+    xi0 = x[i, 0]
+    xi1 = x[i, 1]
+    xj0 = x[j, 0]
+    xj1 = x[j, 1]
+    y[i, 0] -= bxx * xj0 + bxy * xj1
+    y[i, 1] -= bxy * xj0 + byy * xj1
+    y[j, 0] -= bxx * xi0 + bxy * xi1
+    y[j, 1] -= bxy * xi0 + byy * xi1
+
+
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def matvec(diag, off, elements, x, y):
     """y = A x; x, y : (N, 2)."""
@@ -73,16 +87,4 @@ def matvec(diag, off, elements, x, y):
         y[i, 0] = diag[i, 0] * x[i, 0] + diag[i, 1] * x[i, 1]
         y[i, 1] = diag[i, 1] * x[i, 0] + diag[i, 2] * x[i, 1]
     for e in range(elements.shape[0]):
-        i = elements[e, 0]
-        j = elements[e, 1]
-        bxx = off[e, 0]
-        bxy = off[e, 1]
-        byy = off[e, 2]
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xj0 = x[j, 0]
-        xj1 = x[j, 1]
-        y[i, 0] -= bxx * xj0 + bxy * xj1
-        y[i, 1] -= bxy * xj0 + byy * xj1
-        y[j, 0] -= bxx * xi0 + bxy * xi1
-        y[j, 1] -= bxy * xi0 + byy * xi1
+        sub_coupling(elements[e, 0], elements[e, 1], off[e, 0], off[e, 1], off[e, 2], x, y)

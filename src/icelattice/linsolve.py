@@ -24,7 +24,7 @@ from numba import njit
 
 from ._numba import FASTMATH
 from .constants import FULLY_FIXED, UNCONSTRAINED
-from .assembly import matvec
+from .assembly import matvec, sub_coupling
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
@@ -121,19 +121,7 @@ def _pair_matvec(pairs, pblk, order, n_act, x, y):
     """y -= the off-diagonal pair blocks times x (their diagonal is in ``diag``)."""
     for k in range(n_act):
         q = order[k]
-        i = pairs[q, 0]
-        j = pairs[q, 1]
-        bxx = pblk[q, 0]
-        bxy = pblk[q, 1]
-        byy = pblk[q, 2]
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xj0 = x[j, 0]
-        xj1 = x[j, 1]
-        y[i, 0] -= bxx * xj0 + bxy * xj1
-        y[i, 1] -= bxy * xj0 + byy * xj1
-        y[j, 0] -= bxx * xi0 + bxy * xi1
-        y[j, 1] -= bxy * xi0 + byy * xi1
+        sub_coupling(pairs[q, 0], pairs[q, 1], pblk[q, 0], pblk[q, 1], pblk[q, 2], x, y)
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
