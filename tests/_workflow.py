@@ -58,3 +58,13 @@ def job_counts(stdout: str) -> dict:
         if len(parts) == 2 and parts[1].isdigit():
             out[parts[0]] = int(parts[1])
     return out
+
+
+def run_target(repo: Path, workdir: Path, target: str, configfile: str):
+    """``snakemake -j2 TARGET --configfile REPO/config/CONFIGFILE`` in ``workdir``:
+    ``(workdir, process, seconds)``."""
+    import time
+
+    t0 = time.perf_counter()
+    proc = run_snakemake(repo, workdir, "-j2", target, "--configfile", str(repo / "config" / configfile))
+    return workdir, proc, time.perf_counter() - t0

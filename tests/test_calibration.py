@@ -5,13 +5,12 @@ and `snakemake -j2 calibrate` on the smoke config end to end (best.yaml a config
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from _workflow import copy_workflow
+from _workflow import run_target
 from _workflow import run_snakemake as snakemake
 
 from icelattice.calibration.emulator import Emulator
@@ -132,16 +131,8 @@ def test_the_calibrate_file_is_the_schema_defaults():
 
 
 @pytest.fixture(scope="module")
-def repo(tmp_path_factory) -> Path:
-    return copy_workflow(tmp_path_factory.mktemp("repo"))
-
-
-@pytest.fixture(scope="module")
 def smoke_run(repo, tmp_path_factory):
-    work = tmp_path_factory.mktemp("work")
-    t0 = time.perf_counter()
-    proc = snakemake(repo, work, "-j2", "calibrate", "--configfile", str(repo / "config" / "calibrate_smoke.yaml"))
-    return work, proc, time.perf_counter() - t0
+    return run_target(repo, tmp_path_factory.mktemp("work"), "calibrate", "calibrate_smoke.yaml")
 
 
 def test_smoke_calibration_outputs(smoke_run, repo):

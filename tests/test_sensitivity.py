@@ -3,12 +3,11 @@ Sobol analysis on functions with known indices, and `snakemake -j2 sensitivity` 
 config end to end (every rule, the Names contract of indices.parquet and runs.parquet)."""
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
-from _workflow import copy_workflow
+from _workflow import run_target
 from _workflow import run_snakemake as snakemake
 
 from icelattice.config import ConfigError, defaults, load_config, read_yaml
@@ -159,17 +158,8 @@ def test_point_outputs_use_the_study_statistics_and_the_trend():
 
 
 @pytest.fixture(scope="module")
-def repo(tmp_path_factory) -> Path:
-    return copy_workflow(tmp_path_factory.mktemp("repo"))
-
-
-@pytest.fixture(scope="module")
 def smoke_run(repo, tmp_path_factory):
-    work = tmp_path_factory.mktemp("work")
-    t0 = time.perf_counter()
-    proc = snakemake(repo, work, "-j2", "sensitivity", "--configfile",
-                     str(repo / "config" / "sensitivity_smoke.yaml"))
-    return work, proc, time.perf_counter() - t0
+    return run_target(repo, tmp_path_factory.mktemp("work"), "sensitivity", "sensitivity_smoke.yaml")
 
 
 def test_smoke_sensitivity_outputs(smoke_run, repo):

@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from _workflow import copy_workflow
 from test_sensitivity import snakemake
 
 from icelattice import settings_statistics as ss
@@ -75,11 +74,6 @@ def test_bad_settings_are_refused():
     sec = resolve_config({"settings_statistics": {"settings": {"a": {"solver.integratr": "hht"}}}})
     with pytest.raises(ConfigError, match=r"settings_statistics.settings.a.solver.integratr"):
         ss.check_settings(sec["settings_statistics"])
-
-
-@pytest.fixture(scope="module")
-def repo(tmp_path_factory) -> Path:
-    return copy_workflow(tmp_path_factory.mktemp("repo"))
 
 
 def test_smoke_settings_statistics(repo, tmp_path):

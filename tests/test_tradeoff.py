@@ -4,13 +4,12 @@ temporary copy of the workflow (one module-scoped run; ~20-40 s on 2 cores)."""
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from _workflow import copy_workflow, job_counts as _job_counts, run_snakemake
+from _workflow import job_counts as _job_counts, run_snakemake, run_target
 
 from icelattice import tradeoff as to
 from icelattice.config import ConfigError, config_hash, defaults, load_config, resolve_config
@@ -250,17 +249,8 @@ def snakemake(repo: Path, workdir: Path, *args: str, check: bool = True):
 
 
 @pytest.fixture(scope="module")
-def repo(tmp_path_factory) -> Path:
-    return copy_workflow(tmp_path_factory.mktemp("repo"))
-
-
-@pytest.fixture(scope="module")
 def smoke_run(repo, tmp_path_factory):
-    work = tmp_path_factory.mktemp("work")
-    t0 = time.perf_counter()
-    proc = snakemake(repo, work, "-j2", "tradeoff", "--configfile",
-                     str(repo / "config" / "tradeoff_smoke.yaml"))
-    return work, proc, time.perf_counter() - t0
+    return run_target(repo, tmp_path_factory.mktemp("work"), "tradeoff", "tradeoff_smoke.yaml")
 
 
 def test_dry_run_of_the_full_study(repo, tmp_path):

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _workflow import copy_workflow, run_snakemake
+from _workflow import run_snakemake
 from _workflow import workflow_env as _env
 
 from icelattice import study
@@ -40,12 +40,6 @@ def _solver_cli_ready() -> bool:
 def snakemake(repo: Path, workdir: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
     return run_snakemake(repo, workdir, "--configfile", str(repo / "config" / "smoke.yaml"), *args,
                          check=check, timeout=600)
-
-
-@pytest.fixture(scope="module")
-def repo(tmp_path_factory) -> Path:
-    """A copy of the files the workflow needs: Snakefile, workflow/, config/."""
-    return copy_workflow(tmp_path_factory.mktemp("repo"))
 
 
 @pytest.fixture(scope="module")
