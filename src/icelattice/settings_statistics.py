@@ -37,6 +37,7 @@ import pandas as pd
 from scipy import stats as _st
 
 from .config import ConfigError
+from .atomic_io import save_figure_atomic
 
 REFERENCE = "reference"
 QUANTITIES = ("peak_force_N", "time_of_peak_s")
@@ -167,5 +168,4 @@ def plot_shifts(table: pd.DataFrame, path) -> None:
                 ax.set_xlabel("velocity (m/s)")
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure_atomic(fig, path, dpi=110)

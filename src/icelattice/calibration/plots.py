@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from ..parquet_io import read_parquet_checked
+from ..atomic_io import save_figure_atomic
 
 PLOT_FILES = {"region": "region.png", "loo": "loo.png"}
 
@@ -52,8 +53,7 @@ def make_calibration_plots(results_dir, out_dir, plan) -> list[Path]:
                  f"I <= {plan.section['cutoff']:g}; colour: implausibility; x: design points)")
     fig.tight_layout()
     paths.append(out_dir / PLOT_FILES["region"])
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
+    save_figure_atomic(fig, paths[-1], dpi=100)
 
     fig, ax = plt.subplots(figsize=(8, 4))
     outs = sorted(loo["output"].unique()) if len(loo) else []
@@ -68,6 +68,5 @@ def make_calibration_plots(results_dir, out_dir, plan) -> list[Path]:
     ax.set_title(f"Emulator leave-one-out check: {100 * within:.0f} % within +-3")
     fig.tight_layout()
     paths.append(out_dir / PLOT_FILES["loo"])
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save_figure_atomic(fig, paths[-1], dpi=110)
     return paths

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from ..parquet_io import read_parquet_checked
+from ..atomic_io import save_figure_atomic
 
 PLOT_FILES = {"morris": "morris.png", "indices": "indices.png", "response": "response.png"}
 #: The outputs shown (the medians and the trend; the spreads are in the tables).
@@ -57,8 +58,7 @@ def make_sensitivity_plots(results_dir, out_dir) -> list[Path]:
     fig.suptitle("Morris screening (colour: velocity, black: trend outputs; bars: 95 % intervals)")
     fig.tight_layout()
     paths.append(out_dir / PLOT_FILES["morris"])
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save_figure_atomic(fig, paths[-1], dpi=110)
 
     # 2. indices with intervals: normalised mu* (Morris) and S1/ST (Sobol), horizontal bars
     fig, axes = plt.subplots(1, 2, figsize=(12, 0.35 * idx["parameter"].nunique() * 2 + 2.5), squeeze=False)
@@ -90,8 +90,7 @@ def make_sensitivity_plots(results_dir, out_dir) -> list[Path]:
     ax.set_title("Sobol indices, 95 % intervals")
     fig.tight_layout()
     paths.append(out_dir / PLOT_FILES["indices"])
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save_figure_atomic(fig, paths[-1], dpi=110)
 
     # 3. response curves: median peak force of each point against each parameter, per velocity
     params = [c for c in runs.columns if "." in c and not c.startswith("salib:")]
@@ -119,6 +118,5 @@ def make_sensitivity_plots(results_dir, out_dir) -> list[Path]:
     axes.ravel()[0].legend(fontsize=6)
     fig.tight_layout()
     paths.append(out_dir / PLOT_FILES["response"])
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save_figure_atomic(fig, paths[-1], dpi=110)
     return paths
