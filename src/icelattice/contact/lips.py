@@ -258,6 +258,26 @@ def _pair_force(x, v, i, j, d_c, k_lip, c_lip, mu, mass, dt):
     return 2, fn, nx, ny, ft, tx, ty, vt, delta, w
 
 
+
+@njit(inline="always")
+def _add_pair_forces(f, ff, i, j, fn, nx, ny, ft, tx, ty, mu):
+    """A pushing pair's forces: ``fn`` along the normal (nx, ny) pushing i and j apart and,
+    with ``mu > 0``, the friction ``ft`` along (tx, ty) on i and its opposite on j, into
+    ``f``; the friction alone also into ``ff``. (N, 2) arrays, N."""
+    f[i, 0] -= fn * nx
+    f[i, 1] -= fn * ny
+    f[j, 0] += fn * nx
+    f[j, 1] += fn * ny
+    if mu > 0.0:
+        f[i, 0] += ft * tx
+        f[i, 1] += ft * ty
+        f[j, 0] -= ft * tx
+        f[j, 1] -= ft * ty
+        ff[i, 0] += ft * tx
+        ff[i, 1] += ft * ty
+        ff[j, 0] -= ft * tx
+        ff[j, 1] -= ft * ty
+
 @njit(cache=True)
 def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f, ff):
     """Add crack-lip forces to ``f`` (N, 2), and their friction part also to ``ff`` (N, 2).
@@ -292,19 +312,8 @@ def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f, ff):
             dpow += k_lip * delta * (-w)
             continue
         dpow += c_lip * w * w
-        f[i, 0] -= fn * nx
-        f[i, 1] -= fn * ny
-        f[j, 0] += fn * nx
-        f[j, 1] += fn * ny
+        _add_pair_forces(f, ff, i, j, fn, nx, ny, ft, tx, ty, mu)
         if mu > 0.0:
-            f[i, 0] += ft * tx
-            f[i, 1] += ft * ty
-            f[j, 0] -= ft * tx
-            f[j, 1] -= ft * ty
-            ff[i, 0] += ft * tx
-            ff[i, 1] += ft * ty
-            ff[j, 0] -= ft * tx
-            ff[j, 1] -= ft * ty
             fpow += ft * vt
     return pot, dpow, fpow, nact
 
@@ -347,10 +356,7 @@ def lip_forces_implicit(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt
             dpow += k_lip * delta * (-w)
             continue
         dpow += c_lip * w * w
-        f[i, 0] -= fn * nx
-        f[i, 1] -= fn * ny
-        f[j, 0] += fn * nx
-        f[j, 1] += fn * ny
+        _add_pair_forces(f, ff, i, j, fn, nx, ny, ft, tx, ty, mu)
         wn = cb * k_lip + cg * c_lip
         eta = 0.0
         if mu > 0.0:
@@ -358,14 +364,6 @@ def lip_forces_implicit(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt
                 eta = ft / vt
             else:
                 eta = mass[i] * mass[j] / (mass[i] + mass[j]) / dt
-            f[i, 0] += ft * tx
-            f[i, 1] += ft * ty
-            f[j, 0] -= ft * tx
-            f[j, 1] -= ft * ty
-            ff[i, 0] += ft * tx
-            ff[i, 1] += ft * ty
-            ff[j, 0] -= ft * tx
-            ff[j, 1] -= ft * ty
             fpow += ft * vt
         we = cg * eta
         pblk[p, 0] = wn * nx * nx + we * tx * tx
