@@ -22,7 +22,7 @@ calibrate:
     material.weak_factor: [0.05, 0.5]
     material.weak_cluster_radius_m: [0.0, 10.0]
     material.cov_strength: [0.05, 0.3]
-  fixed: {solver.integrator: explicit, solver.dt_factor: 0.2}   # the cheap setting
+  fixed: {solver.integrator: explicit, solver.dt_factor: 0.2, solver.explicit_dt_cap: 0.9}   # the cheap setting
   targets:                        # Table 2 (one realisation per velocity in the paper)
     - {velocity_m_s: 0.1, peak_force_N: 1.898e+6, time_of_peak_s: 3.43}
     - {velocity_m_s: 0.2, peak_force_N: 3.122e+6, time_of_peak_s: 3.38}

@@ -25,7 +25,7 @@ calibrate:
   parameters:
     material.weak_factor: [0.05, 0.5]
     contact.lip_distance_factor: [0.95, 1.0]
-  fixed: {solver.integrator: explicit, solver.dt_factor: 0.2}
+  fixed: {solver.integrator: explicit, solver.dt_factor: 0.2, solver.explicit_dt_cap: 0.9}
   targets:
     - {velocity_m_s: 0.2, peak_force_N: 1.8e+5, time_of_peak_s: 0.19}
     - {velocity_m_s: 0.5, peak_force_N: 2.3e+5, time_of_peak_s: 0.1}

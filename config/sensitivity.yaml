@@ -37,7 +37,7 @@ sensitivity:
     sheet.flat_faces: [true, false]
     loading.initial_motion: ["edge", "sheet"]
     material.calibration: ["paper", "youngs"]
-  fixed: {solver.integrator: explicit, solver.dt_factor: 0.2}   # the cheap setting (README)
+  fixed: {solver.integrator: explicit, solver.dt_factor: 0.2, solver.explicit_dt_cap: 0.9}   # the cheap setting (README)
   trend_velocities_m_s: [0.2, 0.1]   # peak_force_median_ratio = median(0.2) / median(0.1)
   points_per_job: 2
   runtime_min_per_point: 2           # scheduler estimate (measured: 0.6 min)

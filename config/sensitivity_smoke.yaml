@@ -26,7 +26,7 @@ sensitivity:
     material.weak_factor: [0.05, 0.5]
     sheet.orientation: ["y", "x"]
     sheet.flat_faces: [true, false]
-  fixed: {solver.integrator: explicit, solver.dt_factor: 0.2}
+  fixed: {solver.integrator: explicit, solver.dt_factor: 0.2, solver.explicit_dt_cap: 0.9}
   trend_velocities_m_s: [0.5, 0.2]
   points_per_job: 8                # one run job per stage
   runtime_min_per_point: 1

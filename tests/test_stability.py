@@ -157,6 +157,28 @@ def test_explicit_at_1_1_of_its_limit_is_refused(tmp_path):
     assert (tmp_path / "run" / "summary.parquet").exists()  # but recorded
 
 
+def test_explicit_dt_cap_steps_at_the_cap_where_dt_factor_is_unstable(tmp_path):
+    """``solver.explicit_dt_cap``: 1.1 x the limit (refused above) runs at 0.9 x the limit,
+    stable and with the books closed as at 0.9 x (the same dt)."""
+    cfg = _config({})
+    factor = _explicit_limit_factor(cfg, sample_sheet(cfg, SEED))
+    row, hist, _, _ = run_case(tmp_path, {"solver.integrator": "explicit",
+                                          "solver.dt_factor": 1.1 * factor,
+                                          "solver.explicit_dt_cap": 0.9})
+    assert_finite_and_consistent(row, hist, loss_tol=LOSS_TOL_CONSERVATIVE,
+                                 gain_tol=GAIN_TOL_LARGE_DT)
+    assert row["dt_factor"] == pytest.approx(0.9 * factor, rel=1e-9)
+
+
+def test_explicit_dt_cap_leaves_a_stable_dt_alone_bit_for_bit(tmp_path):
+    """Below the cap the run is the uncapped run: same dt, same history, bit for bit."""
+    over = {"solver.integrator": "explicit", "solver.dt_factor": 0.1}
+    _, plain, _, _ = run_case(tmp_path / "plain", over)
+    row, capped, _, _ = run_case(tmp_path / "capped", {**over, "solver.explicit_dt_cap": 0.9})
+    assert row["dt_factor"] == 0.1  # 0.1 T_crit < 0.9 x ~0.55 T_crit: the cap does not bind
+    assert plain.equals(capped)
+
+
 @pytest.mark.parametrize("integrator", ["hht", "hht-newton"])
 @pytest.mark.parametrize("dt_factor", [1.0, 5.0])
 def test_hht_at_large_time_steps(tmp_path, integrator, dt_factor):

@@ -6,7 +6,7 @@ and a sheet into a :class:`Scene`; nothing here steps in time.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -22,7 +22,10 @@ class Scene:
     velocity_m_s : prescribed x-velocity of the pushed edge (m/s);
     initial_motion : "edge" (sheet at rest) or "sheet" (all nodes at v);
     end_time_s : stop time (s), from ``displacement_m / v`` or ``end_time_s``;
-    dt_s : time step (s) = dt_factor * T_crit;
+    dt_s : time step (s) = dt_factor * T_crit (explicit with ``solver.explicit_dt_cap``:
+    at most that fraction of the lattice's stability limit);
+    dt_limit_s : the explicit stability limit (s) when :func:`build_scene` computed it
+    (explicit with a cap), else None (the stepper computes it);
     t_crit_s : ``h sqrt(rho/E)`` (eq. 20);
     k_regular_N_m, c_regular_N_s_m : nominal element constants, used for
     crack-lip springs;
@@ -52,6 +55,7 @@ class Scene:
     newton_max_iter: int = 20
     energy_tolerance: float = 0.05
     n_snapshots: int = 6
+    dt_limit_s: float | None = None
     contact_enabled: bool = True
     lips_enabled: bool = True
     #: constant applied nodal forces (N, 2), N, or None; their work counts as external work
@@ -95,7 +99,7 @@ def build_scene(config: dict, sheet: Sheet, velocity_m_s: float) -> Scene:
     # the nominal element dashpot of icelattice.material: damping ratio of two regular nodes
     mu_red = 0.5 * mat["density_kg_m3"] * sheet.thickness_m * (math.sqrt(3.0) / 2.0) * h * h
     c_reg = 2.0 * mat["damping_ratio"] * math.sqrt(k_reg * mu_red)
-    return Scene(
+    scene = Scene(
         sheet=sheet, structure=structure, velocity_m_s=float(velocity_m_s),
         end_time_s=end_time(config, velocity_m_s), dt_s=so["dt_factor"] * t_crit, t_crit_s=t_crit,
         initial_motion=lo["initial_motion"], mu_structure=con["mu_structure"],
@@ -107,3 +111,22 @@ def build_scene(config: dict, sheet: Sheet, velocity_m_s: float) -> Scene:
         newton_max_iter=so["newton_max_iter"], energy_tolerance=so["energy_tolerance"],
         n_snapshots=so["n_snapshots"],
     )
+    return capped_explicit_step(scene, so.get("explicit_dt_cap"))
+
+
+def capped_explicit_step(scene: Scene, cap: float | None) -> Scene:
+    """``scene`` with its explicit dt at most ``cap`` x the lattice's stability limit.
+
+    A design study that varies the stiffness scatter, the node perturbation or the crack-lip
+    stiffness moves the limit far from the nominal element's (measured: 0.04-0.5 T_crit over
+    config/sensitivity.yaml's ranges), so one ``dt_factor`` cannot suit every point; with a
+    cap the points where ``dt_factor * T_crit`` is stable keep it (same steps, same bits)
+    and the others step at ``cap`` x their limit. ``None`` (the default) or an implicit
+    integrator: unchanged (the explicit stepper then refuses a dt above the limit).
+    """
+    if cap is None or scene.integrator != "explicit":
+        return scene
+    from .integrators.explicit import scene_time_step_limit
+
+    limit = scene_time_step_limit(scene)
+    return replace(scene, dt_s=min(scene.dt_s, float(cap) * limit), dt_limit_s=limit)

@@ -90,6 +90,7 @@ properties:
       integrator: {enum: ["hht", "hht-newton", "explicit"], default: "hht"}
       alpha: {type: number, minimum: 0, maximum: 0.3333333333333334, default: 0.1, description: "HHT alpha, in [0, 1/3]"}
       dt_factor: {type: number, exclusiveMinimum: 0, maximum: 100, default: 0.1, description: "dt = dt_factor * T_crit, T_crit = h sqrt(rho/E)"}
+      explicit_dt_cap: {type: ["number", "null"], exclusiveMinimum: 0, maximum: 1, default: null, description: "explicit only: dt = min(dt_factor T_crit, explicit_dt_cap x the lattice's stability limit, crack-lip springs counted), for design studies whose parameters move the limit; null: a dt above the limit is refused"}
       record_every: {type: integer, minimum: 1, maximum: 1000000, default: 10}
       cg_tol: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 1.0e-8, description: "relative residual of the linear solve (1e-6 already gives the same peak force to 5 digits)"}
       cg_max_iter: {type: integer, minimum: 1, maximum: 100000, default: 500}
@@ -180,8 +181,8 @@ properties:
           material.calibration: ["paper", "youngs"]
       fixed:
         type: object
-        description: "config keys fixed at these values at every design point (section.key -> value): the cheap solver setting"
-        default: {solver.integrator: explicit, solver.dt_factor: 0.2}
+        description: "config keys fixed at these values at every design point (section.key -> value): the cheap solver setting (explicit T_crit/5, capped at 0.9 x each lattice's stability limit: the explored keys move the limit)"
+        default: {solver.integrator: explicit, solver.dt_factor: 0.2, solver.explicit_dt_cap: 0.9}
       trend_velocities_m_s: {type: array, minItems: 2, maxItems: 2, items: {type: number, exclusiveMinimum: 0, maximum: 50}, default: [0.2, 0.1], description: "peak_force_median_ratio = median peak at the first / at the second velocity"}
       points_per_job: {type: integer, minimum: 1, maximum: 100000, default: 2, description: "design points run by one workflow job (all velocities and sheets)"}
       runtime_min_per_point: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 2, description: "workflow: scheduler runtime estimate per design point, minutes"}
@@ -221,8 +222,8 @@ properties:
           material.cov_strength: [0.05, 0.3]
       fixed:
         type: object
-        description: "config keys fixed at every wave's design point (the cheap solver setting)"
-        default: {solver.integrator: explicit, solver.dt_factor: 0.2}
+        description: "config keys fixed at every wave's design point (the cheap solver setting, capped at 0.9 x each lattice's stability limit)"
+        default: {solver.integrator: explicit, solver.dt_factor: 0.2, solver.explicit_dt_cap: 0.9}
       targets:
         type: array
         minItems: 1
