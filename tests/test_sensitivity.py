@@ -154,6 +154,45 @@ def test_point_outputs_use_the_study_statistics_and_the_trend():
     assert o.loc[(0, "time_of_peak_std_s", 0.2), "value"] == pytest.approx(1.0)
 
 
+def test_the_first_half_of_a_morris_design_is_the_half_size_design():
+    """The premise of the ranking-stability check (icelattice.sensitivity.stability)."""
+    ps = parse_parameters({"material.weak_factor": [0.05, 0.5], "sheet.orientation": ["x", "y"],
+                           "material.cov_strength": [0.05, 0.3]},
+                          where="sensitivity.parameters", base=defaults())
+    full, half = morris_sample(ps, 8, 4, 11), morris_sample(ps, 4, 4, 11)
+    assert (full[: len(half)] == half).all() and len(full) == 2 * len(half)
+
+
+def test_ranking_stability_of_a_function_with_a_known_ranking():
+    """y = 10 x0 + 3 x1^2 + 0.1 x2 (x in [0, 1]): mu* ranks x0, x1, x2 in both halves."""
+    from icelattice.sensitivity.stability import ranking_stability, stability_summary
+
+    ps = parse_parameters({"material.weak_factor": [0.0001, 1.0], "material.cov_strength": [0.0, 1.0],
+                           "material.cov_stiffness": [0.0, 1.0]},
+                          where="sensitivity.parameters", base=defaults())
+    X = morris_sample(ps, 8, 4, 5)
+    design = design_table(ps, X)
+    y = 10 * X[:, 0] + 3 * X[:, 1] ** 2 + 0.1 * X[:, 2]
+    outputs = pd.DataFrame({"point": design["point"], "output": "peak_force_median_N",
+                            "velocity_m_s": 0.1, "value": y})
+    table = ranking_stability(design, ps, outputs, levels=4, resamples=20, seed=1)
+    for _, grp in table.groupby("trajectories"):
+        assert grp.sort_values("rank")["parameter"].tolist() == [
+            "material.weak_factor", "material.cov_strength", "material.cov_stiffness"]
+    s = stability_summary(table, top=2)
+    assert s["trajectories"] == [4, 8] and s["spearman_rho"] == pytest.approx(1.0) and s["top_same"]
+    with pytest.raises(ValueError, match="sensitivity.morris.trajectories"):
+        ranking_stability(design[design["point"] < 8], ps, outputs, levels=4)
+    # the summary table: same order; mu* of the linear key is its slope over the unit range
+    from icelattice.sensitivity.summary import morris_table
+
+    idx = morris_indices(design, ps, outputs, levels=4, resamples=20, seed=1)
+    t = morris_table(idx, outputs)
+    assert t["parameter"].tolist() == table[table["trajectories"] == 8].sort_values("rank")["parameter"].tolist()
+    slope = 10 * (1.0 - 0.0001)
+    assert t.loc[0, "median peak force"].startswith(f"{100 * slope / y.mean():.1f} [")
+
+
 # ------------------------------------------------------------------ the workflow
 
 
@@ -190,6 +229,16 @@ def test_smoke_sensitivity_outputs(smoke_run, repo):
     assert idx.loc[~idx["output"].isin(trend["output"]), "velocity_m_s"].notna().all()
     for name in ("morris", "indices", "response"):
         assert (res / "plots" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+    stab = pd.read_parquet(res / "ranking_stability.parquet")
+    t = smoke["morris"]["trajectories"]
+    assert sorted(stab["trajectories"].unique()) == [t // 2, t]
+    for _, grp in stab.groupby("trajectories"):  # every explored key ranked once, 1..k
+        assert sorted(grp["parameter"]) == sorted(smoke["parameters"])
+        assert sorted(grp["rank"]) == list(range(1, k + 1))
+    assert "Spearman rho" in (res / "ranking_stability.md").read_text()
+    summary = (res / "summary.md").read_text()
+    assert all(f"`{key.split('.', 1)[1]}`" in summary for key in smoke["parameters"])
+    assert "Sobol indices" in summary
     again = snakemake(repo, work, "-n", "sensitivity", "--configfile",
                       str(repo / "config" / "sensitivity_smoke.yaml"))
     assert "Nothing to be done" in again.stdout + again.stderr

@@ -15,6 +15,9 @@
 #   sensitivity_design_sobol  (checkpoint) results/sensitivity/design_sobol.parquet: the top
 #                             Morris-ranked parameters (or sensitivity.sobol.parameters)
 #   sensitivity_collect       results/sensitivity/{runs,outputs,indices}.parquet
+#   sensitivity_stability     results/sensitivity/ranking_stability.{parquet,md}: the Morris
+#                             ranking of the first half of the trajectories against all
+#   sensitivity_summary       results/sensitivity/summary.md: the indices as two tables
 #   sensitivity_plots         results/sensitivity/plots/{morris,indices,response}.png
 
 
@@ -36,6 +39,8 @@ rule sensitivity:
         f"{SENS_DIR}/indices.parquet",
         f"{SENS_DIR}/runs.parquet",
         expand(f"{SENS_DIR}/plots/{{name}}.png", name=["morris", "indices", "response"]),
+        f"{SENS_DIR}/ranking_stability.parquet",
+        f"{SENS_DIR}/summary.md",
 
 
 rule sensitivity_config:
@@ -142,6 +147,43 @@ rule sensitivity_collect:
         "../envs/icelattice.yaml"
     shell:
         "icelattice sensitivity-collect --out-dir {params.out_dir} {params.dirs} > {log} 2>&1"
+
+
+rule sensitivity_stability:
+    """The Morris ranking of the first half of the trajectories against all of them."""
+    input:
+        cfg=SENS_CONFIG,
+        design=f"{SENS_DIR}/design_morris.parquet",
+        outputs=f"{SENS_DIR}/stages/morris/outputs.parquet",
+    output:
+        table=f"{SENS_DIR}/ranking_stability.parquet",
+        md=report(f"{SENS_DIR}/ranking_stability.md", caption="../report/sensitivity_stability.rst",
+                  category="Sensitivity", labels={"table": "ranking stability"}),
+    log:
+        f"{RESULTS}/logs/sensitivity/stability.log",
+    conda:
+        "../envs/icelattice.yaml"
+    shell:
+        "icelattice sensitivity-stability --config {input.cfg} --design {input.design} "
+        "--outputs {input.outputs} --out {output.table} > {log} 2>&1"
+
+
+rule sensitivity_summary:
+    """The Morris and Sobol indices as two Markdown tables."""
+    input:
+        indices=f"{SENS_DIR}/indices.parquet",
+        outputs=f"{SENS_DIR}/outputs.parquet",
+    output:
+        report(f"{SENS_DIR}/summary.md", caption="../report/sensitivity_summary.rst",
+               category="Sensitivity", labels={"table": "indices"}),
+    log:
+        f"{RESULTS}/logs/sensitivity/summary.log",
+    params:
+        results=lambda w, input: os.path.dirname(input.indices),
+    conda:
+        "../envs/icelattice.yaml"
+    shell:
+        "icelattice sensitivity-summary --results {params.results} --out {output} > {log} 2>&1"
 
 
 rule sensitivity_plots:

@@ -6,6 +6,8 @@
                           --run-dir DIR --out TABLE
     icelattice sensitivity-analyse --config CFG --stage STAGE --design DESIGN --out-dir DIR TABLE...
     icelattice sensitivity-collect --out-dir DIR STAGE_DIR...
+    icelattice sensitivity-stability --config CFG --design DESIGN --outputs OUTPUTS --out TABLE
+    icelattice sensitivity-summary --results DIR --out FILE.md
     icelattice sensitivity-plots --config CFG --results DIR --out DIR
 
 CFG is a resolved config with the section (the workflow writes results/sensitivity/config.yaml).
@@ -144,6 +146,39 @@ def cmd_collect(args) -> int:
     return 0
 
 
+def cmd_stability(args) -> int:
+    from ..atomic_io import write_text_atomic
+    from .plan import design_parameters
+    from .stability import ranking_stability, stability_markdown, stability_summary
+
+    plan = _plan(args.config)
+    sec = plan.section
+    design = read_parquet_checked(args.design)
+    outputs = read_parquet_checked(args.outputs)
+    table = ranking_stability(design, design_parameters(plan, design), outputs,
+                              levels=sec["morris"]["levels"], resamples=sec["bootstrap"],
+                              seed=sec["seed"])
+    summary = stability_summary(table, top=sec["sobol"]["top"])
+    write_parquet_atomic(table, args.out, {"summary": summary})
+    write_text_atomic(Path(args.out).with_suffix(".md"), stability_markdown(table, summary))
+    print(f"icelattice sensitivity-stability: trajectories {summary['trajectories']}, Spearman rho "
+          f"{summary['spearman_rho']:.3f}, top {summary['top']} same: {summary['top_same']} -> "
+          f"{args.out}", file=sys.stderr)
+    return 0
+
+
+def cmd_summary(args) -> int:
+    from ..atomic_io import write_text_atomic
+    from .summary import summary_markdown
+
+    res = Path(args.results)
+    text = summary_markdown(read_parquet_checked(res / "indices.parquet"),
+                            read_parquet_checked(res / "outputs.parquet"))
+    write_text_atomic(args.out, text)
+    print(f"icelattice sensitivity-summary: -> {args.out}", file=sys.stderr)
+    return 0
+
+
 def cmd_plots(args) -> int:
     from ..atomic_io import stamp_png
     from .plots import make_sensitivity_plots
@@ -190,6 +225,19 @@ def add_sensitivity_commands(sub) -> None:
     p.add_argument("--out-dir", required=True)
     p.add_argument("stage_dirs", nargs="+")
     p.set_defaults(func=cmd_collect)
+
+    p = sub.add_parser("sensitivity-stability", help="Morris ranking of half the trajectories against all")
+    _cfg(p)
+    p.add_argument("--design", required=True, help="the Morris design")
+    p.add_argument("--outputs", required=True, help="the Morris stage's outputs.parquet")
+    p.add_argument("--out", required=True, help="the rankings (Parquet; a .md beside it)")
+    p.set_defaults(func=cmd_stability)
+
+    p = sub.add_parser("sensitivity-summary", help="Morris and Sobol indices as Markdown tables")
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS)
+    p.add_argument("--results", required=True, help="folder of indices.parquet and outputs.parquet")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_summary)
 
     p = sub.add_parser("sensitivity-plots", help="mu*/sigma ranking, indices, response curves")
     _cfg(p)
