@@ -160,7 +160,7 @@ def cmd_stability(args) -> int:
                               seed=sec["seed"])
     summary = stability_summary(table, top=sec["sobol"]["top"])
     write_parquet_atomic(table, args.out, {"summary": summary})
-    write_text_atomic(Path(args.out).with_suffix(".md"), stability_markdown(table, summary))
+    write_text_atomic(stability_markdown(table, summary), Path(args.out).with_suffix(".md"))
     print(f"icelattice sensitivity-stability: trajectories {summary['trajectories']}, Spearman rho "
           f"{summary['spearman_rho']:.3f}, top {summary['top']} same: {summary['top_same']} -> "
           f"{args.out}", file=sys.stderr)
@@ -174,7 +174,7 @@ def cmd_summary(args) -> int:
     res = Path(args.results)
     text = summary_markdown(read_parquet_checked(res / "indices.parquet"),
                             read_parquet_checked(res / "outputs.parquet"))
-    write_text_atomic(args.out, text)
+    write_text_atomic(text, args.out)
     print(f"icelattice sensitivity-summary: -> {args.out}", file=sys.stderr)
     return 0
 
