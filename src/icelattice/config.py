@@ -182,6 +182,7 @@ def _check_consistency(cfg: Mapping) -> None:
     if kind == "indenter" and st["width_m"] > 10 * sh["width_m"]:
         raise ConfigError(f"config key 'structure.width_m' = {st['width_m']!r} is allowed up to "
                           f"10 x sheet.width_m = {10 * sh['width_m']:g}")
+    _check_mount(st, cfg["solver"])
     if lo["end_time_s"] is not None and not math.isfinite(lo["end_time_s"]):
         raise ConfigError("config key 'loading.end_time_s' must be finite")
     if lo["end_time_s"] is None and lo["gap_m"] >= lo["displacement_m"]:
@@ -197,6 +198,29 @@ def _check_consistency(cfg: Mapping) -> None:
     if n_max is not None and n_max < study["realisations"]:
         raise ConfigError(f"config key 'study.max_realisations' = {n_max!r} is invalid: allowed an "
                           f"integer >= study.realisations = {study['realisations']}")
+
+
+MOUNT_KEYS = ("mass_kg", "stiffness_N_m", "damping_ratio")
+_MOUNT_RANGES = {"mass_kg": "a number in (0, 1e+15]", "stiffness_N_m": "a number in (0, 1e+18]",
+                 "damping_ratio": "a number in [0, 1)"}
+
+
+def _check_mount(st: Mapping, solver: Mapping) -> None:
+    """structure.mount 'spring' needs its three keys; 'rigid' takes none of them."""
+    if st["mount"] == "spring":
+        for key in MOUNT_KEYS:
+            if st.get(key) is None:
+                raise ConfigError(f"config key 'structure.{key}' is required for structure.mount "
+                                  f"'spring': allowed {_MOUNT_RANGES[key]}")
+        if solver["integrator"] == "hht-newton":
+            raise ConfigError("config key 'solver.integrator' = 'hht-newton' is not available with "
+                              "structure.mount 'spring': allowed one of 'hht', 'explicit'")
+        return
+    for key in MOUNT_KEYS:
+        if st.get(key) is not None:
+            raise ConfigError(f"config key 'structure.{key}' = {st[key]!r} applies to "
+                              f"structure.mount 'spring' only (structure.mount is "
+                              f"{st['mount']!r}): allowed absent")
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:

@@ -15,6 +15,7 @@ import numpy as np
 
 from .assembly import SystemMatrix
 from .constants import FULLY_FIXED, UNCONSTRAINED
+from .contact import mount as cmount
 from .contact import structure as cs
 from .contact.lips import LipContacts
 from .forces import broken_element_forces, element_forces, element_forces_assemble
@@ -90,6 +91,11 @@ class Model:
         self.segments = np.ascontiguousarray(st.segments_m)
         self.normals = np.ascontiguousarray(st.normals)
         self.contact_enabled = scene.contact_enabled
+        # a spring-mounted structure (icelattice.contact.mount): its own state; None when rigid
+        self.mount = None
+        if scene.mount == "spring":
+            self.mount = cmount.MountState.for_scene(scene, n)
+            self.segments = self.segments.copy()  # translated in place as the structure moves
         self.cstate = np.zeros(n, dtype=np.int8)
         self.cseg = np.full(n, -1, dtype=np.int32)
         self.slip_sign = np.zeros(n)
@@ -140,6 +146,17 @@ class Model:
         broken_element_forces(x, x, self.elements, self.k, self.c, self.l0, none,
                               np.zeros_like(x))
         self.lips.warm_up(x)
+        if self.mount is not None:
+            q = self.mount.q.copy()
+            cmount.update_contacts_moving(x.copy(), a, a, a, self.mass, none, 0, self.cstate,
+                                          self.cseg, self.slip_sign, self.lam_n, self.segments,
+                                          self.normals, 0.0, self.contact_depth, 1.0, q,
+                                          self.contact_out)
+            cmount.body_accel(a, self.mass, none, 0, self.cstate, self.cseg, self.normals, 0.0,
+                              1.0, 0.0, 0.0, 0.0, 0.0, a.copy())
+            cmount.friction_x(none, 0, self.cstate, self.f_fric)
+            cmount.body_modes(none, 0, self.cstate, self.cseg, self.normals,
+                              self.mount.body_idx, self.mount.body_c)
 
     @staticmethod
     def _boundary_nodes(sh) -> np.ndarray:
@@ -152,8 +169,15 @@ class Model:
         if not self.contact_enabled:
             self.n_cand = 0
             return
-        if not force and max_displacement2(x, self.cand_x_ref) < (0.5 * self.cand_margin) ** 2:
-            return
+        if self.mount is None:
+            if not force and max_displacement2(x, self.cand_x_ref) < (0.5 * self.cand_margin) ** 2:
+                return
+        else:
+            # relative motion: nodes and the structure together moved less than margin/2
+            room = 0.5 * self.cand_margin - abs(self.mount.q[cmount.U] - self.mount.u_ref)
+            if not force and room > 0.0 and max_displacement2(x, self.cand_x_ref) < room * room:
+                return
+            self.mount.u_ref = float(self.mount.q[cmount.U])
         old = self.cand[: self.n_cand].copy()
         self.n_cand = cs.find_candidates(x, self.movable, self.segments, self.normals,
                                          self.cand_margin, self.cand)
@@ -185,6 +209,12 @@ class Model:
         """Multipliers and active sets after a step; returns the contact_out row."""
         if not self.n_cand:
             self.contact_out[:] = 0.0
+            return self.contact_out
+        if self.mount is not None:
+            cmount.update_contacts_moving(
+                s.x, s.v, s.a, s.f, self.mass, self.cand, self.n_cand, self.cstate, self.cseg,
+                self.slip_sign, self.lam_n, self.segments, self.normals, self.scene.mu_structure,
+                self.contact_depth, self.mount.mass_kg, self.mount.q, self.contact_out)
             return self.contact_out
         cs.update_contacts(s.x, s.v, s.a, s.f, self.mass, self.cand, self.n_cand, self.cstate,
                            self.cseg, self.slip_sign, self.lam_n, self.segments, self.normals,

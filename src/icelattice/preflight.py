@@ -81,7 +81,7 @@ HISTORY_COPIES = 3
 SNAPSHOT_COPIES = 2
 #: len(icelattice.simulate.HISTORY_COLUMNS), float64 each (not imported: the pre-flight must
 #: not load numba and the solver; tests/test_preflight.py checks the two agree).
-N_HISTORY_COLUMNS = 19
+N_HISTORY_COLUMNS = 24
 #: Columns of the snapshot table (snapshot, step, time_s, is_peak, node, x_m, y_m), 8 bytes each.
 SNAPSHOT_COLUMNS = 7
 #: Default safety margin: a run may use at most this fraction of the available memory.

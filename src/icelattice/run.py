@@ -52,7 +52,9 @@ SUMMARY_COLUMNS = [
     "n_nodes", "n_elements", "n_steps", "runtime_s", "integrator", "dt_s", "spacing_m",
     "status", "reason", "alpha", "dt_factor", "time_per_step_s", "setup_s", "end_time_s",
     "max_penetration_m", "final_force_normal_N", "energy_residual_J", "energy_residual_rel",
-    "solver_iterations_per_step", "lip_list_builds", "config_hash", "icelattice_version",
+    "solver_iterations_per_step", "lip_list_builds",
+    "structure_displacement_max_m", "structure_velocity_max_m_s", "force_frequency_Hz",
+    "structure_frequency_Hz", "structure_velocity_ratio", "config_hash", "icelattice_version",
 ]
 
 

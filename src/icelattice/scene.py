@@ -54,6 +54,15 @@ class Scene:
     n_snapshots: int = 6
     contact_enabled: bool = True
     lips_enabled: bool = True
+    #: "rigid", or "spring": the structure is a 1-DOF oscillator along x of mass
+    #: ``mount_mass_kg`` (kg), stiffness ``mount_stiffness_N_m`` (N/m) and damping ratio
+    #: ``mount_damping_ratio`` (:mod:`icelattice.contact.mount`)
+    mount: str = "rigid"
+    #: Welch segment (s) of the dominant frequencies in the summary (study.psd_segment_s)
+    psd_segment_s: float = 2.0
+    mount_mass_kg: float = 0.0
+    mount_stiffness_N_m: float = 0.0
+    mount_damping_ratio: float = 0.0
     #: constant applied nodal forces (N, 2), N, or None; their work counts as external work
     applied_force_N: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
@@ -105,5 +114,15 @@ def build_scene(config: dict, sheet: Sheet, velocity_m_s: float) -> Scene:
         integrator=so["integrator"], alpha=so["alpha"], record_every=so["record_every"],
         cg_tol=so["cg_tol"], cg_max_iter=so["cg_max_iter"], newton_tol=so["newton_tol"],
         newton_max_iter=so["newton_max_iter"], energy_tolerance=so["energy_tolerance"],
-        n_snapshots=so["n_snapshots"],
+        n_snapshots=so["n_snapshots"], psd_segment_s=config["study"]["psd_segment_s"],
+        **_mount_fields(st),
     )
+
+
+def _mount_fields(st: dict) -> dict:
+    """The Scene fields of ``structure.mount`` (none for the rigid structure)."""
+    if st.get("mount", "rigid") != "spring":
+        return {}
+    return dict(mount="spring", mount_mass_kg=float(st["mass_kg"]),
+                mount_stiffness_N_m=float(st["stiffness_N_m"]),
+                mount_damping_ratio=float(st["damping_ratio"]))

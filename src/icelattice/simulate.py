@@ -40,6 +40,7 @@ from .integrators.hht import HHT, SolverDivergence
 from .integrators.kernels import kinetic_energy, step_books
 from .model import ForceTerms, Model, State
 from .scene import Scene
+from .spectra import dominant_frequency
 
 HISTORY_COLUMNS = [
     "time_s", "step", "edge_displacement_m", "force_normal_N", "force_tangential_N",
@@ -47,6 +48,8 @@ HISTORY_COLUMNS = [
     "kinetic_energy_J", "strain_energy_J", "damping_dissipated_J", "friction_dissipated_J",
     "fracture_energy_J", "impact_dissipated_J", "external_work_J", "initial_energy_J",
     "energy_residual_J", "solver_iterations",
+    "structure_displacement_m", "structure_velocity_m_s", "structure_kinetic_J",
+    "structure_spring_J", "structure_damping_dissipated_J",
 ]
 
 
@@ -132,7 +135,7 @@ def initial_state(scene: Scene, model: Model, x0=None, v0=None) -> State:
 
 def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
              raise_on_divergence: bool = True, n_steps: int | None = None,
-             observer=None) -> Result:
+             observer=None, mount0=None) -> Result:
     """Integrate ``scene`` to its end time (or ``n_steps``); see the module docstring.
 
     ``x0, v0`` (N, 2) override the initial positions/velocities (tests use them
@@ -140,12 +143,17 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     returns its history up to the failure with ``status = "diverged"``.
     ``observer(step, state, model)``, if given, is called after every step
     (contact sets updated, before the divergence checks); tests use it to look
-    at every step's contact state. It must not change the state.
+    at every step's contact state. It must not change the state. ``mount0 = (u0, w0)``
+    (m, m/s) is the initial state of a spring-mounted structure (default at rest).
     """
     t_setup = time.perf_counter()
     model = Model(scene, implicit=scene.integrator != "explicit")
     integ = make_integrator(scene, model)
     s = initial_state(scene, model, x0, v0)
+    mnt = model.mount
+    if mnt is not None and mount0 is not None:
+        mnt.q[0], mnt.q[1] = float(mount0[0]), float(mount0[1])
+        mnt.place(model.segments)
     dt = scene.dt_s
     if n_steps is None:
         n_steps = int(math.ceil(scene.end_time_s / dt - 1e-9))
@@ -160,6 +168,9 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
 
     ke = kinetic_energy(s.v, model.mass)
     e0 = ke + terms.strain_J
+    if mnt is not None:
+        e0 += mnt.kinetic_J() + mnt.spring_J()
+    u_max, w_max = 0.0, 0.0
     energy_floor = _energy_floor(scene)
     acc = dict(damp=0.0, fric=0.0, frac=terms.fracture_J, impact=0.0, work=0.0)
     p_damp_old = terms.damping_W
@@ -186,12 +197,21 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
 
     def record(row, step, fnorm, ftan, nc):
         ke_now = kinetic_energy(s.v, model.mass)
-        resid = (ke_now + terms.strain_J + acc["damp"] + acc["fric"] + acc["frac"]
-                 + acc["impact"]) - (e0 + acc["work"])
+        if mnt is None:
+            resid = (ke_now + terms.strain_J + acc["damp"] + acc["fric"] + acc["frac"]
+                     + acc["impact"]) - (e0 + acc["work"])
+            struct = (0.0, 0.0, 0.0, 0.0, 0.0)
+        else:
+            sk, ss, sd = mnt.kinetic_J(), mnt.spring_J(), float(mnt.books[0])
+            resid = (ke_now + terms.strain_J + acc["damp"] + acc["fric"] + float(mnt.books[2])
+                     + acc["frac"] + acc["impact"] + sk + ss + sd) - (e0 + acc["work"])
+            struct = (float(mnt.q[0]), float(mnt.q[1]), sk, ss, sd)
         hist[row] = (s.t, step, (s.x[model.pushed, 0].mean() - x_edge0) if model.pushed.any()
                      else 0.0, fnorm, ftan, max_pen, nc, model.n_broken, terms.n_lip_contacts,
-                     ke_now, terms.strain_J, acc["damp"], acc["fric"], acc["frac"], acc["impact"],
-                     acc["work"], e0, resid, integ.cg_iterations + integ.newton_iterations)
+                     ke_now, terms.strain_J, acc["damp"],
+                     acc["fric"] + (0.0 if mnt is None else float(mnt.books[2])), acc["frac"],
+                     acc["impact"], acc["work"], e0, resid,
+                     integ.cg_iterations + integ.newton_iterations) + struct
         return ke_now, resid
 
     record(0, 0, 0.0, 0.0, 0)
@@ -239,11 +259,16 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
             # divergence checks: NaN, and energy the integrator created (the residual)
             ke_now = kinetic_energy(s.v, model.mass)
             mech = ke_now + terms.strain_J
+            dissipated = acc["damp"] + acc["fric"] + acc["frac"] + acc["impact"]
+            if mnt is not None:
+                mech += mnt.kinetic_J() + mnt.spring_J()
+                dissipated += float(mnt.books[0] + mnt.books[2])
+                u_max = max(u_max, abs(float(mnt.q[0])))
+                w_max = max(w_max, abs(float(mnt.q[1])))
             if not math.isfinite(mech) or not math.isfinite(fnorm):
                 raise SimulationDiverged(step, s.t, "non-finite state (NaN or inf)")
             energy_in = e0 + max(acc["work"], 0.0)
-            resid = (mech + acc["damp"] + acc["fric"] + acc["frac"] + acc["impact"]
-                     - (e0 + acc["work"]))
+            resid = mech + dissipated - (e0 + acc["work"])
             if resid > scene.energy_tolerance * energy_in + energy_floor:
                 raise SimulationDiverged(
                     step, s.t, f"energy residual {resid:.4e} J (energy the integrator "
@@ -302,12 +327,35 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
         solver_iterations_per_step=(integ.cg_iterations + integ.newton_iterations)
         / max(steps_done, 1),
         lip_list_builds=model.lips.n_builds, status=status, reason=error,
+        **vibration_summary(history, scene, u_max, w_max),
     )
     log.append(f"done: {steps_done} steps in {runtime:.3f} s ({1e6 * summary['time_per_step_s']:.1f} "
                f"us/step), peak {peak_force:.4e} N at {peak_time:.4f} s, {model.n_broken} broken, "
                f"energy residual {summary['energy_residual_J']:.4e} J "
                f"({100 * summary['energy_residual_rel']:.3f} % of the work)")
     return Result(history, breaks, snap, summary, log, status, error)
+
+
+def vibration_summary(history: pd.DataFrame, scene: Scene, u_max: float, w_max: float) -> dict:
+    """Summary columns of the structure's motion (every run; a rigid one has zeros and a
+    NaN structure frequency): max |u| (m) and |w| (m/s) over every step, the dominant
+    frequencies (Hz) of the contact force and of the structure displacement (Welch, from
+    the first contact on, mean removed: :func:`icelattice.spectra.dominant_frequency`) and
+    max |w| / the ice velocity."""
+    t = history["time_s"].to_numpy()
+    fn = history["force_normal_N"].to_numpy()
+    spring = scene.mount == "spring"
+    seg = scene.psd_segment_s
+    return dict(
+        structure_displacement_max_m=float(u_max),
+        structure_velocity_max_m_s=float(w_max),
+        force_frequency_Hz=dominant_frequency(t, fn, fn, seg),
+        structure_frequency_Hz=(dominant_frequency(
+            t, history["structure_displacement_m"].to_numpy(), fn, seg) if spring
+            else float("nan")),
+        structure_velocity_ratio=(float(w_max) / scene.velocity_m_s
+                                  if scene.velocity_m_s > 0 else float("nan")),
+    )
 
 
 def _energy_floor(scene: Scene) -> float:

@@ -66,6 +66,36 @@ def force_psd(time_s, force_N, segment_s: float):
     return freq, psd, dt
 
 
+def dominant_frequency(time_s, y, force_N, segment_s: float) -> float:
+    """Frequency (Hz) of the largest nonzero-frequency peak of the Welch PSD of ``y`` (any
+    unit), from the first sample with ``force_N > 0`` on (the first contact), on the
+    uniform grid and with the segments of :func:`force_psd`, the mean removed; NaN when
+    the record after the first contact is shorter than four samples or flat."""
+    t = np.asarray(time_s, dtype=float)
+    f = np.asarray(force_N, dtype=float)
+    y = np.asarray(y, dtype=float)
+    keep = np.isfinite(t) & np.isfinite(f) & np.isfinite(y)
+    t, f, y = t[keep], f[keep], y[keep]
+    touching = np.flatnonzero(f > 0.0)
+    if touching.size == 0:
+        return float("nan")
+    t, y = t[touching[0]:], y[touching[0]:]
+    if t.size < 4:
+        return float("nan")
+    dt = float(np.median(np.diff(t)))
+    if not dt > 0:
+        return float("nan")
+    grid = t[0] + dt * np.arange(int(math.floor((t[-1] - t[0]) / dt + 1e-9)) + 1)
+    yy = np.interp(grid, t, y)
+    nperseg = int(min(yy.size, max(4, round(segment_s / dt))))
+    freq, psd = signal.welch(yy, fs=1.0 / dt, window="hann", nperseg=nperseg,
+                             noverlap=nperseg // 2, detrend="constant", scaling="density")
+    psd = psd[1:]
+    if psd.size == 0 or not np.any(psd > 0):
+        return float("nan")
+    return float(freq[1:][int(np.argmax(psd))])
+
+
 def spectrum_bands(history_paths_by_velocity: Mapping[float, Sequence[str | os.PathLike]],
                    segment_s: float) -> pd.DataFrame:
     """Median PSD of the contact force per velocity, with the 5-95 % band over realisations.

@@ -73,6 +73,10 @@ properties:
       width_m: {type: ["number", "null"], exclusiveMinimum: 0, default: null, description: "indenter: width of the flat wall, m"}
       center_y_m: {type: ["number", "null"], default: null, description: "indenter/inclined: y of the wall centre, m (default: sheet centre)"}
       angle_deg: {type: number, minimum: -60, maximum: 60, default: 0.0, description: "inclined: angle of the wall from the y axis, degrees"}
+      mount: {enum: ["rigid", "spring"], default: "rigid", description: "rigid: the structure does not move; spring: a one-degree-of-freedom oscillator along x (mass_kg, stiffness_N_m, damping_ratio required)"}
+      mass_kg: {type: number, exclusiveMinimum: 0, maximum: 1.0e+15, description: "spring mount: mass of the structure (per unit thickness, as the sheet), kg"}
+      stiffness_N_m: {type: number, exclusiveMinimum: 0, maximum: 1.0e+18, description: "spring mount: stiffness of the mount, N/m"}
+      damping_ratio: {type: number, minimum: 0, exclusiveMaximum: 1, description: "spring mount: damping ratio zeta of the mount, C = 2 zeta sqrt(K M)"}
   loading:
     type: object
     additionalProperties: false

@@ -31,9 +31,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..contact import mount as cmount
 from ..forces import linearised_forces
 from ..contact.lips import lip_friction_at, pair_apply, pair_diag
-from ..linsolve import pair_order, pcg, pcg_pairs, project
+from ..linsolve import _NO_BLOCKS, _NO_ORDER, _NO_PAIRS, pair_order, pcg, pcg_pairs, project
 from .kernels import add_into, axpby, hht_rhs, newmark_correct, newmark_predict, residual_hht
 
 
@@ -87,6 +88,16 @@ class HHT:
         if not newton:
             model.predictor = (np.array([dt, 0.5 * dt * dt * (1.0 - 2.0 * self.beta)]),
                                dt * (1.0 - self.gamma))
+        if model.mount is not None:
+            if newton:
+                raise ValueError("structure.mount 'spring' is not available with integrator "
+                                 "'hht-newton': allowed 'hht', 'explicit'")
+            ms = model.mount
+            # the structure's diagonal of the step's system
+            self.s_ss = ms.mass_kg + (1.0 - alpha) * (self.beta * dt * dt * ms.stiffness_N_m
+                                                      + self.gamma * dt * ms.damping_N_s_m)
+            self.xs = np.zeros(1)
+            self.a_s_prev = 0.0
 
     def init(self, s, terms):
         """Initial acceleration from ``M a0 = F0`` (constraints applied).
@@ -100,7 +111,77 @@ class HHT:
             s.a[:, d] = s.f[:, d] / m.mass
         project(s.a, m.ctype, m.cnorm)
         self.a_prev[:] = s.a
+        if m.mount is not None:
+            self._mount_init(s)
         return m.total_force(s.x, s.v, s.f, step=0, t=s.t, terms=terms, a=s.a)
+
+    # -- spring-mounted structure ---------------------------------------------------------
+    def _fric_x(self):
+        m = self.m
+        if not m.n_cand or m.scene.mu_structure == 0.0:
+            return 0.0
+        return cmount.friction_x(m.cand, m.n_cand, m.cstate, m.f_fric)
+
+    def _mount_init(self, s):
+        """A_0 from the structure's equation with its initial contact nodes as one body."""
+        m = self.m
+        ms = m.mount
+        q = ms.q
+        ms.books[1] = self._fric_x()
+        q[cmount.A] = cmount.body_accel(s.f, m.mass, m.cand, m.n_cand, m.cstate, m.cseg,
+                                        m.normals, ms.books[1], ms.mass_kg, ms.stiffness_N_m,
+                                        ms.damping_N_s_m, q[cmount.U], q[cmount.W], s.a)
+        self.a_s_prev = q[cmount.A]
+        ms.books[3] = ms.damping_N_s_m * q[cmount.W] ** 2
+
+    def _solve_spring(self, s):
+        """The step's system with the structure's acceleration as an unknown
+        (:func:`icelattice.contact.mount.pcg_bordered`); then the Newmark updates of the
+        nodes and the structure."""
+        m, dt, al = self.m, self.dt, self.alpha
+        ms = m.mount
+        q = ms.q
+        k_s, c_s = ms.stiffness_N_m, ms.damping_N_s_m
+        u_n, w_n, a_n = q[cmount.U], q[cmount.W], q[cmount.A]
+        ut = u_n + dt * w_n + 0.5 * dt * dt * (1.0 - 2.0 * self.beta) * a_n
+        wt = w_n + dt * (1.0 - self.gamma) * a_n
+        fx_new = self._fric_x()  # structure friction of the n+1 side (lagged multipliers)
+        fx_old = ms.books[1]
+        b_s = ((1.0 - al) * (-k_s * ut - c_s * wt - fx_new)
+               + al * (-k_s * u_n - c_s * w_n - fx_old))
+        self.xs[0] = 2.0 * a_n - self.a_s_prev  # warm start, as the nodes'
+        self.a_s_prev = a_n
+        nb = cmount.body_modes(m.cand, m.n_cand, m.cstate, m.cseg, m.normals, ms.body_idx,
+                               ms.body_c) if m.n_cand else 0
+        mat = m.matrix
+        if self.n_lip:
+            lp = m.lips
+            pair_diag(mat.diag, lp.pairs, lp.pblk, self.n_lip, self.diag_w)
+            diag, pairs, pblk, porder, n_p = (self.diag_w, lp.pairs, lp.pblk, self.porder,
+                                              self.n_porder)
+        else:
+            diag, pairs, pblk, porder, n_p = mat.diag, _NO_PAIRS, _NO_BLOCKS, _NO_ORDER, 0
+        it, res = cmount.pcg_bordered(diag, mat.off, mat.elements, pairs, pblk, porder, n_p,
+                                      m.ctype, m.cnorm, self.b, s.a, self.cg_tol,
+                                      self.cg_max_iter, self.r, self.z, self.p, self.q,
+                                      self.dinv, ms.body_idx, ms.body_c, nb, self.s_ss, b_s,
+                                      self.xs)
+        if it < 0:
+            raise SolverDivergence(f"CG did not converge in {self.cg_max_iter} iterations "
+                                   f"(relative residual {res:.2e})")
+        self.cg_iterations += it
+        a_new = float(self.xs[0])
+        newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
+        u_new = ut + self.beta * dt * dt * a_new
+        w_new = wt + self.gamma * dt * a_new
+        # books: dashpot power by the trapezoid, as the lattice's; friction relative motion
+        p_new = c_s * w_new * w_new
+        ms.books[0] += 0.5 * (ms.books[3] + p_new) * dt
+        ms.books[2] += (al * fx_old + (1.0 - al) * fx_new) * (u_new - u_n)
+        ms.books[1] = fx_new
+        ms.books[3] = p_new
+        q[cmount.U], q[cmount.W], q[cmount.A] = u_new, w_new, a_new
+        ms.place(m.segments)
 
     def _solve(self, rhs, x):
         m, mat = self.m, self.m.matrix
@@ -171,8 +252,11 @@ class HHT:
             # ... and the warm start: linear extrapolation of the acceleration
             hht_rhs(m.g, self.fl, m.f_fric, m.f_applied if has_app else self.fl, has_app,
                     self.f_old, al, self.b, s.a, self.a_prev)
-            self._solve(self.b, s.a)
-            newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
+            if m.mount is None:
+                self._solve(self.b, s.a)
+                newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
+            else:
+                self._solve_spring(s)
         else:
             self.a_prev[:] = s.a
             # lip forces are linearised about the predictors (their capped friction and
@@ -214,6 +298,10 @@ class HHT:
             for d in range(2):
                 s.a[:, d] -= (1.0 - al) * m.f_broken[:, d] / m.mass
             project(s.a, m.ctype, m.cnorm)
+            if m.mount is not None and m.n_cand:
+                # the contact nodes keep the structure's acceleration
+                cmount.set_body_components(m.cand, m.n_cand, m.cstate, m.cseg, m.normals,
+                                           m.mount.q[cmount.A], s.a)
             if m.predictor is not None:
                 c_x, c_v = m.predictor
                 axpby(c_x[0], s.v, c_x[1], s.a, self.xt)  # predictor increment dx
