@@ -183,13 +183,24 @@ def set_body_components(cand, n_cand, state, seg, normals, value, y):
 def _impulse(v, i, dx, dy, m_i, m_body, vrel):
     """Impulse P along the unit vector d on node i (and -P d_x on the body of mass m_body)
     that removes the relative velocity ``vrel`` along d. Returns (P, the body's velocity
-    change); updates v[i]. The kinetic energy it removes is ``P^2 / (2 mu)``,
-    mu = 1 / (1/m_i + d_x^2 / m_body)."""
+    change); updates v[i]. The kinetic energy it removes is ``P^2 mu^-1 / 2``,
+    mu = 1 / (1/m_i + d_x^2 / m_body). The same on accelerations (``v`` = a, ``vrel`` the
+    relative acceleration) merges node i's constrained component into the body's
+    acceleration with the sum ``m_i a_i + m_body A`` along d kept (momentum rate)."""
     inv = 1.0 / m_i + dx * dx / m_body
     p = -vrel / inv
     v[i, 0] += p / m_i * dx
     v[i, 1] += p / m_i * dy
     return p, -p * dx / m_body
+
+
+@njit(inline="always")
+def _merge_accel(a, i, dx, dy, m_i, m_body, acc):
+    """Node i joins the body along d: its acceleration and the body's A merge (momentum
+    rate kept, see :func:`_impulse`); returns the new A."""
+    arel = a[i, 0] * dx + a[i, 1] * dy - acc * dx
+    _, da = _impulse(a, i, dx, dy, m_i, m_body, arel)
+    return acc + da
 
 
 @njit(cache=True)
@@ -205,7 +216,8 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
     behind the structure are put back on it and caught by an inelastic impact with the body
     (structure + nodes in contact, the effective mass growing with each catch); the
     tangential impulse of a catch is bounded by mu x its normal impulse (stick inside the
-    bound). Pass 3: every contact node gets the structure's velocity w c_i and acceleration
+    bound); the caught node's acceleration merges into the body's A the same way (momentum
+    rate kept). Pass 3: every contact node gets the structure's velocity w c_i and acceleration
     A c_i in its constrained components. ``out`` as in the rigid kernel.
     """
     fn_tot = 0.0
@@ -257,6 +269,7 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
                 p, dw = _impulse(v, i, tx, ty, mass[i], m_body, vt)
                 stickloss += 0.5 * p * p * (1.0 / mass[i] + tx * tx / m_body)
                 w += dw
+                acc = _merge_accel(a, i, tx, ty, mass[i], m_body, acc)
                 m_body += mass[i] * tx * tx
     # pass 2: catches
     for k in range(n_cand):
@@ -280,6 +293,7 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
         pn, dw = _impulse(v, i, nx, ny, mass[i], m_body, vn)
         impact += 0.5 * pn * pn * (1.0 / mass[i] + nx * nx / m_body)
         w += dw
+        acc = _merge_accel(a, i, nx, ny, mass[i], m_body, acc)
         m_body += mass[i] * nx * nx
         seg[i] = s
         vt = v[i, 0] * tx + v[i, 1] * ty - w * tx
@@ -298,12 +312,14 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
         v[i, 1] += pt / mass[i] * ty
         w -= pt * tx / m_body
         if state[i] == STICK:
+            acc = _merge_accel(a, i, tx, ty, mass[i], m_body, acc)
             m_body += mass[i] * tx * tx
         lam_n[i] = max(mass[i] * acc * nx - (f[i, 0] * nx + f[i, 1] * ny), 0.0)
         fn_tot += lam_n[i]
         nc += 1
     # pass 3: the contact nodes move with the structure
     q[1] = w
+    q[2] = acc
     set_body_components(cand, n_cand, state, seg, normals, w, v)
     set_body_components(cand, n_cand, state, seg, normals, acc, a)
     out[0] = fn_tot

@@ -102,6 +102,19 @@ class Explicit:
                 f"of this lattice (solver.dt_factor = {dt / model.scene.t_crit_s:.4g}; the limit is "
                 f"dt_factor <= {self.dt_limit / model.scene.t_crit_s:.4g}); use a smaller "
                 f"solver.dt_factor or integrator hht")
+        if model.mount is not None:
+            # the structure on its spring alone (the body of it and its contact nodes is
+            # heavier, so slower): central differences need omega dt < 2 (damped: less)
+            ms = model.mount
+            om = 2.0 * np.pi * ms.natural_frequency_Hz
+            z = ms.damping_N_s_m / (2.0 * np.sqrt(ms.stiffness_N_m * ms.mass_kg))
+            limit = 2.0 / om * (np.sqrt(1.0 + z * z) - z)
+            if dt > limit:
+                raise UnstableTimeStep(
+                    f"explicit time step {dt:.4e} s exceeds the stability limit {limit:.4e} s of "
+                    f"the spring-mounted structure (sqrt(structure.stiffness_N_m / "
+                    f"structure.mass_kg) = {om:.4g} rad/s); use a heavier or softer mount, a "
+                    f"smaller solver.dt_factor or integrator hht")
         self.m = model
         self.dt = float(dt)
         self.vh = np.zeros((model.n, 2))
