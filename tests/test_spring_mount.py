@@ -28,7 +28,7 @@ from icelattice.config import ConfigError, resolve_config
 from icelattice.contact import structure as cs
 from icelattice.sampling import sample_sheet
 from icelattice.scene import build_scene
-from icelattice.sheet import ROLE_FREE, ROLE_PUSHED
+from icelattice.sheet import ROLE_FACE, ROLE_FREE, ROLE_PUSHED
 from icelattice.simulate import HISTORY_COLUMNS, simulate
 from icelattice.tradeoff.metrics import force_errors
 
@@ -205,11 +205,21 @@ def test_block_striking_the_structure_momentum_energy_and_compression(integrator
     # structure's ringing took: 5e-3 relative
     v_end = w.block[-1] / m
     assert v_end == pytest.approx(-v, rel=5e-3)
+    # the first catch: the face nodes (m_f, at v: the lattice is at rest length before the
+    # touch) and the structure end with one normal velocity, whatever the order the nodes
+    # are caught in: the loss is that of one perfectly inelastic impact, m_f M v^2/(2(m_f+M))
+    # (velocity round-off before the touch ~1e-14 m/s, see test_impact.py: 1e-9 relative)
+    first = h.index[h["n_contacts"] > 0][0]
+    m_f = float(sc.sheet.mass_kg[sc.sheet.role == ROLE_FACE].sum())
+    assert h.loc[first, "n_contacts"] == int((sc.sheet.role == ROLE_FACE).sum())
+    assert h.loc[first, "impact_dissipated_J"] == pytest.approx(
+        0.5 * m_f * M / (m_f + M) * v * v, rel=1e-9)
     # energy: books close at alpha = 0 within 1 % of the energy put in (the initial kinetic
-    # energy); the impact loss is M/(m + M) of it, and is booked
+    # energy). Measured 1.2e-3, all of it at the first catch: the face nodes put back onto
+    # the structure (by up to v dt, as on the rigid wall) strain their elements by that much,
+    # k (v dt)^2 / 2 per node, an energy the put-back makes and no book holds
     e_in = 0.5 * m * v * v
     assert np.abs(h["energy_residual_J"]).max() < 0.01 * e_in
-    assert h["impact_dissipated_J"].iloc[-1] == pytest.approx(e_in * M / (m + M), rel=0.5)
 
 
 # -- a slow push ----------------------------------------------------------------------------
@@ -390,3 +400,28 @@ def test_dry_run_refuses_bad_mount_in_one_line(capsys, tmp_path):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "'structure.stiffness_N_m' is required" in err[0]
     assert not (tmp_path / "r").exists()
+
+
+def test_force_history_plot_has_the_structure_panel(tmp_path):
+    import matplotlib.pyplot as plt
+
+    from icelattice import plotting
+
+    cfg = config("explicit", mount=(2.0e4, 2.0e6, 0.02), end_time=0.3, gap=0.05)
+    r = simulate(scene(cfg, 0.5))
+    made = []
+    orig = plotting._save
+
+    def keep(fig, path):
+        made.append([a.get_ylabel() for a in fig.axes])
+        orig(fig, path)
+
+    plotting._save = keep
+    try:
+        plotting.plot_force_history(r.history, tmp_path / "f.png", structure_motion=True)
+        plotting.plot_force_history(r.history, tmp_path / "g.png")
+    finally:
+        plotting._save = orig
+        plt.close("all")
+    assert "displacement (mm)" in made[0] and "displacement (mm)" not in made[1]
+    assert (tmp_path / "f.png").stat().st_size > 0

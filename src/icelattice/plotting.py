@@ -73,9 +73,17 @@ def structure_segments_for_sheet(config: dict, sheet) -> np.ndarray:
     return segs
 
 
-def plot_force_history(history, path, *, title="Contact force on the structure"):
-    """Normal and tangential contact force against time (paper Fig. 5), PNG."""
-    fig, ax = plt.subplots(figsize=(8, 4.2))
+def plot_force_history(history, path, *, title="Contact force on the structure",
+                       structure_motion=False):
+    """Normal and tangential contact force against time (paper Fig. 5), PNG.
+
+    ``structure_motion`` (a spring-mounted structure): a second panel under it, sharing
+    the time axis, with the structure's displacement ``structure_displacement_m`` (mm)."""
+    if structure_motion:
+        fig, (ax, ax_u) = plt.subplots(2, 1, figsize=(8, 6.4), sharex=True,
+                                       gridspec_kw={"height_ratios": [2, 1]})
+    else:
+        fig, ax = plt.subplots(figsize=(8, 4.2))
     ax.plot(history["time_s"], history["force_normal_N"] / 1e6, lw=1.0, label="normal force")
     ax.plot(history["time_s"], history["force_tangential_N"] / 1e6, lw=0.8,
             label="tangential (friction) force")
@@ -87,13 +95,21 @@ def plot_force_history(history, path, *, title="Contact force on the structure")
     ax2.plot(history["time_s"], history["n_broken"], color="0.5", lw=0.8, ls="--",
              label="broken elements")
     ax2.set_ylabel("broken elements")
-    ax.set_xlabel("time (s)")
     ax.set_ylabel("force (MN)")
     ax.set_title(title)
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
     ax.legend(h1 + h2, l1 + l2, loc="upper right", fontsize=8)
     ax.grid(alpha=0.3)
+    if structure_motion:
+        ax_u.plot(history["time_s"], 1e3 * history["structure_displacement_m"], lw=0.9,
+                  color="tab:green", label="structure displacement (spring mount)")
+        ax_u.set_ylabel("displacement (mm)")
+        ax_u.set_xlabel("time (s)")
+        ax_u.legend(loc="upper right", fontsize=8)
+        ax_u.grid(alpha=0.3)
+    else:
+        ax.set_xlabel("time (s)")
     fig.tight_layout()
     _save(fig, path)
 
@@ -122,7 +138,13 @@ def plot_run(run_dir, sheet, *, times_s=None, out_dir=None) -> list[Path]:
     written = []
     label = f" (v = {v:g} m/s)" if v is not None else ""
     p = out_dir / "force_history.png"
-    plot_force_history(hist, p, title="Contact force on the structure" + label)
+    spring = bool(config) and (config.get("structure") or {}).get("mount") == "spring"
+    if spring:
+        hist = read_parquet_checked(run_dir / "history.parquet",
+                                    ("time_s", "force_normal_N", "force_tangential_N",
+                                     "n_broken", "structure_displacement_m"))
+    plot_force_history(hist, p, title="Contact force on the structure" + label,
+                       structure_motion=spring)
     written.append(p)
     segs = structure_segments_for_sheet(config, sheet) if config else None
     stored = snaps.groupby("snapshot").first()[["time_s", "is_peak"]]
