@@ -39,8 +39,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from .._numba import FASTMATH
 from ..assembly import matvec
-from ..constants import FREE, SLIP, STICK
+from ..constants import FREE, FULLY_FIXED, SLIP, STICK, UNCONSTRAINED
 from ..linsolve import _pair_matvec, _pair_sweeps, block_jacobi, project
 from .structure import gap_to_segments
 
@@ -351,6 +352,23 @@ def _gather(idx, c, nb, y):
 
 
 @njit(inline="always")
+def _project_rows(idx, nb, ctype, cnorm, y):
+    """:func:`icelattice.linsolve.project` on the rows ``idx[:nb]`` of y only."""
+    for k in range(nb):
+        i = idx[k]
+        t = ctype[i]
+        if t == UNCONSTRAINED:
+            continue
+        if t == FULLY_FIXED:
+            y[i, 0] = 0.0
+            y[i, 1] = 0.0
+        else:
+            d = y[i, 0] * cnorm[i, 0] + y[i, 1] * cnorm[i, 1]
+            y[i, 0] -= d * cnorm[i, 0]
+            y[i, 1] -= d * cnorm[i, 1]
+
+
+@njit(inline="always")
 def _bordered_matvec(diag, off, elements, pairs, pblk, order, n_act, ctype, cnorm, idx, c,
                      nb, s_ss, p, ps, q):
     """(q, returned q_s) = the bordered operator times (p, ps); p (N, 2) projected."""
@@ -359,12 +377,12 @@ def _bordered_matvec(diag, off, elements, pairs, pblk, order, n_act, ctype, cnor
     _pair_matvec(pairs, pblk, order, n_act, p, q)
     qs = s_ss * ps + _gather(idx, c, nb, q)
     _spread(idx, c, nb, ps, p, -1.0)
-    project(p, ctype, cnorm)  # exact zeros back in the constrained components
+    _project_rows(idx, nb, ctype, cnorm, p)  # exact zeros back in the constrained components
     project(q, ctype, cnorm)
     return qs
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def pcg_bordered(diag, off, elements, pairs, pblk, order, n_act, ctype, cnorm, b, x, tol,
                  max_iter, r, z, p, q, dinv, idx, c, nb, s_ss, b_s, xs):
     """Projected PCG on the HHT system with the structure's acceleration as an unknown.
