@@ -425,3 +425,33 @@ def test_force_history_plot_has_the_structure_panel(tmp_path):
         plt.close("all")
     assert "displacement (mm)" in made[0] and "displacement (mm)" not in made[1]
     assert (tmp_path / "f.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("kind, extra", [
+    ("inclined", {"structure.kind": "inclined", "structure.angle_deg": 30.0}),
+    ("indenter", {"structure.kind": "indenter", "structure.width_m": 2.0}),
+])
+def test_other_structures_on_a_spring_with_friction(integrator, kind, extra):
+    """An inclined wall (its friction has an x-component, whose reaction moves the structure
+    and whose work is on the relative motion) and an indenter, mu = 0.3: the books close at
+    alpha = 0 within 1 % of the work (measured 1e-4 .. 3e-4) and every contact node stays on
+    the moving surface (round-off ~1e-14 m; 1e-9 as in test_impact.py)."""
+    cfg = config(integrator, mount=(2.0e4, 2.0e6, 0.02), mu=0.3, end_time=1.5, gap=0.1,
+                 extra=extra)
+    sc = scene(cfg, 0.5)
+    worst = [0.0]
+
+    def obs(step, s, model):
+        for i in np.flatnonzero(model.cstate != cs.FREE):
+            g, _ = cs.gap_to_segments(s.x[i, 0], s.x[i, 1], model.segments, model.normals, 1.0)
+            worst[0] = max(worst[0], abs(g))
+
+    r = simulate(sc, observer=obs)
+    assert r.status == "ok", r.error
+    h = r.history
+    assert h["n_contacts"].max() > 0 and h["structure_displacement_m"].max() > 0.1
+    assert h["friction_dissipated_J"].iloc[-1] > 0.0
+    assert worst[0] < 1e-9
+    put_in = float((h["external_work_J"] + h["initial_energy_J"]).abs().max())
+    assert np.abs(h["energy_residual_J"]).max() < 0.01 * put_in
