@@ -98,6 +98,16 @@ class HHT:
                                                       + self.gamma * dt * ms.damping_N_s_m)
             self.xs = np.zeros(1)
             self.a_s_prev = 0.0
+            # load the bordered CG from numba's cache now, not in the timed loop
+            d = np.zeros((n, 3))
+            d[:, 0] = d[:, 2] = 1.0
+            cmount.pcg_bordered(d, model.matrix.off, model.matrix.elements, _NO_PAIRS,
+                                _NO_BLOCKS, _NO_ORDER, 0, model.ctype, model.cnorm,
+                                np.zeros((n, 2)), np.zeros((n, 2)), 1e-8, 1, self.r, self.z,
+                                self.p, self.q, self.dinv, ms.body_idx, ms.body_c, 0, 1.0, 0.0,
+                                np.zeros(1))
+            cmount.set_body_components(ms.body_idx, 0, model.cstate, model.cseg,
+                                       model.normals, 0.0, np.zeros((n, 2)))
 
     def init(self, s, terms):
         """Initial acceleration from ``M a0 = F0`` (constraints applied).
