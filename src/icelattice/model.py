@@ -93,6 +93,7 @@ class Model:
         self.contact_enabled = scene.contact_enabled
         # a spring-mounted structure (icelattice.contact.mount): its own state; None when rigid
         self.mount = None
+        self.mount_changes = 0  # contact-state changes of the last update (spring mount)
         if scene.mount == "spring":
             self.mount = cmount.MountState.for_scene(scene, n)
             self.segments = self.segments.copy()  # translated in place as the structure moves
@@ -153,7 +154,13 @@ class Model:
                                           self.normals, 0.0, self.contact_depth, 1.0, q,
                                           self.contact_out)
             cmount.body_accel(a, self.mass, none, 0, self.cstate, self.cseg, self.normals, 0.0,
-                              1.0, 0.0, 0.0, 0.0, 0.0, a.copy())
+                              1.0, 0.0, 0.0, q, a.copy())
+            cmount.verlet_drift(q, 0.0, self.segments.copy(), self.segments.copy())
+            cmount.verlet_close(q, self.mount.books.copy(), 0.0, 0.0, 0.0)
+            cmount.energies(q, self.mount.books, 1.0, 1.0)
+            cmount.candidate_accel(a, self.mass, none, 0, self.cstate, self.cseg, self.normals,
+                                   a.copy())
+            self.mount.place(self.segments)
             cmount.friction_x(none, 0, self.cstate, self.f_fric)
             cmount.body_modes(none, 0, self.cstate, self.cseg, self.normals,
                               self.mount.body_idx, self.mount.body_c)
@@ -211,7 +218,7 @@ class Model:
             self.contact_out[:] = 0.0
             return self.contact_out
         if self.mount is not None:
-            cmount.update_contacts_moving(
+            self.mount_changes = cmount.update_contacts_moving(
                 s.x, s.v, s.a, s.f, self.mass, self.cand, self.n_cand, self.cstate, self.cseg,
                 self.slip_sign, self.lam_n, self.segments, self.normals, self.scene.mu_structure,
                 self.contact_depth, self.mount.mass_kg, self.mount.q, self.contact_out)

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from .contact.mount import energies as mount_energies
 from .integrators.explicit import Explicit
 from .integrators.hht import HHT, SolverDivergence
 from .integrators.kernels import kinetic_energy, step_books
@@ -261,10 +262,11 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
             mech = ke_now + terms.strain_J
             dissipated = acc["damp"] + acc["fric"] + acc["frac"] + acc["impact"]
             if mnt is not None:
-                mech += mnt.kinetic_J() + mnt.spring_J()
-                dissipated += float(mnt.books[0] + mnt.books[2])
-                u_max = max(u_max, abs(float(mnt.q[0])))
-                w_max = max(w_max, abs(float(mnt.q[1])))
+                e_s, d_s = mount_energies(mnt.q, mnt.books, mnt.mass_kg, mnt.stiffness_N_m)
+                mech += e_s
+                dissipated += d_s
+                u_max = max(u_max, abs(mnt.q[0]))
+                w_max = max(w_max, abs(mnt.q[1]))
             if not math.isfinite(mech) or not math.isfinite(fnorm):
                 raise SimulationDiverged(step, s.t, "non-finite state (NaN or inf)")
             energy_in = e0 + max(acc["work"], 0.0)

@@ -28,8 +28,9 @@ acceleration are ``A c_i``. Then
 - catches and stick transitions (:func:`update_contacts_moving`): impulses between the node
   and the body, the energy they remove booked as impact / friction loss.
 
-State (:class:`MountState`): plain float64 arrays, ``q = [u, w, A]`` (m, m/s, m/s^2) and
-the books (:class:`MountState`).
+State (:class:`MountState`): plain float64 arrays, ``q = [u, w, A, w_d, du]`` (m, m/s,
+m/s^2; the velocity the dashpot saw in the last explicit step and its displacement
+increment) and the books (:class:`MountState`).
 """
 from __future__ import annotations
 
@@ -45,7 +46,7 @@ from ..constants import FREE, FULLY_FIXED, SLIP, STICK, UNCONSTRAINED
 from ..linsolve import _pair_matvec, _pair_sweeps, block_jacobi, project
 from .structure import gap_to_segments
 
-U, W, A = 0, 1, 2
+U, W, A, W_DAMP, DU = 0, 1, 2, 3, 4
 
 
 @dataclass
@@ -53,7 +54,8 @@ class MountState:
     """The structure's state and constants.
 
     mass_kg, stiffness_N_m, damping_N_s_m : M, K, C = 2 zeta sqrt(K M);
-    q : (3,) [u m, w m/s, A m/s^2]; segments0 : (S, 2, 2) the segments at u = 0, m;
+    q : (5,) [u m, w m/s, A m/s^2, w_d m/s the velocity the explicit step's dashpot saw,
+    du m the explicit step's displacement]; segments0 : (S, 2, 2) the segments at u = 0, m;
     books : (4,) [damping dissipated J, x-sum of the structure friction on the n+1 side of
     the last step N, friction work correction J (friction works on the nodes' motion
     relative to the structure: ``+ sum f_fric,x du`` added to the nodes' friction book),
@@ -65,7 +67,7 @@ class MountState:
     stiffness_N_m: float
     damping_N_s_m: float
     segments0: np.ndarray
-    q: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    q: np.ndarray = field(default_factory=lambda: np.zeros(5))
     books: np.ndarray = field(default_factory=lambda: np.zeros(4))
     body_idx: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     body_c: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
@@ -84,14 +86,51 @@ class MountState:
 
     def place(self, segments: np.ndarray) -> None:
         """Translate ``segments`` (S, 2, 2), in place, to the structure's position u."""
-        segments[:, :, 0] = self.segments0[:, :, 0] + self.q[U]
-        segments[:, :, 1] = self.segments0[:, :, 1]
+        translate(segments, self.segments0, self.q[U])
 
     def kinetic_J(self) -> float:
         return 0.5 * self.mass_kg * self.q[W] ** 2
 
     def spring_J(self) -> float:
         return 0.5 * self.stiffness_N_m * self.q[U] ** 2
+
+
+@njit(cache=True)
+def translate(segments, segments0, u):
+    """segments = segments0 moved by (u, 0), in place."""
+    for s in range(segments.shape[0]):
+        for e in range(2):
+            segments[s, e, 0] = segments0[s, e, 0] + u
+            segments[s, e, 1] = segments0[s, e, 1]
+
+
+@njit(cache=True)
+def verlet_drift(q, dt, segments, segments0):
+    """Explicit step, first half: w_d = w + dt/2 A, u += dt w_d (du kept), segments moved."""
+    wh = q[1] + 0.5 * dt * q[2]
+    du = dt * wh
+    q[0] += du
+    q[3] = wh
+    q[4] = du
+    translate(segments, segments0, q[0])
+
+
+@njit(cache=True)
+def verlet_close(q, books, c_s, dt, fx):
+    """Explicit step, second half once A is known: w = w_d + dt/2 A; the dashpot's work
+    at w_d, the friction's work on the relative motion (books, :class:`MountState`)."""
+    wh = q[3]
+    q[1] = wh + 0.5 * dt * q[2]
+    books[0] += c_s * wh * wh * dt
+    books[2] += 0.5 * (books[1] + fx) * q[4]
+    books[1] = fx
+
+
+@njit(cache=True)
+def energies(q, books, m_s, k_s):
+    """(kinetic + spring energy of the structure J, its booked dissipation J: dashpot plus
+    the friction correction)."""
+    return 0.5 * m_s * q[1] * q[1] + 0.5 * k_s * q[0] * q[0], books[0] + books[2]
 
 
 # -- the body of the structure and its contact nodes ----------------------------------------
@@ -130,17 +169,17 @@ def body_modes(cand, n_cand, state, seg, normals, idx, c):
 
 
 @njit(cache=True)
-def body_accel(f, mass, cand, n_cand, state, seg, normals, fric_x, m_s, k_s, c_s, u, w, a):
+def body_accel(f, mass, cand, n_cand, state, seg, normals, fric_x, m_s, k_s, c_s, qs, a):
     """Explicit scheme: the structure's acceleration A with its contact nodes as one body.
 
     ``a`` (N, 2) holds the projected accelerations ``f/m`` (constrained components zero) on
     entry; the contact nodes' constrained components are set to ``A c_i``. ``f`` (N, 2) the
     non-constraint forces (N), ``fric_x`` the x-sum of the structure friction in ``f``
-    (its reaction acts on the structure), ``u, w`` the structure's displacement and the
-    velocity its dashpot sees. Returns A (m/s^2).
+    (its reaction acts on the structure); the spring sees ``qs[U]``, the dashpot ``qs[W_DAMP]``.
+    Writes and returns A = qs[A] (m/s^2).
     """
     m_eff = m_s
-    f_eff = -k_s * u - c_s * w - fric_x
+    f_eff = -k_s * qs[0] - c_s * qs[3] - fric_x
     for q in range(n_cand):
         i = cand[q]
         st = state[i]
@@ -155,8 +194,33 @@ def body_accel(f, mass, cand, n_cand, state, seg, normals, fric_x, m_s, k_s, c_s
             m_eff += mass[i] * nx * nx
             f_eff += (f[i, 0] * nx + f[i, 1] * ny) * nx
     acc = f_eff / m_eff
+    qs[2] = acc
     set_body_components(cand, n_cand, state, seg, normals, acc, a)
     return acc
+
+
+@njit(cache=True)
+def candidate_accel(f, mass, cand, n_cand, state, seg, normals, a):
+    """Explicit scheme after a contact update: ``a = f/m`` of the candidates with their new
+    contact states' constraints (stick: zero; slip: normal component removed), as
+    :func:`icelattice.integrators.kernels.explicit_accel` would give with the new constraint
+    arrays; every other node's constraint is unchanged, so is its row. O(candidates)."""
+    for q in range(n_cand):
+        i = cand[q]
+        ax = f[i, 0] / mass[i]
+        ay = f[i, 1] / mass[i]
+        st = state[i]
+        if st == STICK:
+            ax = 0.0
+            ay = 0.0
+        elif st == SLIP:
+            nx = normals[seg[i], 0]
+            ny = normals[seg[i], 1]
+            d = ax * nx + ay * ny
+            ax -= d * nx
+            ay -= d * ny
+        a[i, 0] = ax
+        a[i, 1] = ay
 
 
 @njit(cache=True)
@@ -218,7 +282,7 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
     (structure + nodes in contact, the effective mass growing with each catch); the
     tangential impulse of a catch is bounded by mu x its normal impulse (stick inside the
     bound); the caught node's acceleration merges into the body's A the same way (momentum
-    rate kept). Pass 3: every contact node gets the structure's velocity w c_i and acceleration
+    rate kept). Returns the number of contact-state changes. Pass 3: every contact node gets the structure's velocity w c_i and acceleration
     A c_i in its constrained components. ``out`` as in the rigid kernel.
     """
     fn_tot = 0.0
@@ -227,6 +291,7 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
     impact = 0.0
     stickloss = 0.0
     nc = 0
+    changes = 0
     m_body = m_s
     w = q[1]
     acc = q[2]
@@ -249,6 +314,7 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
         if ln < 0.0:
             state[i] = FREE
             lam_n[i] = 0.0
+            changes += 1
             continue
         lam_n[i] = ln
         fn_tot += ln
@@ -256,6 +322,7 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
         nc += 1
         if state[i] == STICK:
             if abs(lt) > mu * ln:
+                changes += 1
                 state[i] = SLIP
                 slip_sign[i] = 1.0 if lt < 0.0 else -1.0
                 ft_tot += lt + mu * ln * slip_sign[i]
@@ -266,6 +333,7 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
             m_body += mass[i] * nx * nx
             vt = v[i, 0] * tx + v[i, 1] * ty - w * tx
             if mu > 0.0 and vt * slip_sign[i] < 0.0:
+                changes += 1
                 state[i] = STICK
                 p, dw = _impulse(v, i, tx, ty, mass[i], m_body, vt)
                 stickloss += 0.5 * p * p * (1.0 / mass[i] + tx * tx / m_body)
@@ -291,6 +359,7 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
         vn = v[i, 0] * nx + v[i, 1] * ny - w * nx
         if vn >= 0.0:
             continue  # moving away from the structure already: stays free
+        changes += 1
         pn, dw = _impulse(v, i, nx, ny, mass[i], m_body, vn)
         impact += 0.5 * pn * pn * (1.0 / mass[i] + nx * nx / m_body)
         w += dw
@@ -329,6 +398,7 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
     out[3] = impact
     out[4] = stickloss
     out[5] = nc
+    return changes
 
 
 # -- HHT: the structure acceleration as one more unknown of the step's system ---------------

@@ -120,7 +120,6 @@ class Explicit:
         self.vh = np.zeros((model.n, 2))
         self.cg_iterations = 0
         self.newton_iterations = 0
-        self.w_damp = 0.0  # spring mount: the structure velocity its dashpot saw last
 
     def init(self, s, terms):
         m = self.m
@@ -128,10 +127,9 @@ class Explicit:
         explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
         if m.mount is not None:
             q = m.mount.q
-            self.w_damp = q[cmount.W]
+            q[cmount.W_DAMP] = q[cmount.W]
             self._mount_accel(s.f, s.a)
             m.mount.books[1] = self._fric_x()
-            m.mount.books[3] = m.mount.damping_N_s_m * q[cmount.W] ** 2
         return terms
 
     # -- spring-mounted structure ---------------------------------------------------------
@@ -147,41 +145,32 @@ class Explicit:
         m = self.m
         ms = m.mount
         fx = self._fric_x() if fric_x is None else fric_x
-        ms.q[cmount.A] = cmount.body_accel(f, m.mass, m.cand, m.n_cand, m.cstate, m.cseg,
-                                           m.normals, fx, ms.mass_kg, ms.stiffness_N_m,
-                                           ms.damping_N_s_m, ms.q[cmount.U], self.w_damp, a)
+        cmount.body_accel(f, m.mass, m.cand, m.n_cand, m.cstate, m.cseg, m.normals, fx,
+                          ms.mass_kg, ms.stiffness_N_m, ms.damping_N_s_m, ms.q, a)
 
     def _step_spring(self, s, step_index, terms):
         """:meth:`step` with the structure on its spring: velocity Verlet for the body of the
         structure and its contact nodes (the contact nodes' constrained components follow
-        the structure, so a node in contact stays on the moving surface)."""
+        the structure, so a node in contact stays on the moving surface). The dashpot sees
+        the half-step velocity, as the lattice's; the books are the structure's
+        (:class:`icelattice.contact.mount.MountState`)."""
         m, dt, ms = self.m, self.dt, self.m.mount
-        q = ms.q
         m.apply_constraints()
         axpby(1.0, s.v, 0.5 * dt, s.a, self.vh)
         axpby(1.0, s.x, dt, self.vh, s.x)
-        wh = q[cmount.W] + 0.5 * dt * q[cmount.A]
-        du = dt * wh
-        q[cmount.U] += du
-        ms.place(m.segments)
-        self.w_damp = wh
+        cmount.verlet_drift(ms.q, dt, m.segments, ms.segments0)
         s.t += dt
         m.friction(m.f_fric)
         m.friction_applied[:] = m.friction_state
         terms = m.total_force(s.x, self.vh, s.f, step=step_index, t=s.t, terms=terms)
         axpby(0.5, m.friction_applied, 0.5, m.friction_state, m.friction_applied)
         fx = self._fric_x()
-        # books: the dashpot at the midpoint velocity; friction works on the motion
-        # relative to the structure (mount.py: books[2] corrects the nodes' friction work)
-        ms.books[0] += ms.damping_N_s_m * wh * wh * dt
-        ms.books[2] += 0.5 * (ms.books[1] + fx) * du
-        ms.books[1] = fx
         if m.has_broken_force:
             add_into(s.f, m.f_broken)
             explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
             self._mount_accel(s.f, s.a, fx)
             axpby(1.0, self.vh, 0.5 * dt, s.a, s.v)
-            q[cmount.W] = wh + 0.5 * dt * q[cmount.A]
+            cmount.verlet_close(ms.q, ms.books, ms.damping_N_s_m, dt, fx)
             s.f -= m.f_broken
             explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
             self._mount_accel(s.f, s.a, fx)
@@ -189,7 +178,7 @@ class Explicit:
         explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
         self._mount_accel(s.f, s.a, fx)
         axpby(1.0, self.vh, 0.5 * dt, s.a, s.v)
-        q[cmount.W] = wh + 0.5 * dt * q[cmount.A]
+        cmount.verlet_close(ms.q, ms.books, ms.damping_N_s_m, dt, fx)
         return terms
 
     def step(self, s, step_index, terms):
@@ -219,8 +208,9 @@ class Explicit:
 
     def after_contact(self, s):
         m = self.m
-        if m.mount is not None and m.n_cand:
-            # the contact sets changed the body: a_{n+1} and A of the new sets
-            m.apply_constraints()
-            explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+        if m.mount is not None and m.mount_changes:
+            # the contact sets changed the body: a_{n+1} and A of the new sets (only the
+            # candidates' constraints changed)
+            cmount.candidate_accel(s.f, m.mass, m.cand, m.n_cand, m.cstate, m.cseg, m.normals,
+                                   s.a)
             self._mount_accel(s.f, s.a)

@@ -138,9 +138,9 @@ class HHT:
         ms = m.mount
         q = ms.q
         ms.books[1] = self._fric_x()
-        q[cmount.A] = cmount.body_accel(s.f, m.mass, m.cand, m.n_cand, m.cstate, m.cseg,
-                                        m.normals, ms.books[1], ms.mass_kg, ms.stiffness_N_m,
-                                        ms.damping_N_s_m, q[cmount.U], q[cmount.W], s.a)
+        q[cmount.W_DAMP] = q[cmount.W]
+        cmount.body_accel(s.f, m.mass, m.cand, m.n_cand, m.cstate, m.cseg, m.normals,
+                          ms.books[1], ms.mass_kg, ms.stiffness_N_m, ms.damping_N_s_m, q, s.a)
         self.a_s_prev = q[cmount.A]
         ms.books[3] = ms.damping_N_s_m * q[cmount.W] ** 2
 
