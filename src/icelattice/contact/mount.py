@@ -282,8 +282,9 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
     (structure + nodes in contact, the effective mass growing with each catch); the
     tangential impulse of a catch is bounded by mu x its normal impulse (stick inside the
     bound); the caught node's acceleration merges into the body's A the same way (momentum
-    rate kept). Returns the number of contact-state changes. Pass 3: every contact node gets the structure's velocity w c_i and acceleration
-    A c_i in its constrained components. ``out`` as in the rigid kernel.
+    rate kept). Pass 3: every contact node gets the structure's velocity w c_i and
+    acceleration A c_i in its constrained components. ``out`` as in the rigid kernel.
+    Returns the number of contact-state changes (releases, transitions, catches).
     """
     fn_tot = 0.0
     ft_tot = 0.0
