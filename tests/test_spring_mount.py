@@ -455,3 +455,34 @@ def test_other_structures_on_a_spring_with_friction(integrator, kind, extra):
     assert worst[0] < 1e-9
     put_in = float((h["external_work_J"] + h["initial_energy_J"]).abs().max())
     assert np.abs(h["energy_residual_J"]).max() < 0.01 * put_in
+
+
+def test_plot_run_draws_the_structure_where_it_was(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    from icelattice import plotting
+    from icelattice.run import run_realisation
+
+    cfg = config("explicit", mount=(2.0e4, 2.0e6, 0.02), end_time=0.6, gap=0.05,
+                 extra={"solver.n_snapshots": 3})
+    sheet = sample_sheet(cfg, 1)
+    run_realisation(cfg, sheet, 0.5, tmp_path / "run")
+    drawn = []
+    orig = plotting.draw_crack_pattern
+
+    def spy(ax, pos, elements, broken, segs=None, **kw):
+        drawn.append(None if segs is None else segs.copy())
+        return orig(ax, pos, elements, broken, segs, **kw)
+
+    monkeypatch.setattr(plotting, "draw_crack_pattern", spy)
+    try:
+        written = plotting.plot_run(tmp_path / "run", sheet, out_dir=tmp_path / "png")
+    finally:
+        plt.close("all")
+    assert any(p.name == "force_history.png" for p in written)
+    import pandas as pd
+    h = pd.read_parquet(tmp_path / "run" / "history.parquet")
+    x0 = plotting.structure_segments_for_sheet(cfg, sheet)[0, 0, 0]
+    shifts = sorted(float(s[0, 0, 0] - x0) for s in drawn)
+    assert shifts[0] == 0.0  # the snapshot at t = 0
+    assert 0.0 < shifts[-1] <= h["structure_displacement_m"].max() + 1e-12  # later: moved

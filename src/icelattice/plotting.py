@@ -161,7 +161,13 @@ def plot_run(run_dir, sheet, *, times_s=None, out_dir=None) -> list[Path]:
         broken = np.zeros(sheet.n_elements, dtype=bool)
         broken[breaks.loc[breaks["time_s"] <= t + 1e-12, "element"].to_numpy(dtype=np.int64)] = True
         fig, ax = plt.subplots(figsize=(9, 5.6))
-        draw_crack_pattern(ax, pos, sheet.elements, broken, segs)
+        segs_t = segs
+        if spring and segs is not None:
+            # the spring-mounted structure where it was (history rows every record_every
+            # steps: interpolated to the snapshot's time)
+            segs_t = segs.copy()
+            segs_t[:, :, 0] += float(np.interp(t, hist["time_s"], hist["structure_displacement_m"]))
+        draw_crack_pattern(ax, pos, sheet.elements, broken, segs_t)
         peak = " (peak force)" if bool(stored.loc[q, "is_peak"]) else ""
         ax.set_title(f"Crack pattern at t = {t:.3f} s{peak}{label}")
         ax.legend(loc="upper left", fontsize=8)
