@@ -486,3 +486,48 @@ def test_plot_run_draws_the_structure_where_it_was(tmp_path, monkeypatch):
     shifts = sorted(float(s[0, 0, 0] - x0) for s in drawn)
     assert shifts[0] == 0.0  # the snapshot at t = 0
     assert 0.0 < shifts[-1] <= h["structure_displacement_m"].max() + 1e-12  # later: moved
+
+
+def _one_dof(integrator, M, K, C, dt, u0, n, alpha):
+    """The structure's scheme written out for the oscillator alone (an independent
+    recursion): velocity Verlet with the dashpot at the half-step velocity, or HHT-alpha
+    with its Newmark updates. Returns u at steps 0..n."""
+    u, w = u0, 0.0
+    a = (-K * u - C * w) / M
+    out = [u]
+    beta, gamma = 0.25 * (1 + alpha) ** 2, 0.5 + alpha
+    for _ in range(n):
+        if integrator == "explicit":
+            wh = w + 0.5 * dt * a
+            u += dt * wh
+            a = (-K * u - C * wh) / M
+            w = wh + 0.5 * dt * a
+        else:
+            ut = u + dt * w + 0.5 * dt * dt * (1 - 2 * beta) * a
+            wt = w + dt * (1 - gamma) * a
+            s = M + (1 - alpha) * (beta * dt * dt * K + gamma * dt * C)
+            a_new = ((1 - alpha) * (-K * ut - C * wt) + alpha * (-K * u - C * w)) / s
+            u, w, a = ut + beta * dt * dt * a_new, wt + gamma * dt * a_new, a_new
+        out.append(u)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("integrator, alpha", [("explicit", 0.0), ("hht", 0.0), ("hht", 0.1),
+                                                ("hht", 1.0 / 3.0)])
+def test_free_vibration_is_the_schemes_own_recursion(integrator, alpha):
+    """The structure alone follows its scheme's recursion, written out independently in the
+    test, step by step (alpha > 0: the HHT weights of the structure's equation are the
+    lattice's). Explicit: the same arithmetic, round-off only (~1e-16 x 4000 steps).
+    HHT: A comes from the bordered CG; without contact the structure's row is decoupled
+    from the lattice (at rest, right-hand side ~0) and its preconditioner 1/s_ss is its
+    exact inverse, so CG solves it in one iteration to round-off (measured 4e-16 of u0):
+    1e-12 for both."""
+    M, K, zeta = 2.0e4, 2.0e6, 0.05
+    cfg = config(integrator, mount=(M, K, zeta), end_time=4.0, alpha=alpha)
+    sc = scene(cfg, 0.0, contact_enabled=False)
+    u0 = 0.01
+    h = simulate(sc, mount0=(u0, 0.0)).history
+    C = 2 * zeta * math.sqrt(K * M)
+    ref = _one_dof(integrator, M, K, C, sc.dt_s, u0, int(h["step"].iloc[-1]), alpha)
+    got = h["structure_displacement_m"].to_numpy()
+    np.testing.assert_allclose(got, ref[h["step"].to_numpy()], rtol=0, atol=1e-12 * u0)
