@@ -531,3 +531,86 @@ def test_free_vibration_is_the_schemes_own_recursion(integrator, alpha):
     ref = _one_dof(integrator, M, K, C, sc.dt_s, u0, int(h["step"].iloc[-1]), alpha)
     got = h["structure_displacement_m"].to_numpy()
     np.testing.assert_allclose(got, ref[h["step"].to_numpy()], rtol=0, atol=1e-12 * u0)
+
+
+def test_bordered_cg_solves_the_bordered_system():
+    """:func:`icelattice.contact.mount.pcg_bordered` against a dense solve of the same
+    system: the lattice's matrix S (random element blocks on a small sheet, masses on the
+    diagonal), some nodes sticking and some slipping on an inclined structure (modes c),
+    the structure's s_ss and b_s. Dense: the reduced system T^T S T y = T^T b (+ the
+    structure's row), T the basis of the allowed motions (free components, and c for A).
+    CG at tol 1e-13 on a well-conditioned SPD system: 1e-10 relative."""
+    from icelattice.assembly import SystemMatrix
+    from icelattice.constants import FULLY_FIXED, NORMAL_FIXED
+    from icelattice.contact import mount as cm
+    from icelattice.linsolve import _NO_BLOCKS, _NO_ORDER, _NO_PAIRS
+
+    cfg = config("hht", length=4.0, width=3.0)
+    sh = sample_sheet(cfg, 3)
+    n, el = sh.n_nodes, sh.elements
+    rng = np.random.default_rng(0)
+    mat = SystemMatrix.for_sheet(n, el)
+    d = sh.positions_m[el[:, 1]] - sh.positions_m[el[:, 0]]
+    u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    w = rng.uniform(0.1, 1.0, el.shape[0]) * 50.0  # element blocks ~ a fraction of the masses
+    blk = np.stack([u[:, 0] ** 2, u[:, 0] * u[:, 1], u[:, 1] ** 2], axis=1) * w[:, None]
+    mat.off[:] = blk
+    mat.diag[:, 0] = mat.diag[:, 2] = rng.uniform(80.0, 120.0, n)
+    for q, (i, j) in enumerate(el):
+        mat.diag[i] += blk[q]
+        mat.diag[j] += blk[q]
+    nrm = np.array([-math.cos(0.3), math.sin(0.3)])  # an inclined structure's normal
+    state = np.zeros(n, dtype=np.int8)
+    seg = np.zeros(n, dtype=np.int32)
+    normals = nrm[None, :].copy()
+    stick, slip = [1, 4], [2, 5, 7]
+    state[stick] = cs.STICK
+    state[slip] = cs.SLIP
+    ctype = np.zeros(n, dtype=np.int8)
+    cnorm = np.zeros((n, 2))
+    ctype[stick] = FULLY_FIXED
+    ctype[slip] = NORMAL_FIXED
+    cnorm[slip] = nrm
+    ctype[0] = FULLY_FIXED  # a prescribed node, not in the body
+    cand = np.array(stick + slip, dtype=np.int64)
+    idx = np.zeros(n, dtype=np.int64)
+    c = np.zeros((n, 2))
+    nb = cm.body_modes(cand, cand.size, state, seg, normals, idx, c)
+    b = rng.normal(size=(n, 2)) * 100.0
+    s_ss, b_s = 500.0, 37.0
+    x = np.zeros((n, 2))
+    xs = np.zeros(1)
+    r, z, p, qv = (np.zeros((n, 2)) for _ in range(4))
+    it, res = cm.pcg_bordered(mat.diag, mat.off, mat.elements, _NO_PAIRS, _NO_BLOCKS,
+                              _NO_ORDER, 0, ctype, cnorm, b, x, 1e-13, 500, r, z, p, qv,
+                              np.zeros((n, 3)), idx, c, nb, s_ss, b_s, xs)
+    assert it > 0
+    # dense reference
+    S = mat.to_scipy().toarray()
+    cols = []
+    for i in range(n):
+        if ctype[i] == 0:
+            for k in range(2):
+                e = np.zeros(2 * n)
+                e[2 * i + k] = 1.0
+                cols.append(e)
+        elif ctype[i] == NORMAL_FIXED and i != 0:
+            e = np.zeros(2 * n)
+            e[2 * i:2 * i + 2] = (-nrm[1], nrm[0])
+            cols.append(e)
+    mode = np.zeros(2 * n)
+    for k in range(nb):
+        mode[2 * idx[k]:2 * idx[k] + 2] = c[k]
+    T = np.array(cols + [mode]).T
+    R = T.T @ S @ T
+    R[-1, -1] += s_ss
+    rhs = T.T @ b.ravel()
+    rhs[-1] += b_s
+    y = np.linalg.solve(R, rhs)
+    a_ref = (T @ y).reshape(n, 2)
+    assert xs[0] == pytest.approx(y[-1], rel=1e-10)
+    np.testing.assert_allclose(x, a_ref, rtol=0, atol=1e-10 * np.abs(a_ref).max())
+    # the contact nodes' constrained components are the structure's: stick (A, 0), slip
+    # a.n = A n_x
+    np.testing.assert_allclose(x[stick], [[xs[0], 0.0]] * 2, atol=1e-12 * abs(xs[0]))
+    np.testing.assert_allclose(x[slip] @ nrm, xs[0] * nrm[0], atol=1e-12 * abs(xs[0]))
