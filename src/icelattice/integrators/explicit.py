@@ -16,6 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ..contact import mount as cmount
 from .kernels import add_into, axpby, explicit_accel
 
 
@@ -101,6 +102,19 @@ class Explicit:
                 f"of this lattice (solver.dt_factor = {dt / model.scene.t_crit_s:.4g}; the limit is "
                 f"dt_factor <= {self.dt_limit / model.scene.t_crit_s:.4g}); use a smaller "
                 f"solver.dt_factor or integrator hht")
+        if model.mount is not None:
+            # the structure on its spring alone (the body of it and its contact nodes is
+            # heavier, so slower): central differences need omega dt < 2 (damped: less)
+            ms = model.mount
+            om = 2.0 * np.pi * ms.natural_frequency_Hz
+            z = ms.damping_N_s_m / (2.0 * np.sqrt(ms.stiffness_N_m * ms.mass_kg))
+            limit = 2.0 / om * (np.sqrt(1.0 + z * z) - z)
+            if dt > limit:
+                raise UnstableTimeStep(
+                    f"explicit time step {dt:.4e} s exceeds the stability limit {limit:.4e} s of "
+                    f"the spring-mounted structure (sqrt(structure.stiffness_N_m / "
+                    f"structure.mass_kg) = {om:.4g} rad/s); use a heavier or softer mount, a "
+                    f"smaller solver.dt_factor or integrator hht")
         self.m = model
         self.dt = float(dt)
         self.vh = np.zeros((model.n, 2))
@@ -111,10 +125,66 @@ class Explicit:
         m = self.m
         m.apply_constraints()
         explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+        if m.mount is not None:
+            q = m.mount.q
+            q[cmount.W_DAMP] = q[cmount.W]
+            self._mount_accel(s.f, s.a)
+            m.mount.books[1] = self._fric_x()
+        return terms
+
+    # -- spring-mounted structure ---------------------------------------------------------
+    def _fric_x(self):
+        m = self.m
+        if not m.n_cand or m.scene.mu_structure == 0.0:
+            return 0.0
+        return cmount.friction_x(m.cand, m.n_cand, m.cstate, m.f_fric)
+
+    def _mount_accel(self, f, a, fric_x=None):
+        """a (projected f/m on entry) and the structure's A, the contact nodes and the
+        structure as one body (:func:`icelattice.contact.mount.body_accel`)."""
+        m = self.m
+        ms = m.mount
+        fx = self._fric_x() if fric_x is None else fric_x
+        cmount.body_accel(f, m.mass, m.cand, m.n_cand, m.cstate, m.cseg, m.normals, fx,
+                          ms.mass_kg, ms.stiffness_N_m, ms.damping_N_s_m, ms.q, a)
+
+    def _step_spring(self, s, step_index, terms):
+        """:meth:`step` with the structure on its spring: velocity Verlet for the body of the
+        structure and its contact nodes (the contact nodes' constrained components follow
+        the structure, so a node in contact stays on the moving surface). The dashpot sees
+        the half-step velocity, as the lattice's; the books are the structure's
+        (:class:`icelattice.contact.mount.MountState`)."""
+        m, dt, ms = self.m, self.dt, self.m.mount
+        m.apply_constraints()
+        axpby(1.0, s.v, 0.5 * dt, s.a, self.vh)
+        axpby(1.0, s.x, dt, self.vh, s.x)
+        cmount.verlet_drift(ms.q, dt, m.segments, ms.segments0)
+        s.t += dt
+        m.friction(m.f_fric)
+        m.friction_applied[:] = m.friction_state
+        terms = m.total_force(s.x, self.vh, s.f, step=step_index, t=s.t, terms=terms)
+        axpby(0.5, m.friction_applied, 0.5, m.friction_state, m.friction_applied)
+        fx = self._fric_x()
+        if m.has_broken_force:
+            add_into(s.f, m.f_broken)
+            explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+            self._mount_accel(s.f, s.a, fx)
+            axpby(1.0, self.vh, 0.5 * dt, s.a, s.v)
+            cmount.verlet_close(ms.q, ms.books, ms.damping_N_s_m, dt, fx)
+            s.f -= m.f_broken
+            explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+            self._mount_accel(s.f, s.a, fx)
+            return terms
+        explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+        self._mount_accel(s.f, s.a, fx)
+        axpby(1.0, self.vh, 0.5 * dt, s.a, s.v)
+        cmount.verlet_close(ms.q, ms.books, ms.damping_N_s_m, dt, fx)
         return terms
 
     def step(self, s, step_index, terms):
         m, dt = self.m, self.dt
+        if m.mount is not None:
+            return self._step_spring(s, step_index, terms)
         m.apply_constraints()
         axpby(1.0, s.v, 0.5 * dt, s.a, self.vh)
         axpby(1.0, s.x, dt, self.vh, s.x)
@@ -137,4 +207,10 @@ class Explicit:
         return terms
 
     def after_contact(self, s):
-        pass
+        m = self.m
+        if m.mount is not None and m.mount_changes:
+            # the contact sets changed the body: a_{n+1} and A of the new sets (only the
+            # candidates' constraints changed)
+            cmount.candidate_accel(s.f, m.mass, m.cand, m.n_cand, m.cstate, m.cseg, m.normals,
+                                   s.a)
+            self._mount_accel(s.f, s.a)
