@@ -131,3 +131,122 @@ def test_fast_sawtooth_is_not_intermittent():
     t, f = sawtooth(2.0 * F_N, 40.0)
     x = f / K
     assert classify(t, f, x, np.gradient(x, t), 0.5)[0] == "continuous"
+
+
+# --------------------------------------------------------------------------- a synthetic study
+
+def _history(kind, v_ice, seed):
+    """A spring-mounted run's history of one regime (the columns the engine writes)."""
+    import pandas as pd
+
+    rng = np.random.default_rng(seed)
+    if kind == "intermittent":
+        t, f = sawtooth(0.2 * F_N, 40.0)
+        x = f / K
+        u = np.gradient(x, t)
+    elif kind == "lock-in":
+        t = np.arange(0.0, 40.0, DT)
+        w = 2 * np.pi * F_N
+        amp = 1.2 * v_ice / w
+        x = amp * np.sin(w * t) + 1.0e6 / K
+        u = amp * w * np.cos(w * t)
+        f = K * x
+    else:
+        t = np.arange(0.0, 40.0, DT)
+        f = 1.0e6 + 0.05e6 * rng.standard_normal(t.size)
+        x = 1.0e-4 * rng.standard_normal(t.size)
+        u = np.gradient(x, t) * 0.01
+    return pd.DataFrame({"time_s": t, "force_normal_N": f, "structure_displacement_m": x,
+                         "structure_velocity_m_s": u})
+
+
+@pytest.fixture(scope="module")
+def synthetic_study(tmp_path_factory):
+    import pandas as pd
+
+    root = tmp_path_factory.mktemp("vibstudy")
+    rows = []
+    plan = {0.05: "intermittent", 0.2: "lock-in", 0.5: "continuous"}
+    for vi, (v, kind) in enumerate(plan.items()):
+        for r in range(2):
+            d = root / f"runs/v{vi}/r{r}"
+            d.mkdir(parents=True)
+            _history(kind, v, 10 * vi + r).to_parquet(d / "history.parquet")
+            rows.append({"velocity_m_s": v, "realisation": r, "seed": 10 * vi + r,
+                         "peak_force_N": 2e6, "time_of_peak_s": 1.0, "status": "ok",
+                         "run_dir": str(d), "structure_displacement_max_m": 0.05})
+    # a failed run: kept in the table with its status, no regime
+    rows.append({"velocity_m_s": 0.5, "realisation": 2, "seed": 99, "peak_force_N": np.nan,
+                 "time_of_peak_s": np.nan, "status": "diverged", "run_dir": str(root / "none"),
+                 "structure_displacement_max_m": np.nan})
+    th = dict(vib.DEFAULTS, natural_frequency_Hz=F_N)
+    table, psds = vib.analyse_runs(pd.DataFrame(rows), th)
+    return root, table, psds, plan
+
+
+def test_study_table_regimes_and_bands(synthetic_study):
+    root, table, psds, plan = synthetic_study
+    assert len(table) == 7
+    ok = table[table["status"] == "ok"]
+    assert list(ok["regime"]) == [plan[v] for v in ok["velocity_m_s"]]
+    failed = table[table["status"] != "ok"]
+    assert failed["regime"].isna().all() and failed["failure_frequency_Hz"].isna().all()
+    assert "structure_displacement_max_m" in table  # the summary's structure columns carried
+    reg = vib.regime_table(table)
+    assert list(reg["regime"]) == ["intermittent", "lock-in", "continuous"]
+    assert list(reg["n_runs"]) == [2, 2, 3] and list(reg["n_ok"]) == [2, 2, 2]
+    assert reg.loc[1, "fraction_lock_in"] == 1.0 and reg.loc[1, "fraction_continuous"] == 0.0
+    assert reg.loc[1, "velocity_ratio_median"] == pytest.approx(1.2, rel=1e-3)
+    bands = vib.psd_bands(psds)
+    assert set(bands["quantity"]) == {"force", "displacement"}
+    assert (bands["n_runs"] == 2).all()
+    # the lock-in velocity's median displacement PSD peaks at f_n (Welch resolution 1/4 s = 0.25 Hz)
+    g = bands[(bands["velocity_m_s"] == 0.2) & (bands["quantity"] == "displacement")
+              & (bands["frequency_Hz"] > 0)]
+    assert g["frequency_Hz"].iloc[int(np.argmax(g["psd_median"]))] == pytest.approx(F_N, abs=0.125)
+    # Parseval: the PSD integrates to the variance of the sinusoid, amp^2 / 2, within the
+    # Hann window's leakage and the detrend (a few %)
+    amp = 1.2 * 0.2 / (2 * np.pi * F_N)
+    var = np.trapezoid(g["psd_median"], g["frequency_Hz"])
+    assert var == pytest.approx(amp ** 2 / 2, rel=0.05)
+
+
+def test_study_figures(synthetic_study, tmp_path):
+    from icelattice.vibration_plots import plot_psds, plot_regime_map
+
+    _, table, psds, _ = synthetic_study
+    reg = vib.regime_table(table)
+    for p in (plot_regime_map(table, reg, tmp_path / "map.png"),
+              plot_psds(vib.psd_bands(psds), F_N, tmp_path / "psd.png")):
+        assert p.stat().st_size > 10_000
+
+
+def test_settings_refuse_rigid_and_bad_ratio():
+    from icelattice.config import ConfigError
+
+    base = {"structure": {"mount": "spring", "mass_kg": 1.0e6, "stiffness_N_m": K},
+            "vibration": {}}
+    assert vib.settings(base)["natural_frequency_Hz"] == pytest.approx(F_N)
+    with pytest.raises(ConfigError, match="structure.mount: spring"):
+        vib.settings({"structure": {"mount": "rigid"}, "vibration": {}})
+    with pytest.raises(ConfigError, match="needs a 'vibration:' config section"):
+        vib.settings({"structure": base["structure"]})
+    with pytest.raises(ConfigError, match=r"vibration.lockin_velocity_ratio.*low < high"):
+        vib.settings(base | {"vibration": {"lockin_velocity_ratio": [1.5, 1.0]}})
+
+
+@pytest.mark.parametrize("key, value, allowed", [
+    ("drop_fraction", 1.0, "allowed a number in (0, 1)"),
+    ("segment_s", 0, "allowed a number in (0"),
+    ("lockin_frequency_band", -0.1, "allowed a number in (0, 1]"),
+    ("min_drops", 0, "allowed an integer in [1"),
+    ("lockin_velocity_ratio", [1.0], "at least 2"),
+    ("colour", 1, "unknown config key"),
+])
+def test_vibration_section_bad_input(key, value, allowed):
+    from icelattice.config import ConfigError, resolve_config
+
+    with pytest.raises(ConfigError) as exc:
+        resolve_config({"vibration": {key: value}})
+    msg = str(exc.value)
+    assert allowed in msg and (key in msg) and len(msg.strip().splitlines()) <= 2

@@ -8,6 +8,7 @@
     icelattice plot DIR [--times T ...]
     icelattice warm-cache --config FILE [--out FILE]
     icelattice spectra --config FILE --summary FILE --out FILE [--plot PNG]
+    icelattice vibration --config FILE --summary FILE --out-dir DIR [--plots-dir DIR]
     icelattice aggregate ... / icelattice study-plots ...   (see cli_study)
 
 Bad input is reported in one line naming the key, value and allowed range,
@@ -310,6 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_study_commands(sub)
     from .cli_spectra import add_spectra_command; add_spectra_command(sub)  # noqa: E702
+    from .cli_vibration import add_vibration_command; add_vibration_command(sub)  # noqa: E702
     from .cli_tradeoff import add_tradeoff_commands; add_tradeoff_commands(sub)  # noqa: E702
     from .sensitivity.cli import add_sensitivity_commands; add_sensitivity_commands(sub)  # noqa: E702
     from .calibration.cli import add_calibration_commands; add_calibration_commands(sub)  # noqa: E702

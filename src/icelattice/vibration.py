@@ -52,21 +52,22 @@ import numpy as np
 import pandas as pd
 
 from icelattice import spectra
+from icelattice.config import ConfigError
 from icelattice.parquet_io import read_parquet_checked
 
 #: The regimes, in the order of the regime-map plot.
 REGIMES = ("intermittent", "lock-in", "continuous")
 
-#: Defaults of the ``vibration:`` config section (also in the schema; see the module doc).
-DEFAULTS = {
-    "drop_fraction": 0.1,
-    "segment_s": 4.0,
-    "lockin_frequency_band": 0.2,
-    "lockin_velocity_ratio": [1.0, 1.5],
-    "intermittent_frequency_ratio_max": 0.5,
-    "intermittent_correlation_min": 0.7,
-    "min_drops": 2,
-}
+
+def _schema_defaults() -> dict:
+    from icelattice.config import schema
+
+    props = schema()["properties"]["vibration"]["properties"]
+    return {k: v["default"] for k, v in props.items()}
+
+
+#: Defaults of the ``vibration:`` config section (from the schema; see the module doc).
+DEFAULTS = _schema_defaults()
 
 #: History columns the vibration analysis reads from a spring-mounted run.
 HISTORY_REQUIRED = ("time_s", "force_normal_N", "structure_displacement_m", "structure_velocity_m_s")
@@ -152,34 +153,45 @@ def natural_frequency_Hz(mass_kg: float, stiffness_N_m: float) -> float:
     return math.sqrt(stiffness_N_m / mass_kg) / (2.0 * math.pi)
 
 
-def dominant_frequency(time_s, signal_values, segment_s: float) -> float:
-    """Frequency of the largest Welch PSD value at f > 0 of a signal, Hz (NaN: too short).
+def signal_psd(time_s, signal_values, segment_s: float):
+    """One-sided Welch PSD ``(frequency_Hz (m,), psd (m,))`` of a whole signal; None if too short.
 
     Reuses :func:`icelattice.spectra.force_psd` (uniform resampling, Hann segments
-    of ``segment_s``, linear detrend per segment): the signal is shifted to be
-    positive first, which the per-segment detrend removes again, so that the
-    whole record is kept.
+    of ``segment_s``, half overlap, linear detrend per segment; units: the signal's
+    squared per Hz): the signal is shifted to be positive first, so that the whole
+    record is kept (``force_psd`` starts at the first positive value), and the
+    per-segment detrend removes the shift again.
     """
     t = np.asarray(time_s, dtype=float)
     y = np.asarray(signal_values, dtype=float)
     keep = np.isfinite(t) & np.isfinite(y)
     t, y = t[keep], y[keep]
     if t.size < 4:
-        return float("nan")
+        return None
     out = spectra.force_psd(t, y - y.min() + 1.0, segment_s)
-    if out is None:
+    return None if out is None else out[:2]
+
+
+def peak_frequency(psd) -> float:
+    """Frequency of the largest PSD value at f > 0 of a :func:`signal_psd` result, Hz (NaN: none)."""
+    if psd is None:
         return float("nan")
-    freq, psd, _ = out
+    freq, p = psd
     pos = freq > 0
-    if not pos.any() or not np.any(psd[pos] > 0):
+    if not pos.any() or not np.any(p[pos] > 0):
         return float("nan")
-    return float(freq[pos][np.argmax(psd[pos])])
+    return float(freq[pos][np.argmax(p[pos])])
+
+
+def dominant_frequency(time_s, signal_values, segment_s: float) -> float:
+    """Frequency of the largest Welch PSD value at f > 0 of a signal, Hz (NaN: too short)."""
+    return peak_frequency(signal_psd(time_s, signal_values, segment_s))
 
 
 # --------------------------------------------------------------------------- one run
 
 def run_features(time_s, force_N, displacement_m, velocity_m_s, ice_velocity_m_s: float,
-                 thresholds: Mapping) -> dict:
+                 thresholds: Mapping, psds: dict | None = None) -> dict:
     """The quantities the regime classification uses, from one spring-mounted history.
 
     Arrays (n,): time s, contact force N, structure displacement m and velocity m/s.
@@ -188,6 +200,8 @@ def run_features(time_s, force_N, displacement_m, velocity_m_s, ice_velocity_m_s
     frequencies), ``displacement_amplitude_m`` (half the 5-95 % range),
     ``velocity_ratio`` (max |structure velocity| / ice velocity),
     ``force_displacement_correlation`` (Pearson; NaN for a constant signal).
+    ``psds``: a dict to receive the Welch PSDs (:func:`signal_psd`) under ``"force"``
+    and ``"displacement"`` (those that could be computed).
     """
     th = {**DEFAULTS, **dict(thresholds)}
     t = np.asarray(time_s, dtype=float)
@@ -211,8 +225,12 @@ def run_features(time_s, force_N, displacement_m, velocity_m_s, ice_velocity_m_s
     feats["n_drops"] = int(len(drops))
     if t[-1] > t[0]:
         feats["failure_frequency_Hz"] = len(drops) / float(t[-1] - t[0])
-    feats["force_frequency_Hz"] = dominant_frequency(t, f, th["segment_s"])
-    feats["displacement_frequency_Hz"] = dominant_frequency(t, x, th["segment_s"])
+    spec = {"force": signal_psd(t, f, th["segment_s"]),
+            "displacement": signal_psd(t, x, th["segment_s"])}
+    if psds is not None:
+        psds.update({k: p for k, p in spec.items() if p is not None})
+    feats["force_frequency_Hz"] = peak_frequency(spec["force"])
+    feats["displacement_frequency_Hz"] = peak_frequency(spec["displacement"])
     p5, p95 = np.percentile(x, [5, 95])
     feats["displacement_amplitude_m"] = 0.5 * float(p95 - p5)
     feats["velocity_ratio"] = float(np.max(np.abs(u))) / float(ice_velocity_m_s)
@@ -242,3 +260,138 @@ def classify(features: Mapping, natural_frequency: float, thresholds: Mapping) -
             and features["force_displacement_correlation"] >= th["intermittent_correlation_min"]):
         return "intermittent"
     return "continuous"
+
+
+# --------------------------------------------------------------------------- the study
+
+#: Summary columns of a spring-mounted run copied into the vibration table when present.
+SUMMARY_STRUCTURE_COLUMNS = ("structure_displacement_max_m", "structure_velocity_max_m_s",
+                             "force_frequency_Hz", "structure_frequency_Hz",
+                             "structure_velocity_ratio")
+#: The features of :func:`run_features`, in the order of the vibration table.
+FEATURE_COLUMNS = ("failure_frequency_Hz", "n_drops", "force_psd_peak_Hz",
+                   "displacement_psd_peak_Hz", "displacement_amplitude_m", "velocity_ratio",
+                   "force_displacement_correlation")
+#: Per-velocity quantities of the regime table: median, 5 % and 95 % over the ok runs.
+REGIME_QUANTITIES = ("displacement_amplitude_m", "velocity_ratio", "failure_frequency_Hz",
+                     "force_psd_peak_Hz", "displacement_psd_peak_Hz")
+#: Columns of ``results/vibration/psd.parquet``.
+PSD_COLUMNS = ["velocity_m_s", "quantity", "unit", "frequency_Hz", "psd_median", "psd_p05",
+               "psd_p95", "n_runs"]
+
+
+def settings(cfg: Mapping) -> dict:
+    """The ``vibration:`` section of a resolved config, checked, with ``natural_frequency_Hz``.
+
+    Refused (:class:`ConfigError`, one line) without a ``vibration:`` section, for a
+    rigid mount (there is no natural frequency to classify against), and for a
+    ``lockin_velocity_ratio`` whose low end is not below its high end.
+    """
+    if cfg.get("vibration") is None:
+        raise ConfigError("the vibration analysis needs a 'vibration:' config section "
+                          "(config/vibration.yaml)")
+    st = cfg["structure"]
+    mount = st.get("mount", "rigid")
+    if mount != "spring":
+        raise ConfigError(f"config section 'vibration' needs structure.mount: spring (structure.mount "
+                          f"is {mount!r}): allowed spring")
+    th = {**DEFAULTS, **dict(cfg["vibration"])}
+    lo, hi = th["lockin_velocity_ratio"]
+    if not lo < hi:
+        raise ConfigError(f"config key 'vibration.lockin_velocity_ratio' = {[lo, hi]!r} is invalid: "
+                          f"allowed [low, high] with low < high")
+    th["natural_frequency_Hz"] = natural_frequency_Hz(st["mass_kg"], st["stiffness_N_m"])
+    return th
+
+
+def _read_history(path) -> pd.DataFrame:
+    return read_parquet_checked(path, HISTORY_REQUIRED)
+
+
+def analyse_runs(summary: pd.DataFrame, th: Mapping) -> tuple[pd.DataFrame, dict]:
+    """The vibration table (one row per run) and the PSDs of each ok run.
+
+    ``summary``: a study summary with absolute ``run_dir``; ``th``: :func:`settings`.
+    Returns ``(table, psds)``: ``table`` has ``velocity_m_s``, ``realisation``, ``seed``,
+    ``status``, ``natural_frequency_Hz``, the summary's structure columns present
+    (:data:`SUMMARY_STRUCTURE_COLUMNS`), :data:`FEATURE_COLUMNS` and ``regime``
+    (null for a run whose status is not ok: kept, never dropped); ``psds`` maps
+    ``(velocity, quantity)`` to a list of ``(frequency_Hz, psd)`` per ok run.
+    """
+    f_n = th["natural_frequency_Hz"]
+    rows, psds = [], {}
+    for rec in summary.sort_values(["velocity_m_s", "realisation"]).to_dict("records"):
+        v = float(rec["velocity_m_s"])
+        row = {"velocity_m_s": v, "realisation": int(rec["realisation"]), "seed": rec["seed"],
+               "status": rec["status"], "natural_frequency_Hz": f_n}
+        row |= {c: rec[c] for c in SUMMARY_STRUCTURE_COLUMNS if c in rec}
+        feats = dict.fromkeys(FEATURE_COLUMNS, float("nan"))
+        regime = None
+        if rec["status"] == "ok":
+            h = _read_history(os.path.join(rec["run_dir"], "history.parquet"))
+            t = h["time_s"].to_numpy()
+            f = h["force_normal_N"].to_numpy()
+            x = h["structure_displacement_m"].to_numpy()
+            run_psds: dict = {}
+            raw = run_features(t, f, x, h["structure_velocity_m_s"].to_numpy(), v, th, run_psds)
+            feats = {"failure_frequency_Hz": raw["failure_frequency_Hz"], "n_drops": raw["n_drops"],
+                     "force_psd_peak_Hz": raw["force_frequency_Hz"],
+                     "displacement_psd_peak_Hz": raw["displacement_frequency_Hz"],
+                     "displacement_amplitude_m": raw["displacement_amplitude_m"],
+                     "velocity_ratio": raw["velocity_ratio"],
+                     "force_displacement_correlation": raw["force_displacement_correlation"]}
+            regime = classify(raw, f_n, th)
+            for name, p in run_psds.items():
+                psds.setdefault((v, name), []).append(p)
+        rows.append(row | feats | {"regime": regime})
+    table = pd.DataFrame(rows)
+    table["n_drops"] = table["n_drops"].astype("Int64")
+    return table, psds
+
+
+def regime_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Per velocity: run counts, the fraction of ok runs in each regime, the dominant regime,
+    and the median / 5 % / 95 % of :data:`REGIME_QUANTITIES` over the ok runs."""
+    out = []
+    for v, g in table.groupby("velocity_m_s", sort=True):
+        ok = g[g["status"] == "ok"]
+        row = {"velocity_m_s": float(v), "n_runs": int(len(g)), "n_ok": int(len(ok)),
+               "natural_frequency_Hz": float(g["natural_frequency_Hz"].iloc[0])}
+        counts = ok["regime"].value_counts()
+        for r in REGIMES:
+            row[f"fraction_{r.replace('-', '_')}"] = (float(counts.get(r, 0)) / len(ok)
+                                                      if len(ok) else float("nan"))
+        row["regime"] = (max(REGIMES, key=lambda r: (counts.get(r, 0), -REGIMES.index(r)))
+                         if len(ok) else None)
+        for q in REGIME_QUANTITIES:
+            vals = ok[q].to_numpy(dtype=float)
+            vals = vals[np.isfinite(vals)]
+            med, p05, p95 = (np.percentile(vals, [50, 5, 95]) if vals.size
+                             else (float("nan"),) * 3)
+            row |= {f"{q}_median": float(med), f"{q}_p05": float(p05), f"{q}_p95": float(p95)}
+        out.append(row)
+    return pd.DataFrame(out)
+
+
+def psd_bands(psds: Mapping) -> pd.DataFrame:
+    """Median PSD with its 5-95 % band per velocity and quantity (force N^2/Hz, displacement m^2/Hz).
+
+    Every run of one velocity is put on the frequency grid of its shortest record
+    (as :func:`icelattice.spectra.spectrum_bands` does). Columns :data:`PSD_COLUMNS`.
+    """
+    units = {"force": "N^2/Hz", "displacement": "m^2/Hz"}
+    frames = []
+    for (v, name) in sorted(psds):
+        runs = psds[(v, name)]
+        ref = min(runs, key=lambda r: (r[0].size, -r[0][-1]))[0]
+        vals = np.vstack([np.interp(ref, fr, ps, right=np.nan) for fr, ps in runs])
+        frames.append(pd.DataFrame({
+            "velocity_m_s": float(v), "quantity": name, "unit": units[name], "frequency_Hz": ref,
+            "psd_median": np.nanmedian(vals, axis=0),
+            "psd_p05": np.nanpercentile(vals, 5, axis=0),
+            "psd_p95": np.nanpercentile(vals, 95, axis=0), "n_runs": np.int64(len(runs))}))
+    if not frames:
+        return pd.DataFrame({c: pd.Series(dtype=object if c in ("quantity", "unit") else
+                                          "int64" if c == "n_runs" else "float64")
+                             for c in PSD_COLUMNS})
+    return pd.concat(frames, ignore_index=True)[PSD_COLUMNS]

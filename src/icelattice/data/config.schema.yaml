@@ -291,3 +291,24 @@ properties:
       bootstrap: {type: integer, minimum: 10, maximum: 1000000, default: 2000}
       seed: {type: integer, minimum: 0, default: 2008, description: "bootstrap seed"}
       runtime_min_per_sheet: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 2}
+  vibration:
+    # Optional, no default: a config without it is unchanged. With it (and structure.mount:
+    # spring), `snakemake -j2` also runs the ice-induced vibration analysis
+    # (icelattice.vibration; config/vibration.yaml). Analysis only: no key here changes a run.
+    type: object
+    additionalProperties: false
+    description: "ice-induced vibration analysis of a spring-mounted study: the failure frequency (load-drop rate), the regime of each run (intermittent / lock-in / continuous), PSDs of force and displacement"
+    properties:
+      drop_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.1, description: "a load drop is a fall of at least this fraction of the run's peak force (the hysteresis of the peak-valley detector)"}
+      segment_s: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 4.0, description: "Welch segment of the force and displacement PSDs, s (frequency resolution 1/segment; cut to a shorter record)"}
+      lockin_frequency_band: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.2, description: "lock-in: displacement frequency within this fraction of f_n and force frequency within it of the displacement's"}
+      lockin_velocity_ratio:
+        type: array
+        minItems: 2
+        maxItems: 2
+        items: {type: number, minimum: 0, maximum: 100}
+        default: [1.0, 1.5]
+        description: "lock-in: [low, high] of the peak structure velocity over the ice velocity (1-1.5 observed at full scale; Toyama ~1.2)"
+      intermittent_frequency_ratio_max: {type: number, exclusiveMinimum: 0, maximum: 10, default: 0.5, description: "intermittent crushing: failure frequency at most this fraction of f_n (a build-up over at least two natural periods is quasi-static)"}
+      intermittent_correlation_min: {type: number, minimum: -1, maximum: 1, default: 0.7, description: "intermittent crushing: correlation of structure displacement and contact force at least this (the displacement follows the load)"}
+      min_drops: {type: integer, minimum: 1, maximum: 1000000, default: 2, description: "intermittent crushing: at least this many load drops (a sawtooth)"}
