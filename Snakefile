@@ -3,6 +3,7 @@
 #
 #   snakemake -j2                                  # the paper study, config/config.yaml
 #   snakemake -j2 --configfile config/smoke.yaml   # a tiny study (seconds)
+#   snakemake -j2 --configfile config/vibration.yaml   # ice-induced vibration, spring-mounted structure
 #   snakemake -j2 --config 'study={realisations: 10}'   # any key, on top of the config
 #   snakemake --workflow-profile workflow/profiles/slurm   # on a SLURM cluster
 #   snakemake --report report.html                 # the plots with their captions
@@ -16,6 +17,8 @@
 #   aggregate             results/{summary,statistics,history_bands}.parquet
 #   plots                 results/plots/*.png
 #   spectra               results/force_spectra.parquet, results/plots/force_spectra.png
+#   vibration             (only with a `vibration:` section) results/vibration/*.parquet,
+#                         results/plots/vibration_*.png
 # Logs in results/logs/, benchmarks in results/benchmarks/.
 
 import os
@@ -38,6 +41,8 @@ include: "workflow/rules/aggregate.smk"
 include: "workflow/rules/precision.smk"
 include: "workflow/rules/plots.smk"
 include: "workflow/rules/spectra.smk"
+# Ice-induced vibration (config/vibration.yaml, a `vibration:` section): part of `all`.
+include: "workflow/rules/vibration.smk"
 # Speed-versus-accuracy trade-off study (config/tradeoff.yaml): `snakemake -j2 tradeoff`,
 # rules in workflow/rules/tradeoff.smk.
 include: "workflow/rules/tradeoff.smk"
@@ -53,7 +58,9 @@ include: "workflow/rules/settings_statistics.smk"
 
 
 rule all:
-    """The paper's velocity study: study tables and plots."""
+    """The paper's velocity study: study tables and plots (and, with a `vibration:`
+    section, the vibration analysis)."""
     default_target: True
     input:
         study_targets(),
+        VIBRATION_TARGETS,

@@ -84,7 +84,7 @@ K = 1.0e6 * (2 * np.pi * F_N) ** 2  # N/m for m = 1e6 kg
 
 
 def classify(t, f, x, u, v_ice, **th):
-    feats = vib.run_features(t, f, x, u, v_ice, th)
+    feats = vib.run_features(t, f, x, u, v_ice, K, th)
     return vib.classify(feats, F_N, th), feats
 
 
@@ -99,20 +99,31 @@ def test_sawtooth_with_quasistatic_displacement_is_intermittent():
     assert feats["force_displacement_correlation"] > 0.99
 
 
+def lock_in(v_ice, duration_s=40.0):
+    """Resonant response at f_n, peak velocity 1.2 v_ice, driven by a small sawtooth at f_n
+    (one ice failure a cycle): the displacement amplitude is far above the quasi-static F/k."""
+    t, f = sawtooth(F_N, duration_s, peak_N=1.2e6, low_N=1.0e6)
+    w = 2 * np.pi * F_N
+    amp = 1.2 * v_ice / w
+    x = amp * np.sin(w * t) + 1.1e6 / K
+    u = amp * w * np.cos(w * t)
+    return t, f, x, u
+
+
 def test_sinusoid_at_natural_frequency_with_ratio_12_is_lock_in():
     v_ice = 0.2
-    t = np.arange(0.0, 40.0, DT)
-    w = 2 * np.pi * F_N
-    amp = 1.2 * v_ice / w  # peak velocity amp x w = 1.2 v_ice
-    x = amp * np.sin(w * t) + 1.0e6 / K
-    u = amp * w * np.cos(w * t)
-    f = K * x  # the force follows at the same frequency
+    t, f, x, u = lock_in(v_ice)
     regime, feats = classify(t, f, x, u, v_ice)
     assert feats["velocity_ratio"] == pytest.approx(1.2, rel=1e-3)
-    assert feats["displacement_frequency_Hz"] == pytest.approx(F_N, abs=0.125)
+    # Welch with 4 s segments: 0.25 Hz bins, f_n = 1 Hz on the grid
+    assert feats["dynamic_displacement_psd_peak_Hz"] == pytest.approx(F_N, abs=0.125)
+    assert feats["failure_frequency_Hz"] == pytest.approx(F_N, abs=DT)  # one drop a cycle
     assert regime == "lock-in"
     # the same motion with a velocity ratio of 3 is not lock-in by the 1-1.5 criterion
     assert classify(t, f, x, 2.5 * u, v_ice)[0] != "lock-in"
+    # nor when the ice fails at half the structure's frequency (not locked to it)
+    t2, f2 = sawtooth(0.5 * F_N, 40.0, peak_N=1.2e6, low_N=1.0e6)
+    assert classify(t2, f2, x, u, v_ice)[0] != "lock-in"
 
 
 def test_small_broadband_noise_is_continuous():
@@ -145,12 +156,7 @@ def _history(kind, v_ice, seed):
         x = f / K
         u = np.gradient(x, t)
     elif kind == "lock-in":
-        t = np.arange(0.0, 40.0, DT)
-        w = 2 * np.pi * F_N
-        amp = 1.2 * v_ice / w
-        x = amp * np.sin(w * t) + 1.0e6 / K
-        u = amp * w * np.cos(w * t)
-        f = K * x
+        t, f, x, u = lock_in(v_ice)
     else:
         t = np.arange(0.0, 40.0, DT)
         f = 1.0e6 + 0.05e6 * rng.standard_normal(t.size)
@@ -179,7 +185,7 @@ def synthetic_study(tmp_path_factory):
     rows.append({"velocity_m_s": 0.5, "realisation": 2, "seed": 99, "peak_force_N": np.nan,
                  "time_of_peak_s": np.nan, "status": "diverged", "run_dir": str(root / "none"),
                  "structure_displacement_max_m": np.nan})
-    th = dict(vib.DEFAULTS, natural_frequency_Hz=F_N)
+    th = dict(vib.DEFAULTS, natural_frequency_Hz=F_N, stiffness_N_m=K)
     table, psds = vib.analyse_runs(pd.DataFrame(rows), th)
     return root, table, psds, plan
 
@@ -198,14 +204,16 @@ def test_study_table_regimes_and_bands(synthetic_study):
     assert reg.loc[1, "fraction_lock_in"] == 1.0 and reg.loc[1, "fraction_continuous"] == 0.0
     assert reg.loc[1, "velocity_ratio_median"] == pytest.approx(1.2, rel=1e-3)
     bands = vib.psd_bands(psds)
-    assert set(bands["quantity"]) == {"force", "displacement"}
+    # the quasi-static runs (x = F/k exactly) have no dynamic displacement spectrum
+    assert set(bands["quantity"]) == {"force", "displacement", "dynamic_displacement"}
     assert (bands["n_runs"] == 2).all()
     # the lock-in velocity's median displacement PSD peaks at f_n (Welch resolution 1/4 s = 0.25 Hz)
     g = bands[(bands["velocity_m_s"] == 0.2) & (bands["quantity"] == "displacement")
               & (bands["frequency_Hz"] > 0)]
     assert g["frequency_Hz"].iloc[int(np.argmax(g["psd_median"]))] == pytest.approx(F_N, abs=0.125)
-    # Parseval: the PSD integrates to the variance of the sinusoid, amp^2 / 2, within the
-    # Hann window's leakage and the detrend (a few %)
+    # Parseval: the PSD integrates to the variance of the signal, amp^2 / 2 of the sinusoid
+    # plus the sawtooth's deflection (variance (0.2 MN / k)^2 / 12, 0.6 % of it), within the
+    # Hann window's leakage and the per-segment detrend (a few %)
     amp = 1.2 * 0.2 / (2 * np.pi * F_N)
     var = np.trapezoid(g["psd_median"], g["frequency_Hz"])
     assert var == pytest.approx(amp ** 2 / 2, rel=0.05)
@@ -227,6 +235,7 @@ def test_settings_refuse_rigid_and_bad_ratio():
     base = {"structure": {"mount": "spring", "mass_kg": 1.0e6, "stiffness_N_m": K},
             "vibration": {}}
     assert vib.settings(base)["natural_frequency_Hz"] == pytest.approx(F_N)
+    assert vib.settings(base)["stiffness_N_m"] == K
     with pytest.raises(ConfigError, match="structure.mount: spring"):
         vib.settings({"structure": {"mount": "rigid"}, "vibration": {}})
     with pytest.raises(ConfigError, match="needs a 'vibration:' config section"):

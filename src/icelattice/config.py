@@ -280,9 +280,13 @@ def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -
     return resolve_config(raw, overrides)
 
 
+#: Sections that only analyse finished runs (no key changes a realisation's numbers).
+ANALYSIS_SECTIONS = ("vibration",)
+
+
 def physics_config(config: Mapping) -> dict:
     """The part of a config that determines a realisation's numbers."""
-    return {k: v for k, v in config.items() if k != "study"} | {
+    return {k: v for k, v in config.items() if k != "study" and k not in ANALYSIS_SECTIONS} | {
         "study": {"seed": config["study"]["seed"]}}
 
 

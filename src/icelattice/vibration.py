@@ -11,13 +11,18 @@ at least ``drop_fraction`` x the run's peak force, where a minimum only counts o
 the force has risen again by the same amount (so wiggles smaller than the threshold
 neither count nor split a drop). The failure frequency is
 
-    f_fail = (number of drops) / (duration of the record from the first contact on)
+    f_fail = (n - 1) / (t_n - t_1),
 
-in Hz (:func:`failure_frequency`). For a sawtooth of ``n`` teeth over ``T`` seconds
-it is ``n / T``. The default threshold, 10 % of the peak force, is above the
-element-scale chatter of the histories (single-element breaks move the force by
-about one element's force, ~1e4 N, 0.5 % of a 2 MN peak) and below the load cycles
-of the crushing front (drops of 0.3-1 MN).
+the inverse of the mean time between the force maxima t_1 .. t_n that start the n
+drops, in Hz (:func:`failure_frequency`; NaN with fewer than two drops). For a
+sawtooth it is the tooth rate; stretches of contact without drops (the low,
+debris-loaded tail after the sheet has failed across its width) do not dilute it.
+The default threshold, 10 % of the peak force (about 0.2 MN in the paper's scene), is
+above the element-scale chatter of the histories (one element breaking releases at most
+its force at break, k dl_lim = 7.7e6 N/m x 0.01 m = 0.077 MN with the paper's
+E = 10 MPa and h = 1 m, 4 % of a 2 MN peak) and so counts the failure of a group of
+elements along the crushing front; README, "Ice-induced vibration", gives the rates
+at 5, 10 and 20 %.
 
 The regime of a run (:func:`classify`)
 --------------------------------------
@@ -25,11 +30,11 @@ From the literature on ice-induced vibration (Sodhi 2001; Kärnä et al.; ISO 19
 A.8.2.6; Toyama et al. 1983), with the structure's natural frequency
 ``f_n = sqrt(k/m) / (2 pi)``:
 
-- *frequency lock-in*: the structure's displacement oscillates near ``f_n``
-  (``|f_x / f_n - 1| <= lockin_frequency_band``), the force at the same frequency
-  (``|f_F / f_x - 1| <= lockin_frequency_band``), and the peak structure velocity is
-  comparable with the ice velocity (``lockin_velocity_ratio`` range: 1-1.5 is the range
-  observed at full scale, Toyama's criterion ~1.2);
+- *frequency lock-in*: the structure vibrates near ``f_n``
+  (``|f_x / f_n - 1| <= lockin_frequency_band``), the ice fails once a cycle (the failure
+  frequency locked to it, ``|f_fail / f_x - 1| <= lockin_frequency_band``), and the peak
+  structure velocity is comparable with the ice velocity (``lockin_velocity_ratio``
+  range: 1-1.5 is the range observed at full scale, Toyama's criterion ~1.2);
 - *intermittent crushing*: not lock-in; a sawtooth force (at least ``min_drops`` load
   drops) at a rate well below the natural frequency (``f_fail <=
   intermittent_frequency_ratio_max x f_n``), the displacement following the load
@@ -38,9 +43,13 @@ A.8.2.6; Toyama et al. 1983), with the structure's natural frequency
 - *continuous brittle crushing*: the rest (small random displacement, force frequency
   above or unrelated to ``f_n``).
 
-Here ``f_x`` and ``f_F`` are the dominant (peak, f > 0) frequencies of the Welch PSDs
-of the structure displacement and of the contact force
-(:func:`icelattice.spectra.force_psd`), from the first contact on.
+Here ``f_x`` is the dominant (peak, f > 0) frequency of the Welch PSD
+(:func:`icelattice.spectra.force_psd`) of the dynamic displacement ``x - F/k`` from the
+first contact on: the motion beyond the quasi-static deflection under the current force,
+whose slow envelope (one build-up and release of the whole sheet's load) would otherwise
+own the lowest frequency bins. A quasi-static response (``x = F/k``, intermittent
+crushing) has no dynamic part at all; a lightly damped structure under random load rings
+at ``f_n`` with a small amplitude, which the velocity ratio tells from lock-in.
 """
 from __future__ import annotations
 
@@ -131,16 +140,17 @@ def load_drops(time_s, force_N, drop_fraction: float = DEFAULTS["drop_fraction"]
 
 
 def failure_frequency(time_s, force_N, drop_fraction: float = DEFAULTS["drop_fraction"]) -> float:
-    """The ice failure frequency of a force history: load drops per second of contact, Hz.
+    """The ice failure frequency of a force history, Hz: the inverse of the mean time
+    between the force maxima that start the :func:`load_drops`.
 
-    Number of :func:`load_drops` over the duration from the first contact to the
-    end of the record; NaN without contact or with a record of one sample.
+    ``(n - 1) / (t_peak[n-1] - t_peak[0])`` for ``n >= 2`` drops; NaN with fewer
+    (no rate can be measured from one drop). Time in contact without drops (the
+    debris-loaded tail after the sheet has failed across its width) does not dilute it.
     """
-    drops = load_drops(time_s, force_N, drop_fraction)
-    win = _contact_window(time_s, force_N)
-    if win is None or win[0][-1] <= win[0][0]:
+    t_peak = load_drops(time_s, force_N, drop_fraction)["t_peak_s"].to_numpy()
+    if t_peak.size < 2 or not t_peak[-1] > t_peak[0]:
         return float("nan")
-    return len(drops) / float(win[0][-1] - win[0][0])
+    return (t_peak.size - 1) / float(t_peak[-1] - t_peak[0])
 
 
 # --------------------------------------------------------------------------- frequencies
@@ -191,17 +201,27 @@ def dominant_frequency(time_s, signal_values, segment_s: float) -> float:
 # --------------------------------------------------------------------------- one run
 
 def run_features(time_s, force_N, displacement_m, velocity_m_s, ice_velocity_m_s: float,
-                 thresholds: Mapping, psds: dict | None = None) -> dict:
+                 stiffness_N_m: float, thresholds: Mapping, psds: dict | None = None) -> dict:
     """The quantities the regime classification uses, from one spring-mounted history.
 
-    Arrays (n,): time s, contact force N, structure displacement m and velocity m/s.
-    From the first contact on: ``failure_frequency_Hz``, ``n_drops``,
-    ``force_frequency_Hz`` and ``displacement_frequency_Hz`` (dominant Welch
-    frequencies), ``displacement_amplitude_m`` (half the 5-95 % range),
-    ``velocity_ratio`` (max |structure velocity| / ice velocity),
-    ``force_displacement_correlation`` (Pearson; NaN for a constant signal).
-    ``psds``: a dict to receive the Welch PSDs (:func:`signal_psd`) under ``"force"``
-    and ``"displacement"`` (those that could be computed).
+    Arrays (n,): time s, contact force N (along the push direction), structure
+    displacement m and velocity m/s; ``stiffness_N_m``: the mount's k. From the first
+    contact on:
+
+    - ``failure_frequency_Hz`` (:func:`failure_frequency`), ``n_drops``;
+    - ``force_psd_peak_Hz``: dominant Welch frequency of the force (informative only:
+      the build-up and release of the whole sheet's load puts it in the lowest bins);
+    - ``dynamic_displacement_psd_peak_Hz``: dominant Welch frequency of the *dynamic*
+      displacement ``x - F/k``, what the structure does beyond its quasi-static
+      deflection under the current force (the total displacement's spectrum is
+      dominated by that deflection's slow envelope);
+    - ``displacement_amplitude_m`` and ``dynamic_amplitude_m``: half the 5-95 % range of
+      ``x`` and of ``x - F/k``;
+    - ``velocity_ratio``: max |structure velocity| / ice velocity;
+    - ``force_displacement_correlation``: Pearson's r of F and x (NaN: a constant signal).
+
+    ``psds``: a dict to receive the Welch PSDs (:func:`signal_psd`) under ``"force"``,
+    ``"displacement"`` and ``"dynamic_displacement"`` (those that could be computed).
     """
     th = {**DEFAULTS, **dict(thresholds)}
     t = np.asarray(time_s, dtype=float)
@@ -210,10 +230,13 @@ def run_features(time_s, force_N, displacement_m, velocity_m_s, ice_velocity_m_s
     u = np.asarray(velocity_m_s, dtype=float)
     if not (t.shape == f.shape == x.shape == u.shape):
         raise ValueError("time, force, displacement and velocity must have one length")
+    if not stiffness_N_m > 0:
+        raise ValueError(f"structure.stiffness_N_m must be positive, got {stiffness_N_m!r}")
     nan = float("nan")
-    feats = {"failure_frequency_Hz": nan, "n_drops": 0, "force_frequency_Hz": nan,
-             "displacement_frequency_Hz": nan, "displacement_amplitude_m": nan,
-             "velocity_ratio": nan, "force_displacement_correlation": nan}
+    feats = {"failure_frequency_Hz": nan, "n_drops": 0, "force_psd_peak_Hz": nan,
+             "dynamic_displacement_psd_peak_Hz": nan, "displacement_amplitude_m": nan,
+             "dynamic_amplitude_m": nan, "velocity_ratio": nan,
+             "force_displacement_correlation": nan}
     ok = np.isfinite(t) & np.isfinite(f) & np.isfinite(x) & np.isfinite(u)
     t, f, x, u = t[ok], f[ok], x[ok], u[ok]
     touching = np.flatnonzero(f > 0.0)
@@ -221,18 +244,19 @@ def run_features(time_s, force_N, displacement_m, velocity_m_s, ice_velocity_m_s
         return feats
     s = slice(touching[0], None)
     t, f, x, u = t[s], f[s], x[s], u[s]
-    drops = load_drops(t, f, th["drop_fraction"])
-    feats["n_drops"] = int(len(drops))
-    if t[-1] > t[0]:
-        feats["failure_frequency_Hz"] = len(drops) / float(t[-1] - t[0])
+    xd = x - f / stiffness_N_m
+    feats["n_drops"] = int(len(load_drops(t, f, th["drop_fraction"])))
+    feats["failure_frequency_Hz"] = failure_frequency(t, f, th["drop_fraction"])
     spec = {"force": signal_psd(t, f, th["segment_s"]),
-            "displacement": signal_psd(t, x, th["segment_s"])}
+            "displacement": signal_psd(t, x, th["segment_s"]),
+            "dynamic_displacement": signal_psd(t, xd, th["segment_s"])}
     if psds is not None:
         psds.update({k: p for k, p in spec.items() if p is not None})
-    feats["force_frequency_Hz"] = peak_frequency(spec["force"])
-    feats["displacement_frequency_Hz"] = peak_frequency(spec["displacement"])
-    p5, p95 = np.percentile(x, [5, 95])
-    feats["displacement_amplitude_m"] = 0.5 * float(p95 - p5)
+    feats["force_psd_peak_Hz"] = peak_frequency(spec["force"])
+    feats["dynamic_displacement_psd_peak_Hz"] = peak_frequency(spec["dynamic_displacement"])
+    for key, y in (("displacement_amplitude_m", x), ("dynamic_amplitude_m", xd)):
+        p5, p95 = np.percentile(y, [5, 95])
+        feats[key] = 0.5 * float(p95 - p5)
     feats["velocity_ratio"] = float(np.max(np.abs(u))) / float(ice_velocity_m_s)
     if np.std(f) > 0 and np.std(x) > 0:
         feats["force_displacement_correlation"] = float(np.corrcoef(f, x)[0, 1])
@@ -248,15 +272,15 @@ def classify(features: Mapping, natural_frequency: float, thresholds: Mapping) -
     th = {**DEFAULTS, **dict(thresholds)}
     band = th["lockin_frequency_band"]
     r_lo, r_hi = th["lockin_velocity_ratio"]
-    fx = features["displacement_frequency_Hz"]
-    ff = features["force_frequency_Hz"]
+    fx = features["dynamic_displacement_psd_peak_Hz"]
+    ffail = features["failure_frequency_Hz"]
     r = features["velocity_ratio"]
     # NaN comparisons are False: a run without a measurable frequency is never lock-in
-    if (abs(fx / natural_frequency - 1.0) <= band and abs(ff / fx - 1.0) <= band
+    if (abs(fx / natural_frequency - 1.0) <= band and abs(ffail / fx - 1.0) <= band
             and r_lo <= r <= r_hi):
         return "lock-in"
     if (features["n_drops"] >= th["min_drops"]
-            and features["failure_frequency_Hz"] <= th["intermittent_frequency_ratio_max"] * natural_frequency
+            and ffail <= th["intermittent_frequency_ratio_max"] * natural_frequency
             and features["force_displacement_correlation"] >= th["intermittent_correlation_min"]):
         return "intermittent"
     return "continuous"
@@ -270,18 +294,19 @@ SUMMARY_STRUCTURE_COLUMNS = ("structure_displacement_max_m", "structure_velocity
                              "structure_velocity_ratio")
 #: The features of :func:`run_features`, in the order of the vibration table.
 FEATURE_COLUMNS = ("failure_frequency_Hz", "n_drops", "force_psd_peak_Hz",
-                   "displacement_psd_peak_Hz", "displacement_amplitude_m", "velocity_ratio",
-                   "force_displacement_correlation")
+                   "dynamic_displacement_psd_peak_Hz", "displacement_amplitude_m", "dynamic_amplitude_m",
+                   "velocity_ratio", "force_displacement_correlation")
 #: Per-velocity quantities of the regime table: median, 5 % and 95 % over the ok runs.
-REGIME_QUANTITIES = ("displacement_amplitude_m", "velocity_ratio", "failure_frequency_Hz",
-                     "force_psd_peak_Hz", "displacement_psd_peak_Hz")
+REGIME_QUANTITIES = ("displacement_amplitude_m", "dynamic_amplitude_m", "velocity_ratio",
+                     "failure_frequency_Hz", "force_psd_peak_Hz", "dynamic_displacement_psd_peak_Hz")
 #: Columns of ``results/vibration/psd.parquet``.
 PSD_COLUMNS = ["velocity_m_s", "quantity", "unit", "frequency_Hz", "psd_median", "psd_p05",
                "psd_p95", "n_runs"]
 
 
 def settings(cfg: Mapping) -> dict:
-    """The ``vibration:`` section of a resolved config, checked, with ``natural_frequency_Hz``.
+    """The ``vibration:`` section of a resolved config, checked, with ``natural_frequency_Hz``
+    and the mount's ``stiffness_N_m``.
 
     Refused (:class:`ConfigError`, one line) without a ``vibration:`` section, for a
     rigid mount (there is no natural frequency to classify against), and for a
@@ -301,6 +326,7 @@ def settings(cfg: Mapping) -> dict:
         raise ConfigError(f"config key 'vibration.lockin_velocity_ratio' = {[lo, hi]!r} is invalid: "
                           f"allowed [low, high] with low < high")
     th["natural_frequency_Hz"] = natural_frequency_Hz(st["mass_kg"], st["stiffness_N_m"])
+    th["stiffness_N_m"] = float(st["stiffness_N_m"])
     return th
 
 
@@ -333,13 +359,9 @@ def analyse_runs(summary: pd.DataFrame, th: Mapping) -> tuple[pd.DataFrame, dict
             f = h["force_normal_N"].to_numpy()
             x = h["structure_displacement_m"].to_numpy()
             run_psds: dict = {}
-            raw = run_features(t, f, x, h["structure_velocity_m_s"].to_numpy(), v, th, run_psds)
-            feats = {"failure_frequency_Hz": raw["failure_frequency_Hz"], "n_drops": raw["n_drops"],
-                     "force_psd_peak_Hz": raw["force_frequency_Hz"],
-                     "displacement_psd_peak_Hz": raw["displacement_frequency_Hz"],
-                     "displacement_amplitude_m": raw["displacement_amplitude_m"],
-                     "velocity_ratio": raw["velocity_ratio"],
-                     "force_displacement_correlation": raw["force_displacement_correlation"]}
+            raw = run_features(t, f, x, h["structure_velocity_m_s"].to_numpy(), v,
+                               th["stiffness_N_m"], th, run_psds)
+            feats = {c: raw[c] for c in FEATURE_COLUMNS}
             regime = classify(raw, f_n, th)
             for name, p in run_psds.items():
                 psds.setdefault((v, name), []).append(p)
@@ -374,12 +396,13 @@ def regime_table(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def psd_bands(psds: Mapping) -> pd.DataFrame:
-    """Median PSD with its 5-95 % band per velocity and quantity (force N^2/Hz, displacement m^2/Hz).
+    """Median PSD with its 5-95 % band per velocity and quantity (force N^2/Hz; displacement and
+    dynamic displacement ``x - F/k``, m^2/Hz).
 
     Every run of one velocity is put on the frequency grid of its shortest record
     (as :func:`icelattice.spectra.spectrum_bands` does). Columns :data:`PSD_COLUMNS`.
     """
-    units = {"force": "N^2/Hz", "displacement": "m^2/Hz"}
+    units = {"force": "N^2/Hz", "displacement": "m^2/Hz", "dynamic_displacement": "m^2/Hz"}
     frames = []
     for (v, name) in sorted(psds):
         runs = psds[(v, name)]

@@ -4,8 +4,8 @@
 regime; the failure frequency and the dominant force and displacement frequencies with
 the natural frequency; the displacement amplitude; the peak structure velocity over
 the ice velocity with the 1-1.5 lock-in range and Toyama's 1.2). ``plot_psds``: the
-median Welch PSDs of the contact force and of the structure displacement per velocity,
-with their 5-95 % bands and the natural frequency marked.
+median Welch PSDs of the contact force, the structure displacement and its dynamic part
+``x - F/k`` per velocity, with their 5-95 % bands and the natural frequency marked.
 """
 from __future__ import annotations
 
@@ -53,7 +53,7 @@ def plot_regime_map(table: pd.DataFrame, regimes: pd.DataFrame, path) -> Path:
     ax = axes[1]
     for col, mark, name in (("failure_frequency_Hz", "o", "failure (load drops)"),
                             ("force_psd_peak_Hz", "s", "force PSD peak"),
-                            ("displacement_psd_peak_Hz", "^", "displacement PSD peak")):
+                            ("dynamic_displacement_psd_peak_Hz", "^", "dynamic displacement PSD peak")):
         ax.scatter(xs + jitter, ok[col], marker=mark, s=14, alpha=0.7, label=name)
     ax.axhline(f_n, color="k", linestyle="--", linewidth=1, label="natural frequency")
     ax.set_yscale("log")
@@ -65,7 +65,15 @@ def plot_regime_map(table: pd.DataFrame, regimes: pd.DataFrame, path) -> Path:
         sel = (ok["regime"] == r).to_numpy()
         ax.scatter(xs[sel] + jitter[sel], ok["displacement_amplitude_m"].to_numpy()[sel] * 1e3,
                    s=14, color=_REGIME_COLOURS[r], label=r)
-    ax.set_ylabel("displacement amplitude (mm)\n(half the 5-95 % range)")
+    for r in REGIMES:
+        sel = (ok["regime"] == r).to_numpy()
+        ax.scatter(xs[sel] + jitter[sel], ok["dynamic_amplitude_m"].to_numpy()[sel] * 1e3,
+                   s=14, marker="x", color=_REGIME_COLOURS[r])
+    ax.scatter([], [], marker="o", color="0.4", s=14, label="displacement x")
+    ax.scatter([], [], marker="x", color="0.4", s=14, label="dynamic part x - F/k")
+    ax.legend(fontsize=7, loc="upper left")
+    ax.set_yscale("log")
+    ax.set_ylabel("amplitude (mm)\n(half the 5-95 % range)")
 
     ax = axes[3]
     ax.axhspan(1.0, 1.5, color="0.85", label="lock-in range 1-1.5")
@@ -83,11 +91,14 @@ def plot_regime_map(table: pd.DataFrame, regimes: pd.DataFrame, path) -> Path:
 
 
 def plot_psds(bands: pd.DataFrame, natural_frequency_Hz: float, path) -> Path:
-    """Median PSDs of contact force (MN^2/Hz) and structure displacement (mm^2/Hz) per velocity."""
-    fig, axes = plt.subplots(1, 2, figsize=(12.0, 4.8), layout="constrained")
+    """Median PSDs of contact force (MN^2/Hz), structure displacement and dynamic displacement
+    ``x - F/k`` (mm^2/Hz) per velocity, with the natural frequency dashed."""
+    panels = (("force", 1e-12, "MN$^2$/Hz", "contact force"),
+              ("displacement", 1e6, "mm$^2$/Hz", "structure displacement"),
+              ("dynamic_displacement", 1e6, "mm$^2$/Hz", "dynamic displacement x - F/k"))
+    fig, axes = plt.subplots(1, 3, figsize=(16.0, 4.8), layout="constrained")
     colours = _palette(bands["velocity_m_s"].unique()) if len(bands) else {}
-    for ax, (name, scale, unit) in zip(axes, (("force", 1e-12, "MN$^2$/Hz"),
-                                              ("displacement", 1e6, "mm$^2$/Hz"))):
+    for ax, (name, scale, unit, title) in zip(axes, panels):
         sel = bands[(bands["quantity"] == name) & (bands["frequency_Hz"] > 0)]
         for v, g in sel.groupby("velocity_m_s"):
             c = colours[float(v)]
@@ -98,10 +109,11 @@ def plot_psds(bands: pd.DataFrame, natural_frequency_Hz: float, path) -> Path:
         ax.axvline(natural_frequency_Hz, color="k", linestyle="--", linewidth=1,
                    label=f"f$_n$ = {natural_frequency_Hz:.3g} Hz")
         ax.set_xscale("log")
-        ax.set_yscale("log")
+        if len(sel):
+            ax.set_yscale("log")
         ax.set_xlabel("frequency (Hz)")
-        ax.set_ylabel(f"PSD of the {'contact force' if name == 'force' else 'structure displacement'} ({unit})")
-        ax.set_title(f"{name}: median and 5-95 % band per velocity")
-    axes[1].legend(fontsize=7, loc="lower left")
+        ax.set_ylabel(f"PSD ({unit})")
+        ax.set_title(f"{title}: median, 5-95 % band")
+    axes[0].legend(fontsize=7, loc="lower left")
     sns.despine(fig)
     return _save(fig, path)
