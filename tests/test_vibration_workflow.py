@@ -58,3 +58,16 @@ def test_rigid_mount_with_vibration_section_is_refused(repo, tmp_path):
 def test_default_study_has_no_vibration_jobs(repo, tmp_path):
     proc = run_snakemake(repo, tmp_path, "-n", "--configfile", str(repo / "config" / "smoke.yaml"))
     assert "vibration" not in proc.stdout.split("Job stats:")[1]
+
+
+def test_cli_refuses_a_rigid_config_in_one_line(tmp_path, capsys):
+    from icelattice.cli import main
+
+    summary = tmp_path / "summary.parquet"
+    pd.DataFrame({"velocity_m_s": [0.1], "realisation": [0], "seed": [1], "peak_force_N": [1.0],
+                  "time_of_peak_s": [1.0], "status": ["ok"], "run_dir": ["r"]}).to_parquet(summary)
+    code = main(["vibration", "--summary", str(summary), "--out-dir", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1 and "vibration" in err
+    assert not (tmp_path / "out").exists()
