@@ -259,3 +259,16 @@ def test_vibration_section_bad_input(key, value, allowed):
         resolve_config({"vibration": {key: value}})
     msg = str(exc.value)
     assert allowed in msg and (key in msg) and len(msg.strip().splitlines()) <= 2
+
+
+def test_vibration_thresholds_do_not_change_the_runs():
+    # the vibration section only analyses finished runs: it is outside the physics hash,
+    # so a changed threshold reruns the analysis, not the simulations
+    from icelattice.config import config_hash, physics_config, resolve_config
+
+    spring = {"structure": {"mount": "spring", "mass_kg": 1.0e6, "stiffness_N_m": K, "damping_ratio": 0.02}}
+    a = resolve_config(spring | {"vibration": {"drop_fraction": 0.1}})
+    b = resolve_config(spring | {"vibration": {"drop_fraction": 0.2}})
+    assert config_hash(physics_config(a)) == config_hash(physics_config(b))
+    assert config_hash(physics_config(a)) == config_hash(physics_config(resolve_config(spring)))
+    assert config_hash(a) != config_hash(b)  # the whole config (the analysis' input) differs
