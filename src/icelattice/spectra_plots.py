@@ -35,6 +35,6 @@ def plot_force_spectra(bands: pd.DataFrame, fit: Mapping, path) -> Path:
     ax.set_yscale("log")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("PSD of the contact force (MN$^2$/Hz)")
-    ax.set_title("Contact-force spectra on the rigid wall: median and 5-95 % band per velocity")
+    ax.set_title("Contact-force spectra: median and 5-95 % band per velocity")
     ax.legend(fontsize=8, loc="lower left")
     return _save(fig, path)
