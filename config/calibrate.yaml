@@ -4,10 +4,12 @@
 # written out with its schema default (src/icelattice/data/config.schema.yaml).
 # Put measured data in `targets` (one row per study velocity; a missing velocity is refused).
 #
-# Which keys: those the sensitivity study ranks first (README, "Sensitivity and calibration";
-# to be confirmed by its production run: the lip contact distance and the weak-element keys set
-# the force level in the hand calibration). Ranges as in config/sensitivity.yaml, the lip
-# distance narrowed to where the face does not collapse.
+# Which keys: the continuous keys the sensitivity study's Morris screening ranks first
+# (results/sensitivity/summary.md, README "Sensitivity and calibration", 8 trajectories on the
+# paper scene): lip_distance_factor (1st), weak_fraction (3rd), weak_cluster_radius_m (4th),
+# lip_stiffness_factor (5th; 3rd with the first 4 trajectories). The 2nd, sheet.orientation, is
+# a discrete choice of the lattice, held at the paper's (the main config's) here. Ranges as in
+# config/sensitivity.yaml, the lip distance narrowed to where the face does not collapse.
 #
 # Cost (measured like config/sensitivity.yaml: 11 s per point and sheet over the 5 velocities
 # at explicit T_crit/5): waves 24 + 12 + 12 = 48 points x 3 sheets x 11 s = 1,600 job-s, about
@@ -19,9 +21,9 @@ calibrate:
   sheets: 3                       # common sheets per point and velocity (V_ensemble needs >= 2)
   parameters:
     contact.lip_distance_factor: [0.97, 1.0]
-    material.weak_factor: [0.05, 0.5]
+    material.weak_fraction: [0.05, 0.2]
     material.weak_cluster_radius_m: [0.0, 10.0]
-    material.cov_strength: [0.05, 0.3]
+    contact.lip_stiffness_factor: [0.3, 3.0]
   fixed: {solver.integrator: explicit, solver.dt_factor: 0.2, solver.explicit_dt_cap: 0.9}   # the cheap setting
   targets:                        # Table 2 (one realisation per velocity in the paper)
     - {velocity_m_s: 0.1, peak_force_N: 1.898e+6, time_of_peak_s: 3.43}

@@ -221,9 +221,9 @@ properties:
         additionalProperties: {type: array}
         default:
           contact.lip_distance_factor: [0.97, 1.0]
-          material.weak_factor: [0.05, 0.5]
+          material.weak_fraction: [0.05, 0.2]
           material.weak_cluster_radius_m: [0.0, 10.0]
-          material.cov_strength: [0.05, 0.3]
+          contact.lip_stiffness_factor: [0.3, 3.0]
       fixed:
         type: object
         description: "config keys fixed at every wave's design point (the cheap solver setting, capped at 0.9 x each lattice's stability limit)"
