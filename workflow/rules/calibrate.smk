@@ -151,6 +151,12 @@ use rule sample as calibrate_confirm_sample with:
         first=lambda w: conf_batch(w)[0],
         n=lambda w: conf_batch(w)[1],
         physics_key="calibration best point",
+    # the sample/simulate rules' priority and runtime count the study's batches: these are
+    # the confirmation's (calibrate.confirmation.batch_size)
+    priority: conf_priority
+    resources:
+        mem_mb=1000,
+        runtime=conf_sample_runtime_min,
     log:
         f"{RESULTS}/logs/calibration/confirmation/sample_v{{vi}}_b{{b}}.log",
     benchmark:
@@ -165,6 +171,10 @@ use rule simulate as calibrate_confirm_simulate with:
         f"{CONF_DIR}/runs/v{{vi}}_b{{b}}/summary.parquet",
     params:
         physics_key="calibration best point",
+    priority: conf_priority
+    resources:
+        mem_mb=2000,
+        runtime=conf_simulate_runtime_min,
     log:
         f"{RESULTS}/logs/calibration/confirmation/simulate_v{{vi}}_b{{b}}.log",
     benchmark:

@@ -132,6 +132,19 @@ def conf_batch(wildcards):
     return CONF_BATCHES[b]
 
 
+def conf_priority(wildcards):
+    """batch_priority of a confirmation batch (its own batch size, not the study's)."""
+    return int(round(conf_batch(wildcards)[1] * end_time(CFG, VELOCITIES[int(wildcards.vi)])))
+
+
+def conf_sample_runtime_min(wildcards):
+    return int(5 + conf_batch(wildcards)[1])
+
+
+def conf_simulate_runtime_min(wildcards):
+    return int(5 + conf_batch(wildcards)[1] * STUDY["runtime_min_per_realisation"])
+
+
 def conf_runs(wildcards=None):
     return [f"{CONF_DIR}/runs/{icestudy.batch_id(vi, b)}/summary.parquet"
             for vi in range(len(VELOCITIES)) for b in range(len(CONF_BATCHES))]
@@ -187,6 +200,15 @@ def ss_batch(wildcards):
     if not (0 <= int(wildcards.vi) < len(VELOCITIES)) or not (0 <= b < len(SS_BATCHES)):
         raise WorkflowError(f"settings_statistics job v{wildcards.vi}_b{b} is outside the study")
     return SS_BATCHES[b]
+
+
+def ss_priority(wildcards):
+    """batch_priority of a settings_statistics sheet batch (settings_statistics.sheets_per_job)."""
+    return int(round(ss_batch(wildcards)[1] * end_time(CFG, VELOCITIES[int(wildcards.vi)])))
+
+
+def ss_sample_runtime_min(wildcards):
+    return int(5 + ss_batch(wildcards)[1])
 
 
 def ss_set_args(wildcards):

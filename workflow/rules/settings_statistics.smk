@@ -56,6 +56,11 @@ use rule sample as settings_statistics_sample with:
         first=lambda w: ss_batch(w)[0],
         n=lambda w: ss_batch(w)[1],
         physics_key="settings_statistics sheets",
+    # the sample rule's priority and runtime count the study's batches: these are ours
+    priority: ss_priority
+    resources:
+        mem_mb=1000,
+        runtime=ss_sample_runtime_min,
     log:
         f"{RESULTS}/logs/settings_statistics/sample_v{{vi}}_b{{b}}.log",
     benchmark:
