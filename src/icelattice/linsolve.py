@@ -206,6 +206,29 @@ def precondition(dinv, pairs, pblk, order, n_act, r, z):
     return rz + _pair_sweeps(dinv, pairs, pblk, order, n_act, r, z)
 
 
+@njit(inline="always")
+def cg_update(x, r, z, p, q, dinv, alpha):
+    """One CG update of the node unknowns: ``x += alpha p``, ``r -= alpha q``,
+    ``z = D^-1 r`` (2x2 blocks, dinv (N, 3)); returns ``(r.r, r.z)``. Shared by
+    :func:`pcg_pairs` and the bordered system of :mod:`icelattice.contact.mount`."""
+    rnorm2 = 0.0
+    rz = 0.0
+    for i in range(x.shape[0]):
+        x[i, 0] += alpha * p[i, 0]
+        x[i, 1] += alpha * p[i, 1]
+        r0 = r[i, 0] - alpha * q[i, 0]
+        r1 = r[i, 1] - alpha * q[i, 1]
+        r[i, 0] = r0
+        r[i, 1] = r1
+        rnorm2 += r0 * r0 + r1 * r1
+        z0 = dinv[i, 0] * r0 + dinv[i, 1] * r1
+        z1 = dinv[i, 1] * r0 + dinv[i, 2] * r1
+        z[i, 0] = z0
+        z[i, 1] = z1
+        rz += r0 * z0 + r1 * z1
+    return rnorm2, rz
+
+
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def pcg_pairs(diag, off, elements, pairs, pblk, order, n_act, ctype, cnorm, b, x, tol,
               max_iter, r, z, p, q, dinv):
@@ -259,21 +282,7 @@ def pcg_pairs(diag, off, elements, pairs, pblk, order, n_act, ctype, cnorm, b, x
         if not pq > 0.0:
             return -1, np.sqrt(rnorm2 / bnorm2)
         alpha = rz / pq
-        rnorm2 = 0.0
-        rz_new = 0.0
-        for i in range(n):
-            x[i, 0] += alpha * p[i, 0]
-            x[i, 1] += alpha * p[i, 1]
-            r0 = r[i, 0] - alpha * q[i, 0]
-            r1 = r[i, 1] - alpha * q[i, 1]
-            r[i, 0] = r0
-            r[i, 1] = r1
-            rnorm2 += r0 * r0 + r1 * r1
-            z0 = dinv[i, 0] * r0 + dinv[i, 1] * r1
-            z1 = dinv[i, 1] * r0 + dinv[i, 2] * r1
-            z[i, 0] = z0
-            z[i, 1] = z1
-            rz_new += r0 * z0 + r1 * z1
+        rnorm2, rz_new = cg_update(x, r, z, p, q, dinv, alpha)
         if rnorm2 <= thresh:
             return it, np.sqrt(rnorm2 / bnorm2)
         rz_new += _pair_sweeps(dinv, pairs, pblk, order, n_act, r, z)

@@ -43,8 +43,8 @@ from numba import njit
 from .._numba import FASTMATH
 from ..assembly import matvec
 from ..constants import FREE, FULLY_FIXED, SLIP, STICK, UNCONSTRAINED
-from ..linsolve import _pair_matvec, _pair_sweeps, block_jacobi, project
-from .structure import gap_to_segments
+from ..linsolve import _pair_matvec, _pair_sweeps, block_jacobi, cg_update, project
+from .structure import contact_multipliers, gap_to_segments
 
 U, W, A, W_DAMP, DU = 0, 1, 2, 3, 4
 
@@ -301,15 +301,7 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
         i = cand[k]
         if state[i] == FREE:
             continue
-        s = seg[i]
-        nx = normals[s, 0]
-        ny = normals[s, 1]
-        tx = -ny
-        ty = nx
-        lx = mass[i] * a[i, 0] - f[i, 0]
-        ly = mass[i] * a[i, 1] - f[i, 1]
-        ln = lx * nx + ly * ny
-        lt = lx * tx + ly * ty
+        nx, ny, tx, ty, ln, lt = contact_multipliers(i, seg[i], normals, mass, a, f)
         if state[i] == SLIP:
             lt = -mu * max(ln, 0.0) * slip_sign[i]
         if ln < 0.0:
@@ -534,22 +526,10 @@ def pcg_bordered(diag, off, elements, pairs, pblk, order, n_act, ctype, cnorm, b
             alpha = rz / pq
             xs_ += alpha * ps
             rs -= alpha * qs
-            rnorm2 = rs * rs
             zs = dinv_s * rs
-            rz_new = rs * zs
-            for i in range(n):
-                x[i, 0] += alpha * p[i, 0]
-                x[i, 1] += alpha * p[i, 1]
-                r0 = r[i, 0] - alpha * q[i, 0]
-                r1 = r[i, 1] - alpha * q[i, 1]
-                r[i, 0] = r0
-                r[i, 1] = r1
-                rnorm2 += r0 * r0 + r1 * r1
-                z0 = dinv[i, 0] * r0 + dinv[i, 1] * r1
-                z1 = dinv[i, 1] * r0 + dinv[i, 2] * r1
-                z[i, 0] = z0
-                z[i, 1] = z1
-                rz_new += r0 * z0 + r1 * z1
+            rnorm2, rz_new = cg_update(x, r, z, p, q, dinv, alpha)
+            rnorm2 += rs * rs
+            rz_new += rs * zs
             if rnorm2 <= thresh:
                 it_done = it
                 break

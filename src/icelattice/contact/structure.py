@@ -176,6 +176,20 @@ def friction_forces(cand, n_cand, state, seg, normals, slip_sign, lam_n, mu, f_e
         f_ext[i, 1] += ft * ty
 
 
+@njit(inline="always")
+def contact_multipliers(i, s, normals, mass, a, f):
+    """Node i on segment s: ``(nx, ny, tx, ty, ln, lt)``, the segment's normal and tangent
+    and the normal / tangential components of ``m a - f`` (the contact multipliers of the
+    step, N), eqs. 8-15; shared by the rigid and the moving structure's contact update."""
+    nx = normals[s, 0]
+    ny = normals[s, 1]
+    tx = -ny
+    ty = nx
+    lx = mass[i] * a[i, 0] - f[i, 0]
+    ly = mass[i] * a[i, 1] - f[i, 1]
+    return nx, ny, tx, ty, lx * nx + ly * ny, lx * tx + ly * ty
+
+
 @njit(cache=True)
 def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n,
                     segments, normals, mu, depth, out):
@@ -244,15 +258,7 @@ def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n
             fn_tot += lam_n[i]
             nc += 1
             continue
-        s = seg[i]
-        nx = normals[s, 0]
-        ny = normals[s, 1]
-        tx = -ny
-        ty = nx
-        lx = mass[i] * a[i, 0] - f[i, 0]
-        ly = mass[i] * a[i, 1] - f[i, 1]
-        ln = lx * nx + ly * ny
-        lt = lx * tx + ly * ty
+        nx, ny, tx, ty, ln, lt = contact_multipliers(i, seg[i], normals, mass, a, f)
         if state[i] == SLIP:
             # Coulomb (12): |lambda_t| = mu lambda_n with the new multiplier; this is
             # also the friction applied during the next step
