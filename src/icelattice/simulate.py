@@ -111,7 +111,9 @@ class _Progress:
 
 def make_integrator(scene: Scene, model: Model):
     if scene.integrator == "explicit":
-        return Explicit(model, scene.dt_s, dt_limit=scene.dt_limit_s)
+        if scene.dt_limit_s is not None:  # computed by scene.capped_explicit_step
+            return Explicit(model, scene.dt_s, dt_limit=scene.dt_limit_s)
+        return Explicit(model, scene.dt_s)
     if scene.integrator in ("hht", "hht-newton"):
         return HHT(model, scene.dt_s, scene.alpha, newton=scene.integrator == "hht-newton",
                    cg_tol=scene.cg_tol, cg_max_iter=scene.cg_max_iter,
