@@ -27,20 +27,26 @@ from .constants import FULLY_FIXED, UNCONSTRAINED
 from .assembly import matvec, sub_coupling
 
 
+@njit(inline="always")
+def project_row(y, i, ctype, cnorm):
+    """Zero the constrained components of row i of y (N, 2) in place."""
+    t = ctype[i]
+    if t == UNCONSTRAINED:
+        return
+    if t == FULLY_FIXED:
+        y[i, 0] = 0.0
+        y[i, 1] = 0.0
+    else:
+        d = y[i, 0] * cnorm[i, 0] + y[i, 1] * cnorm[i, 1]
+        y[i, 0] -= d * cnorm[i, 0]
+        y[i, 1] -= d * cnorm[i, 1]
+
+
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def project(y, ctype, cnorm):
     """Zero the constrained components of y (N, 2) in place."""
     for i in range(y.shape[0]):
-        t = ctype[i]
-        if t == UNCONSTRAINED:
-            continue
-        if t == FULLY_FIXED:
-            y[i, 0] = 0.0
-            y[i, 1] = 0.0
-        else:
-            d = y[i, 0] * cnorm[i, 0] + y[i, 1] * cnorm[i, 1]
-            y[i, 0] -= d * cnorm[i, 0]
-            y[i, 1] -= d * cnorm[i, 1]
+        project_row(y, i, ctype, cnorm)
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)

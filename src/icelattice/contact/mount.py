@@ -42,8 +42,8 @@ from numba import njit
 
 from .._numba import FASTMATH
 from ..assembly import matvec
-from ..constants import FREE, FULLY_FIXED, SLIP, STICK, UNCONSTRAINED
-from ..linsolve import _pair_matvec, _pair_sweeps, block_jacobi, cg_update, project
+from ..constants import FREE, SLIP, STICK
+from ..linsolve import _pair_matvec, _pair_sweeps, block_jacobi, cg_update, project, project_row
 from .structure import contact_multipliers, gap_to_segments
 
 U, W, A, W_DAMP, DU = 0, 1, 2, 3, 4
@@ -418,17 +418,7 @@ def _gather(idx, c, nb, y):
 def _project_rows(idx, nb, ctype, cnorm, y):
     """:func:`icelattice.linsolve.project` on the rows ``idx[:nb]`` of y only."""
     for k in range(nb):
-        i = idx[k]
-        t = ctype[i]
-        if t == UNCONSTRAINED:
-            continue
-        if t == FULLY_FIXED:
-            y[i, 0] = 0.0
-            y[i, 1] = 0.0
-        else:
-            d = y[i, 0] * cnorm[i, 0] + y[i, 1] * cnorm[i, 1]
-            y[i, 0] -= d * cnorm[i, 0]
-            y[i, 1] -= d * cnorm[i, 1]
+        project_row(y, idx[k], ctype, cnorm)
 
 
 @njit(inline="always")
