@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from _workflow import run_target
+from _workflow import job_counts, run_target
 from _workflow import run_snakemake as snakemake
 
 from icelattice.calibration.emulator import Emulator
@@ -179,6 +179,18 @@ def test_bad_calibrate_config_fails_in_one_line_before_any_job(repo, tmp_path):
     err = [ln for ln in (proc.stdout + proc.stderr).splitlines() if "icelattice workflow:" in ln]
     assert len(err) == 1 and "calibrate.targets" in err[0] and "0.2 m/s" in err[0], proc.stderr
     assert "Traceback" not in proc.stderr and not (tmp_path / "results").exists()
+
+
+def test_dry_run_of_a_fresh_calibration_plans_the_first_wave(repo, tmp_path):
+    """``snakemake -n calibrate`` before any wave has run: the analyse (and later design)
+    jobs wait for a checkpoint, so they have no named inputs yet; the plan must still print
+    (it failed on ``{input.designs}``)."""
+    proc = snakemake(repo, tmp_path, "-n", "calibrate", "--configfile",
+                     str(repo / "config" / "calibrate_smoke.yaml"))
+    counts = job_counts(proc.stdout)
+    assert counts["calibrate_design"] == 1 and counts["calibrate_analyse"] == 1, proc.stdout
+    assert "will result in alteration of the DAG" in proc.stdout
+    assert not (tmp_path / "results").exists()
 
 
 def test_other_velocities_refuse_only_the_calibrate_target(repo, tmp_path):

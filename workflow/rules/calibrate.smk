@@ -62,11 +62,14 @@ checkpoint calibrate_design:
         f"{CAL_DIR}/design_w{{wave}}.parquet",
     log:
         f"{RESULTS}/logs/calibration/design_w{{wave}}.log",
+    params:
+        designs=cal_listed_designs,
+        tables=cal_listed_tables,
     conda:
         "../envs/icelattice.yaml"
     shell:
         "icelattice calibrate-design --config {input.cfg} --wave {wildcards.wave} "
-        "--designs {input.designs} --runs {input.tables} --out {output} > {log} 2>&1"
+        "--designs {params.designs} --runs {params.tables} --out {output} > {log} 2>&1"
 
 
 rule calibrate_run:
@@ -110,11 +113,13 @@ rule calibrate_analyse:
         f"{RESULTS}/logs/calibration/analyse.log",
     params:
         out_dir=lambda w, output: os.path.dirname(output.waves),
+        designs=cal_listed_designs,
+        tables=cal_listed_tables,
     conda:
         "../envs/icelattice.yaml"
     shell:
-        "icelattice calibrate-analyse --config {input.cfg} --designs {input.designs} "
-        "--runs {input.tables} --out-dir {params.out_dir} > {log} 2>&1"
+        "icelattice calibrate-analyse --config {input.cfg} --designs {params.designs} "
+        "--runs {params.tables} --out-dir {params.out_dir} > {log} 2>&1"
 
 
 rule calibrate_plots:

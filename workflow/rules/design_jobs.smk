@@ -121,6 +121,18 @@ def cal_all_inputs(wildcards):
     return cal_inputs_before(CAL["waves"])
 
 
+def cal_listed_designs(wildcards, input):
+    """The job's design files (input ``designs``), space-separated. A job whose inputs wait
+    for a checkpoint has no named inputs yet: ``snakemake -n`` then prints none instead of
+    failing on ``{input.designs}``."""
+    return " ".join(getattr(input, "designs", []))
+
+
+def cal_listed_tables(wildcards, input):
+    """The job's run tables (input ``tables``), space-separated; see cal_listed_designs."""
+    return " ".join(getattr(input, "tables", []))
+
+
 def cal_run_runtime(wildcards):
     return int(5 + (int(wildcards.last) - int(wildcards.first) + 1) * CAL["runtime_min_per_point"])
 
