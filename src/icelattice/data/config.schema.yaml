@@ -279,7 +279,7 @@ properties:
     additionalProperties: false
     description: "solver settings judged by the error of the study's statistics: N common sheets per velocity at each setting and the reference"
     properties:
-      sheets: {type: integer, minimum: 2, maximum: 100000, default: 50, description: "common sheets per velocity (the study's realisations 0..N-1)"}
+      sheets: {type: integer, minimum: 2, maximum: 100000, default: 30, description: "common sheets per velocity (the study's realisations 0..N-1)"}
       sheets_per_job: {type: integer, minimum: 1, maximum: 100000, default: 5}
       reference: {type: object, default: {solver.integrator: explicit, solver.dt_factor: 0.0125}, description: "the reference setting (config keys)"}
       settings:
@@ -291,7 +291,6 @@ properties:
           explicit_dt0.2: {solver.integrator: explicit, solver.dt_factor: 0.2}
           explicit_dt0.1: {solver.integrator: explicit, solver.dt_factor: 0.1}
           hht_dt0.1: {solver.integrator: hht, solver.dt_factor: 0.1}
-          hht_dt0.2: {solver.integrator: hht, solver.dt_factor: 0.2}
       targets: {type: array, minItems: 1, items: {type: number, exclusiveMinimum: 0, maximum: 1}, default: [0.01, 0.05, 0.2], description: "error targets of the median peak force (fractions) for the recommendation table"}
       bootstrap: {type: integer, minimum: 10, maximum: 1000000, default: 2000}
       seed: {type: integer, minimum: 0, default: 2008, description: "bootstrap seed"}
