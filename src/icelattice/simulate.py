@@ -138,7 +138,7 @@ def initial_state(scene: Scene, model: Model, x0=None, v0=None) -> State:
 
 def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
              raise_on_divergence: bool = True, n_steps: int | None = None,
-             observer=None, mount0=None) -> Result:
+             observer=None, mount0=None, compiled: bool | None = None) -> Result:
     """Integrate ``scene`` to its end time (or ``n_steps``); see the module docstring.
 
     ``x0, v0`` (N, 2) override the initial positions/velocities (tests use them
@@ -148,6 +148,13 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     (contact sets updated, before the divergence checks); tests use it to look
     at every step's contact state. It must not change the state. ``mount0 = (u0, w0)``
     (m, m/s) is the initial state of a spring-mounted structure (default at rest).
+
+    ``compiled``: the explicit integrator with a rigid structure and no ``observer``
+    steps in its compiled loop (:mod:`icelattice.integrators.explicit_loop`; Python
+    is entered only for snapshots, log lines, the progress bar and the end), which
+    gives the same bits as the Python loop here. None (default): the compiled loop
+    where it applies; False: the Python loop always (the reference); True: the
+    compiled loop, or a ValueError where it does not apply.
     """
     t_setup = time.perf_counter()
     model = Model(scene, implicit=scene.integrator != "explicit")
@@ -220,95 +227,110 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     record(0, 0, 0.0, 0.0, 0)
     snapshots.append((0, 0.0, s.x.copy()))
     row = 1
+    loop = None
+    if compiled is not False and observer is None and hasattr(integ, "compiled_loop"):
+        loop = integ.compiled_loop(s, terms, dict(
+            acc=acc, e0=e0, energy_floor=energy_floor, x_old=x_old, reaction_old=reaction_old,
+            peak_x=peak_x, hist=hist, row=row, x_edge0=x_edge0, applied=applied,
+            n_steps=n_steps, record_every=rec_every))
+    if compiled and loop is None:
+        raise ValueError(f"simulate(compiled=True): no compiled loop for integrator "
+                         f"{scene.integrator!r}" + (" with an observer" if observer else "")
+                         + (" with a spring-mounted structure" if mnt is not None else ""))
+    if loop is not None:
+        loop.advance(0)  # dispatch now (numba cache load or compile), not in the timed loop
     status, error = "ok", ""
     t_loop = time.perf_counter()
     step = 0
     try:
-        for step in range(1, n_steps + 1):
-            try:
-                terms = integ.step(s, step, terms)
-            except SolverDivergence as exc:
-                finite = bool(np.isfinite(s.x).all() and np.isfinite(s.v).all()
-                              and np.isfinite(s.a).all())
-                raise SimulationDiverged(step, s.t + dt, "non-finite state (NaN or inf)" if not finite
-                                         else f"the implicit solve failed: {exc}") from None
-            # energy books for the step just taken
-            acc["damp"] += (0.5 * (p_damp_old + terms.damping_W) * dt
-                            if scene.integrator != "explicit" else terms.damping_W * dt)
-            acc["frac"] += terms.fracture_J
-            # edge reactions (a = 0 there) and applied forces; friction as applied
-            work, fric = step_books(s.x, x_old, s.f, reaction_old, model.pushed,
-                                    model.friction_applied, model.f_broken,
-                                    model.has_broken_force, applied, has_applied)
-            acc["work"] += work
-            acc["fric"] += fric
-            p_damp_old = terms.damping_W
-            # structure contact: multipliers, active sets, new contacts
-            model.refresh_candidates(s.x)
-            out = model.update_contacts(s)
-            fnorm, ftan, pen, imp, stick, nc = out
-            acc["impact"] += imp
-            acc["fric"] += stick
-            if pen > max_pen:
-                max_pen = pen
-            if imp or stick:
-                x_old[:] = s.x
-            integ.after_contact(s)
-            if observer is not None:
-                observer(step, s, model)
-            if fnorm > peak_force:
-                peak_force, peak_time, peak_step = float(fnorm), s.t, step
-                peak_x[:] = s.x
-            # divergence checks: NaN, and energy the integrator created (the residual)
-            ke_now = kinetic_energy(s.v, model.mass)
-            mech = ke_now + terms.strain_J
-            dissipated = acc["damp"] + acc["fric"] + acc["frac"] + acc["impact"]
-            if mnt is not None:
-                e_s, d_s = mount_energies(mnt.q, mnt.books, mnt.mass_kg, mnt.stiffness_N_m)
-                mech += e_s
-                dissipated += d_s
-                u_max = max(u_max, abs(mnt.q[0]))
-                w_max = max(w_max, abs(mnt.q[1]))
-            if not math.isfinite(mech) or not math.isfinite(fnorm):
-                raise SimulationDiverged(step, s.t, "non-finite state (NaN or inf)")
-            energy_in = e0 + max(acc["work"], 0.0)
-            resid = mech + dissipated - (e0 + acc["work"])
-            if resid > scene.energy_tolerance * energy_in + energy_floor:
-                raise SimulationDiverged(
-                    step, s.t, f"energy residual {resid:.4e} J (energy the integrator "
-                    f"created) exceeds solver.energy_tolerance = {scene.energy_tolerance:g} "
-                    f"of the energy put in, {energy_in:.4e} J")
-            if mech > (1.0 + scene.energy_tolerance) * energy_in + energy_floor:
-                # more energy than was put in, whatever the books say (e.g. a dashpot
-                # booked as negative damping pumping energy in)
-                raise SimulationDiverged(
-                    step, s.t, f"mechanical energy {mech:.4e} J exceeds the energy put in "
-                    f"{energy_in:.4e} J by more than solver.energy_tolerance = "
-                    f"{scene.energy_tolerance:g}")
-            if step % rec_every == 0 or step == n_steps:
-                record(row, step, fnorm, ftan, nc)
-                row += 1
-            if step in snap_steps:
-                snapshots.append((step, s.t, s.x.copy()))
-            if step % thermo_every == 0 or step == n_steps:
-                r = hist[row - 1]
-                log.append(f"{step:>8d} {s.t:>9.4f} {fnorm:>11.4e} {model.n_broken:>7d} "
-                           f"{ke_now:>10.3e} {terms.strain_J:>10.3e} {acc['work']:>10.3e} "
-                           f"{r[HISTORY_COLUMNS.index('energy_residual_J')]:>10.3e} "
-                           f"{integ.cg_iterations + integ.newton_iterations:>6d}")
-            bar(step, f"t={s.t:.3f}s F={fnorm / 1e6:.3f}MN broken={model.n_broken}")
+        if loop is not None:
+            _run_compiled(loop, n_steps, thermo_every, snap_steps, snapshots, log, bar, scene)
+        else:
+            for step in range(1, n_steps + 1):
+                try:
+                    terms = integ.step(s, step, terms)
+                except SolverDivergence as exc:
+                    finite = bool(np.isfinite(s.x).all() and np.isfinite(s.v).all()
+                                  and np.isfinite(s.a).all())
+                    raise SimulationDiverged(step, s.t + dt, "non-finite state (NaN or inf)" if not finite
+                                             else f"the implicit solve failed: {exc}") from None
+                # energy books for the step just taken
+                acc["damp"] += (0.5 * (p_damp_old + terms.damping_W) * dt
+                                if scene.integrator != "explicit" else terms.damping_W * dt)
+                acc["frac"] += terms.fracture_J
+                # edge reactions (a = 0 there) and applied forces; friction as applied
+                work, fric = step_books(s.x, x_old, s.f, reaction_old, model.pushed,
+                                        model.friction_applied, model.f_broken,
+                                        model.has_broken_force, applied, has_applied)
+                acc["work"] += work
+                acc["fric"] += fric
+                p_damp_old = terms.damping_W
+                # structure contact: multipliers, active sets, new contacts
+                model.refresh_candidates(s.x)
+                out = model.update_contacts(s)
+                fnorm, ftan, pen, imp, stick, nc = out
+                acc["impact"] += imp
+                acc["fric"] += stick
+                if pen > max_pen:
+                    max_pen = pen
+                if imp or stick:
+                    x_old[:] = s.x
+                integ.after_contact(s)
+                if observer is not None:
+                    observer(step, s, model)
+                if fnorm > peak_force:
+                    peak_force, peak_time, peak_step = float(fnorm), s.t, step
+                    peak_x[:] = s.x
+                # divergence checks: NaN, and energy the integrator created (the residual)
+                ke_now = kinetic_energy(s.v, model.mass)
+                mech = ke_now + terms.strain_J
+                dissipated = acc["damp"] + acc["fric"] + acc["frac"] + acc["impact"]
+                if mnt is not None:
+                    e_s, d_s = mount_energies(mnt.q, mnt.books, mnt.mass_kg, mnt.stiffness_N_m)
+                    mech += e_s
+                    dissipated += d_s
+                    u_max = max(u_max, abs(mnt.q[0]))
+                    w_max = max(w_max, abs(mnt.q[1]))
+                if not math.isfinite(mech) or not math.isfinite(fnorm):
+                    raise SimulationDiverged(step, s.t, "non-finite state (NaN or inf)")
+                energy_in = e0 + max(acc["work"], 0.0)
+                resid = mech + dissipated - (e0 + acc["work"])
+                if resid > scene.energy_tolerance * energy_in + energy_floor:
+                    raise SimulationDiverged(step, s.t, _residual_reason(resid, energy_in, scene))
+                if mech > (1.0 + scene.energy_tolerance) * energy_in + energy_floor:
+                    # more energy than was put in, whatever the books say (e.g. a dashpot
+                    # booked as negative damping pumping energy in)
+                    raise SimulationDiverged(step, s.t, _mechanical_reason(mech, energy_in, scene))
+                if step % rec_every == 0 or step == n_steps:
+                    record(row, step, fnorm, ftan, nc)
+                    row += 1
+                if step in snap_steps:
+                    snapshots.append((step, s.t, s.x.copy()))
+                if step % thermo_every == 0 or step == n_steps:
+                    log.append(_thermo_line(step, s.t, fnorm, model.n_broken, ke_now,
+                                            terms.strain_J, acc["work"], hist[row - 1],
+                                            integ.cg_iterations + integ.newton_iterations))
+                bar(step, f"t={s.t:.3f}s F={fnorm / 1e6:.3f}MN broken={model.n_broken}")
     except SimulationDiverged as exc:
+        if loop is not None:
+            step = loop.step
         if raise_on_divergence:
             raise
         status, error = "diverged", str(exc)
         log.append(f"DIVERGED: {exc}")
     except Exception as exc:  # solver failures become a failed, recorded run
+        if loop is not None:
+            step = loop.step
         if raise_on_divergence:
             raise
         status, error = "failed", f"{type(exc).__name__}: {exc}"
         log.append(f"FAILED at step {step}: {error}")
     runtime = time.perf_counter() - t_loop
     bar.close()
+    if loop is not None:
+        step, row = loop.step, loop.row
+        peak_force, peak_time = loop.value("peak"), loop.value("peak_t")
+        peak_step, max_pen = loop.peak_step, loop.value("max_pen")
     steps_done = step if status == "ok" else step - 1
     history = pd.DataFrame(hist[:row], columns=HISTORY_COLUMNS)
     for col in ("step", "n_contacts", "n_broken", "n_lip_contacts", "solver_iterations"):
@@ -338,6 +360,68 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
                f"energy residual {summary['energy_residual_J']:.4e} J "
                f"({100 * summary['energy_residual_rel']:.3f} % of the work)")
     return Result(history, breaks, snap, summary, log, status, error)
+
+
+def _run_compiled(loop, n_steps, thermo_every, snap_steps, snapshots, log, bar, scene):
+    """Drive the compiled loop to ``n_steps``: it returns to Python for each snapshot, log
+    line and progress-bar tick (a step budget of about 0.25 s per call, on a terminal
+    only); a divergence raises :class:`SimulationDiverged` as the Python loop does."""
+    from .integrators import explicit_loop as el
+
+    snaps = sorted(q for q in snap_steps if q >= 1)
+    budget = n_steps if bar.bar is None else 16
+    step = done = 0
+    hist = loop.hist
+    s = loop.s
+    while step < n_steps:
+        stop = min(n_steps, step + budget, (step // thermo_every + 1) * thermo_every)
+        for q in snaps:
+            if q > step:
+                stop = min(stop, q)
+                break
+        t0 = time.monotonic()
+        code = loop.advance(stop)
+        step = loop.step
+        if code != el.REACHED:
+            if code == el.NON_FINITE:
+                reason = "non-finite state (NaN or inf)"
+            elif code == el.RESIDUAL:
+                reason = _residual_reason(loop.value("resid"), loop.value("energy_in"), scene)
+            else:
+                reason = _mechanical_reason(loop.value("mech"), loop.value("energy_in"), scene)
+            raise SimulationDiverged(step, s.t, reason)
+        if step in snap_steps:
+            snapshots.append((step, s.t, s.x.copy()))
+        if step % thermo_every == 0 or step == n_steps:
+            log.append(_thermo_line(step, s.t, loop.value("fnorm"), loop.n_broken,
+                                    loop.value("ke"), loop.value("strain"), loop.value("work"),
+                                    hist[loop.row - 1],
+                                    loop.integ.cg_iterations + loop.integ.newton_iterations))
+        if bar.bar is not None:
+            bar(step, f"t={s.t:.3f}s F={loop.value('fnorm') / 1e6:.3f}MN "
+                      f"broken={loop.n_broken}")
+            took = time.monotonic() - t0
+            if took > 0.0:  # about 0.25 s of stepping per call
+                budget = max(1, min(n_steps, int(0.25 * (step - done) / took)))
+        done = step
+
+
+def _thermo_line(step, t, fnorm, n_broken, ke, strain, work, hist_row, iters) -> str:
+    """One row of run.log's thermo table."""
+    return (f"{step:>8d} {t:>9.4f} {fnorm:>11.4e} {n_broken:>7d} {ke:>10.3e} {strain:>10.3e} "
+            f"{work:>10.3e} {hist_row[HISTORY_COLUMNS.index('energy_residual_J')]:>10.3e} "
+            f"{iters:>6d}")
+
+
+def _residual_reason(resid, energy_in, scene) -> str:
+    return (f"energy residual {resid:.4e} J (energy the integrator created) exceeds "
+            f"solver.energy_tolerance = {scene.energy_tolerance:g} of the energy put in, "
+            f"{energy_in:.4e} J")
+
+
+def _mechanical_reason(mech, energy_in, scene) -> str:
+    return (f"mechanical energy {mech:.4e} J exceeds the energy put in {energy_in:.4e} J by "
+            f"more than solver.energy_tolerance = {scene.energy_tolerance:g}")
 
 
 def vibration_summary(history: pd.DataFrame, scene: Scene, u_max: float, w_max: float) -> dict:

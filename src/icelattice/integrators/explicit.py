@@ -206,6 +206,17 @@ class Explicit:
         axpby(1.0, self.vh, 0.5 * dt, s.a, s.v)
         return terms
 
+    def compiled_loop(self, s, terms, books):
+        """The compiled time loop of this run
+        (:class:`~icelattice.integrators.explicit_loop.ExplicitLoop`, see there for
+        ``books``), or None where it does not apply (a spring-mounted structure: the
+        Python loop of :func:`icelattice.simulate.simulate` runs it)."""
+        if self.m.mount is not None:
+            return None
+        from .explicit_loop import ExplicitLoop
+
+        return ExplicitLoop(self, s, terms, books)
+
     def after_contact(self, s):
         m = self.m
         if m.mount is not None and m.mount_changes:

@@ -1,0 +1,700 @@
+"""The compiled time loop of the explicit integrator (rigid structure).
+
+:func:`run_steps` advances a run by many velocity-Verlet steps inside numba and returns
+to Python only when Python must act: a snapshot, a thermo log line, the progress bar's
+tick (a step budget per call), the end of the run or a divergence. Inside the loop, in
+the order of the Python loop of :func:`icelattice.simulate.simulate` (which stays the
+reference: same operations, same order, so the same bits):
+
+- the Verlet kicks and drift (:class:`~icelattice.integrators.explicit.Explicit.step`),
+  the constraints of the contact sets, the lagged structure friction;
+- the element forces with the failure rule (:func:`icelattice.forces.element_forces`),
+  the break log, the broken elements' closing force;
+- the crack lips: candidate updates of new breaks, the Verlet-list maintenance (full
+  rebuilds, local additions through the lattice topology) and the lip forces, with the
+  kernels of :mod:`icelattice.contact.lips`;
+- the energy books (:func:`~icelattice.integrators.kernels.step_books`, damping,
+  fracture, impact, friction), the structure's candidate refresh and contact update
+  (:mod:`icelattice.contact.structure`), the peak tracking, the energy-residual and NaN
+  stops, the history rows.
+
+State is plain arrays; the scalars that live across calls are two small arrays,
+``fs`` (float64) and ``ist`` (int64), indexed by the constants below. Nothing is
+allocated per step: buffers are sized once (the break log has a row per element, as
+an element breaks at most once). Two rare events allocate inside the loop: a full
+crack-lip rebuild (the cell list of :func:`icelattice.contact.lips.build_pairs`) and a
+lip list that outgrows its capacity (doubled in place, as
+:meth:`icelattice.contact.lips.LipContacts._grow` does; the new arrays are returned).
+
+:class:`ExplicitLoop` sets the arrays up from a :class:`~icelattice.model.Model` and
+writes the state back into it (and its :class:`~icelattice.contact.lips.LipContacts`)
+after every call.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..constants import FREE, FULLY_FIXED
+from ..contact import lips as cl
+from ..contact import structure as cs
+from ..forces import broken_element_forces, element_forces
+from .kernels import add_into, axpby, explicit_accel, kinetic_energy, max_displacement2, step_books
+
+# -- return codes of run_steps ----------------------------------------------------------
+REACHED = 0  # the requested stop step is done
+NON_FINITE = 1  # NaN or inf in the energy or the contact force
+RESIDUAL = 2  # the energy residual exceeds the tolerance
+MECHANICAL = 3  # the mechanical energy exceeds the energy put in
+
+# -- float parameters (fpar) ------------------------------------------------------------
+P_DT, P_HALF_DT, P_MU_S, P_DEPTH, P_MARGIN, P_CAND_THR = 0, 1, 2, 3, 4, 5
+P_LIP_FACTOR, P_LIP_SKIN, P_LIP_THR, P_D_FREE, P_K_LIP, P_C_LIP, P_MU_ICE = 6, 7, 8, 9, 10, 11, 12
+P_TOL, P_FLOOR, P_E0, P_X_EDGE0 = 13, 14, 15, 16
+N_FPAR = 17
+# -- int parameters (ipar) --------------------------------------------------------------
+Q_CONTACT, Q_LIPS, Q_APPLIED, Q_N_STEPS, Q_REC_EVERY, Q_FULL_EVERY = 0, 1, 2, 3, 4, 5
+N_IPAR = 6
+# -- float state (fs) -------------------------------------------------------------------
+F_T, F_DAMP, F_FRIC, F_FRAC, F_IMPACT, F_WORK = 0, 1, 2, 3, 4, 5
+F_PEAK, F_PEAK_T, F_MAX_PEN, F_CUTOFF, F_STRAIN, F_DAMP_W = 6, 7, 8, 9, 10, 11
+F_FNORM, F_KE, F_RESID, F_E_IN, F_MECH = 12, 13, 14, 15, 16
+N_FS = 17
+# -- int state (ist) --------------------------------------------------------------------
+I_STEP, I_ROW, I_N_CAND, I_PEAK_STEP, I_N_BROKEN, I_N_LIP = 0, 1, 2, 3, 4, 5
+I_L_ACTIVE, I_L_DIRTY, I_L_PENDING, I_L_SINCE, I_L_NPAIRS, I_L_NCAND = 6, 7, 8, 9, 10, 11
+I_L_BUILDS, I_L_LOCAL, I_N_BREAKS = 12, 13, 14
+N_IST = 15
+
+
+@njit(cache=True)
+def _block_sum(a, lo, n):
+    """numpy's pairwise summation of ``a[lo:lo + n]`` for n <= 128: a plain loop below 8
+    terms, else 8 interleaved partial sums combined as a tree, then the tail."""
+    if n < 8:
+        r = 0.0
+        for i in range(lo, lo + n):
+            r += a[i]
+        return r
+    r0 = a[lo]
+    r1 = a[lo + 1]
+    r2 = a[lo + 2]
+    r3 = a[lo + 3]
+    r4 = a[lo + 4]
+    r5 = a[lo + 5]
+    r6 = a[lo + 6]
+    r7 = a[lo + 7]
+    i = 8
+    stop = n - (n % 8)
+    while i < stop:
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def numpy_sum(a, n, stack, vals):
+    """``np.sum(a[:n])`` for float64 ``a``, bit for bit: numpy's pairwise summation
+    (blocks of up to 128 terms, :func:`_block_sum`; longer runs split in two halves
+    rounded to a multiple of 8, summed left + right), plus numpy's identity 0.0.
+
+    Without recursion (a cached recursive kernel crashes numba's cache loader): the
+    split tree is walked with ``stack`` (64, 3) int64 and ``vals`` (64,) float64 scratch
+    (depth <= log2(n))."""
+    if n <= 128:
+        return 0.0 + _block_sum(a, 0, n)
+    top = 0
+    stack[0, 0] = 0
+    stack[0, 1] = n
+    stack[0, 2] = 0
+    nv = 0
+    while top >= 0:
+        lo = stack[top, 0]
+        m = stack[top, 1]
+        if m <= 128:
+            vals[nv] = _block_sum(a, lo, m)
+            nv += 1
+            top -= 1
+            continue
+        n2 = m // 2
+        n2 -= n2 % 8
+        state = stack[top, 2]
+        if state == 0:
+            stack[top, 2] = 1
+            top += 1
+            stack[top, 0] = lo
+            stack[top, 1] = n2
+            stack[top, 2] = 0
+        elif state == 1:
+            stack[top, 2] = 2
+            top += 1
+            stack[top, 0] = lo + n2
+            stack[top, 1] = m - n2
+            stack[top, 2] = 0
+        else:
+            vals[nv - 2] = vals[nv - 2] + vals[nv - 1]
+            nv -= 1
+            top -= 1
+    return 0.0 + vals[0]
+
+
+@njit(cache=True)
+def _refresh_candidates(x, movable, segments, normals, margin, thr, cand, ist, cand_x_ref,
+                        cstate, old, keep, merged):
+    """:meth:`icelattice.model.Model.refresh_candidates` (rigid structure, not forced):
+    re-select the nodes near the structure when anything moved margin/2; nodes in
+    contact stay candidates (their sorted union, as ``np.union1d``)."""
+    if max_displacement2(x, cand_x_ref) < thr:
+        return
+    n_old = ist[I_N_CAND]
+    for q in range(n_old):
+        old[q] = cand[q]
+    n_new = cs.find_candidates(x, movable, segments, normals, margin, cand)
+    n_keep = 0
+    for q in range(n_old):
+        if cstate[old[q]] != FREE:
+            keep[n_keep] = old[q]
+            n_keep += 1
+    if n_keep > 0:
+        # both ascending and unique: merge
+        p = 0
+        r = 0
+        m = 0
+        while p < n_new or r < n_keep:
+            if r >= n_keep or (p < n_new and cand[p] < keep[r]):
+                merged[m] = cand[p]
+                p += 1
+            elif p >= n_new or keep[r] < cand[p]:
+                merged[m] = keep[r]
+                r += 1
+            else:
+                merged[m] = cand[p]
+                p += 1
+                r += 1
+            m += 1
+        for q in range(m):
+            cand[q] = merged[q]
+        n_new = m
+    ist[I_N_CAND] = n_new
+    for i in range(x.shape[0]):
+        cand_x_ref[i, 0] = x[i, 0]
+        cand_x_ref[i, 1] = x[i, 1]
+
+
+@njit(cache=True)
+def _grow(pairs, pair_d):
+    """The lip list doubled (as LipContacts._grow): the first rows copied."""
+    cap = pairs.shape[0]
+    p2 = np.empty((2 * cap, 2), dtype=np.int64)
+    d2 = np.empty(2 * cap, dtype=np.float64)
+    for q in range(cap):
+        p2[q, 0] = pairs[q, 0]
+        p2[q, 1] = pairs[q, 1]
+        d2[q] = pair_d[q]
+    return p2, d2
+
+
+@njit(cache=True)
+def _insert_sorted(buf, n, value):
+    """Insert ``value`` into the ascending unique ``buf[:n]``; returns the new count."""
+    q = n
+    while q > 0 and buf[q - 1] > value:
+        q -= 1
+    if q > 0 and buf[q - 1] == value:
+        return n
+    for r in range(n, q, -1):
+        buf[r] = buf[r - 1]
+    buf[q] = value
+    return n + 1
+
+
+@njit(cache=True)
+def run_steps(stop_step,
+              x, v, a, f, vh,
+              mass, elements, k, c, l0, dl_lim, alive, break_flags,
+              pushed, movable, pushed_idx, edge_buf, sum_stack, sum_vals, ctype, ctype_base,
+              cnorm,
+              segments, normals, cstate, cseg, slip_sign, lam_n, cand, cand_x_ref,
+              cand_old, cand_keep, cand_merged, contact_out,
+              f_fric, f_broken, friction_state, friction_applied, f_applied,
+              is_cand, lcand, lx_ref, contact_len, adj_ptr, adj, pairs, pair_d, known, is_new,
+              new_nodes, both_a, both_b, brk_idx,
+              x_old, reaction_old, peak_x, hist, brk_step, brk_t, brk_e, brk_mid,
+              fpar, ipar, fs, ist):
+    """Advance the run from step ``ist[I_STEP]`` to ``stop_step`` (or a divergence).
+
+    Arrays as in :class:`~icelattice.model.Model`, :class:`~icelattice.model.State` and
+    :class:`~icelattice.contact.lips.LipContacts`; scratch buffers ``cand_old``,
+    ``cand_keep``, ``cand_merged`` (N,) int64, ``new_nodes`` (N,) int64, ``both_a``,
+    ``both_b``, ``brk_idx`` (E,) int64, ``edge_buf`` (n_pushed,), ``sum_stack``,
+    ``sum_vals`` (see :func:`numpy_sum`); the history ``hist``
+    (rows, 24) and the break log ``brk_*`` (E rows) filled from ``ist[I_ROW]``,
+    ``ist[I_N_BREAKS]`` on. Returns ``(code, pairs, pair_d)``: one of the codes above,
+    and the lip list (new arrays if it grew).
+    """
+    dt = fpar[P_DT]
+    half_dt = fpar[P_HALF_DT]
+    mu_s = fpar[P_MU_S]
+    contact_on = ipar[Q_CONTACT] != 0
+    lips_on = ipar[Q_LIPS] != 0
+    has_applied = ipar[Q_APPLIED] != 0
+    n_steps = ipar[Q_N_STEPS]
+    rec_every = ipar[Q_REC_EVERY]
+    n_nodes = x.shape[0]
+    n_pushed = pushed_idx.shape[0]
+    step = ist[I_STEP]
+    while step < stop_step:
+        step += 1
+        ist[I_STEP] = step
+        n_cand = ist[I_N_CAND]
+        # -- Explicit.step: constraints of the contact sets, kick, drift --------------
+        for i in range(n_nodes):
+            ctype[i] = ctype_base[i]
+        if n_cand:
+            cs.constraint_arrays(cand, n_cand, cstate, cseg, normals, ctype, cnorm)
+            for q in range(n_pushed):
+                ctype[pushed_idx[q]] = FULLY_FIXED
+        axpby(1.0, v, half_dt, a, vh)
+        axpby(1.0, x, dt, vh, x)
+        t = fs[F_T] + dt
+        fs[F_T] = t
+        # structure friction of x_n (lagged multipliers): its half of this step
+        f_fric[:, :] = 0.0
+        if n_cand and mu_s > 0.0:
+            cs.friction_forces(cand, n_cand, cstate, cseg, normals, slip_sign, lam_n, mu_s,
+                               f_fric)
+        for i in range(n_nodes):
+            friction_applied[i, 0] = friction_state[i, 0]
+            friction_applied[i, 1] = friction_state[i, 1]
+        # -- Model.total_force at (x_{n+1}, v_{n+1/2}) --------------------------------
+        se, dp, fe, nb = element_forces(x, vh, elements, k, c, l0, dl_lim, alive, f,
+                                        break_flags)
+        strain = se
+        damping_w = dp
+        has_broken = False
+        n_fresh = 0
+        n_both = 0
+        if nb:
+            # the break log and the lip candidates (LipContacts.add_broken)
+            m = 0
+            for e in range(elements.shape[0]):
+                if break_flags[e]:
+                    brk_idx[m] = e
+                    m += 1
+            row_b = ist[I_N_BREAKS]
+            dmax = -np.inf
+            l_active = ist[I_L_ACTIVE] != 0
+            l_dirty = ist[I_L_DIRTY] != 0
+            for q in range(m):
+                e = brk_idx[q]
+                break_flags[e] = 0
+                i = elements[e, 0]
+                j = elements[e, 1]
+                brk_step[row_b] = step
+                brk_t[row_b] = t
+                brk_e[row_b] = e
+                brk_mid[row_b, 0] = 0.5 * (x[i, 0] + x[j, 0])
+                brk_mid[row_b, 1] = 0.5 * (x[i, 1] + x[j, 1])
+                row_b += 1
+                d = fpar[P_LIP_FACTOR] * min(l0[e], np.hypot(x[j, 0] - x[i, 0],
+                                                              x[j, 1] - x[i, 1]))
+                contact_len[e] = d
+                dmax = max(dmax, d)
+                if l_active and not l_dirty:
+                    wi = is_cand[i]
+                    wj = is_cand[j]
+                    if wi and wj:
+                        both_a[n_both] = i
+                        both_b[n_both] = j
+                        n_both += 1
+                    else:
+                        if not wi:
+                            n_fresh = _insert_sorted(new_nodes, n_fresh, i)
+                        if not wj:
+                            n_fresh = _insert_sorted(new_nodes, n_fresh, j)
+            ist[I_N_BREAKS] = row_b
+            fs[F_CUTOFF] = max(fs[F_CUTOFF], dmax + fpar[P_LIP_SKIN])
+            if not l_active or l_dirty:
+                ist[I_L_DIRTY] = 1
+            for q in range(m):
+                e = brk_idx[q]
+                is_cand[elements[e, 0]] = True
+                is_cand[elements[e, 1]] = True
+            ist[I_L_ACTIVE] = 1
+            ist[I_N_BROKEN] += nb
+            broken_element_forces(x, vh, elements, k, c, l0, brk_idx[:m], f_broken)
+            has_broken = True
+        friction_state[:, :] = 0.0
+        if lips_on:
+            pot = 0.0
+            ldp = 0.0
+            nact = 0
+            if ist[I_L_ACTIVE]:
+                # LipContacts._maintain
+                ist[I_L_SINCE] += 1
+                if (ist[I_L_DIRTY] != 0
+                        or cl.max_displacement2(x, lx_ref, lcand, ist[I_L_NCAND]) > fpar[P_LIP_THR]
+                        or (ist[I_L_PENDING] != 0 and ist[I_L_SINCE] >= ipar[Q_FULL_EVERY])):
+                    ist[I_L_PENDING] = 0
+                    nc_l = 0
+                    for i in range(n_nodes):
+                        if is_cand[i]:
+                            lcand[nc_l] = i
+                            nc_l += 1
+                    ist[I_L_NCAND] = nc_l
+                    while True:
+                        npairs = cl.build_pairs(x, lcand, nc_l, fs[F_CUTOFF], fpar[P_LIP_SKIN],
+                                                fpar[P_D_FREE], contact_len, adj_ptr, adj,
+                                                elements, alive, pairs, pair_d,
+                                                pairs.shape[0], known)
+                        if npairs >= 0:
+                            break
+                        pairs, pair_d = _grow(pairs, pair_d)
+                    ist[I_L_NPAIRS] = npairs
+                    for i in range(n_nodes):
+                        lx_ref[i, 0] = x[i, 0]
+                        lx_ref[i, 1] = x[i, 1]
+                    ist[I_L_BUILDS] += 1
+                    ist[I_L_DIRTY] = 0
+                    ist[I_L_SINCE] = 0
+                elif n_fresh > 0 or n_both > 0:
+                    # LipContacts._add_local
+                    skin = fpar[P_LIP_SKIN]
+                    npairs = ist[I_L_NPAIRS]
+                    for q in range(n_both):
+                        aa = both_a[q]
+                        bb = both_b[q]
+                        if bb < aa:
+                            aa, bb = bb, aa
+                        r = np.hypot(x[bb, 0] - x[aa, 0], x[bb, 1] - x[aa, 1])
+                        e = cl._joining_element(aa, bb, adj_ptr, adj, elements)
+                        d = cl._contact_distance(aa, bb, r, e, fpar[P_D_FREE], contact_len,
+                                                 n_nodes, known)
+                        if r < d + skin:
+                            if npairs >= pairs.shape[0]:
+                                pairs, pair_d = _grow(pairs, pair_d)
+                            pairs[npairs, 0] = aa
+                            pairs[npairs, 1] = bb
+                            pair_d[npairs] = d
+                            npairs += 1
+                    if n_fresh > 0:
+                        new = new_nodes[:n_fresh]
+                        for q in range(n_fresh):
+                            is_new[new[q]] = True
+                        while True:
+                            nn = cl.add_local_pairs(x, new, is_new, is_cand, skin,
+                                                    fpar[P_D_FREE], contact_len, adj_ptr, adj,
+                                                    elements, alive, pairs, pair_d, npairs,
+                                                    known)
+                            if nn >= 0:
+                                break
+                            pairs, pair_d = _grow(pairs, pair_d)
+                        npairs = nn
+                        nc_l = ist[I_L_NCAND]
+                        for q in range(n_fresh):
+                            i = new[q]
+                            is_new[i] = False
+                            lcand[nc_l + q] = i
+                            lx_ref[i, 0] = x[i, 0]
+                            lx_ref[i, 1] = x[i, 1]
+                        ist[I_L_NCAND] = nc_l + n_fresh
+                        ist[I_L_PENDING] = 1
+                    ist[I_L_NPAIRS] = npairs
+                    ist[I_L_LOCAL] += 1
+                pot, ldp, lfp, nact = cl.lip_forces(
+                    x, vh, pairs, pair_d, ist[I_L_NPAIRS], fpar[P_K_LIP], fpar[P_C_LIP],
+                    fpar[P_MU_ICE], mass, dt, f, friction_state)
+            strain += pot
+            damping_w += ldp
+            ist[I_N_LIP] = nact
+        if n_cand and mu_s > 0.0:
+            add_into(f, f_fric)
+            add_into(friction_state, f_fric)
+        if has_applied:
+            add_into(f, f_applied)
+        fs[F_STRAIN] = strain
+        fs[F_DAMP_W] = damping_w
+        axpby(0.5, friction_applied, 0.5, friction_state, friction_applied)
+        # -- the closing half-kick ----------------------------------------------------
+        if has_broken:
+            # elements that broke at x_{n+1} still act in the closing half-kick
+            add_into(f, f_broken)
+            explicit_accel(f, mass, ctype, cnorm, a)
+            axpby(1.0, vh, half_dt, a, v)
+            for i in range(n_nodes):
+                f[i, 0] -= f_broken[i, 0]
+                f[i, 1] -= f_broken[i, 1]
+            explicit_accel(f, mass, ctype, cnorm, a)
+        else:
+            explicit_accel(f, mass, ctype, cnorm, a)
+            axpby(1.0, vh, half_dt, a, v)
+        # -- energy books of the step ---------------------------------------------------
+        fs[F_DAMP] += damping_w * dt
+        fs[F_FRAC] += fe
+        work, fric = step_books(x, x_old, f, reaction_old, pushed, friction_applied,
+                                f_broken, has_broken, f_applied, has_applied)
+        fs[F_WORK] += work
+        fs[F_FRIC] += fric
+        # -- structure contact: candidates, multipliers, active sets --------------------
+        if not contact_on:
+            ist[I_N_CAND] = 0
+        else:
+            _refresh_candidates(x, movable, segments, normals, fpar[P_MARGIN],
+                                fpar[P_CAND_THR], cand, ist, cand_x_ref, cstate, cand_old,
+                                cand_keep, cand_merged)
+        n_cand = ist[I_N_CAND]
+        if not n_cand:
+            contact_out[:] = 0.0
+        else:
+            cs.update_contacts(x, v, a, f, mass, cand, n_cand, cstate, cseg, slip_sign, lam_n,
+                               segments, normals, mu_s, fpar[P_DEPTH], contact_out)
+        fnorm = contact_out[0]
+        ftan = contact_out[1]
+        pen = contact_out[2]
+        imp = contact_out[3]
+        stick = contact_out[4]
+        nc = contact_out[5]
+        fs[F_IMPACT] += imp
+        fs[F_FRIC] += stick
+        if pen > fs[F_MAX_PEN]:
+            fs[F_MAX_PEN] = pen
+        if imp != 0.0 or stick != 0.0:
+            for i in range(n_nodes):
+                x_old[i, 0] = x[i, 0]
+                x_old[i, 1] = x[i, 1]
+        if fnorm > fs[F_PEAK]:
+            fs[F_PEAK] = fnorm
+            fs[F_PEAK_T] = t
+            ist[I_PEAK_STEP] = step
+            for i in range(n_nodes):
+                peak_x[i, 0] = x[i, 0]
+                peak_x[i, 1] = x[i, 1]
+        # -- divergence checks: NaN, and energy the integrator created -----------------
+        ke_now = kinetic_energy(v, mass)
+        fs[F_KE] = ke_now
+        fs[F_FNORM] = fnorm
+        mech = ke_now + strain
+        dissipated = fs[F_DAMP] + fs[F_FRIC] + fs[F_FRAC] + fs[F_IMPACT]
+        e0 = fpar[P_E0]
+        tol = fpar[P_TOL]
+        floor = fpar[P_FLOOR]
+        if not np.isfinite(mech) or not np.isfinite(fnorm):
+            return NON_FINITE, pairs, pair_d
+        energy_in = e0 + max(fs[F_WORK], 0.0)
+        resid = mech + dissipated - (e0 + fs[F_WORK])
+        fs[F_RESID] = resid
+        fs[F_E_IN] = energy_in
+        fs[F_MECH] = mech
+        if resid > tol * energy_in + floor:
+            return RESIDUAL, pairs, pair_d
+        if mech > (1.0 + tol) * energy_in + floor:
+            return MECHANICAL, pairs, pair_d
+        # -- a history row (simulate's record(), rigid structure) ---------------------
+        if step % rec_every == 0 or step == n_steps:
+            row = ist[I_ROW]
+            edge = 0.0
+            if n_pushed > 0:
+                for q in range(n_pushed):
+                    edge_buf[q] = x[pushed_idx[q], 0]
+                edge = (numpy_sum(edge_buf, n_pushed, sum_stack, sum_vals) / n_pushed
+                        - fpar[P_X_EDGE0])
+            hist[row, 0] = t
+            hist[row, 1] = step
+            hist[row, 2] = edge
+            hist[row, 3] = fnorm
+            hist[row, 4] = ftan
+            hist[row, 5] = fs[F_MAX_PEN]
+            hist[row, 6] = nc
+            hist[row, 7] = ist[I_N_BROKEN]
+            hist[row, 8] = ist[I_N_LIP]
+            hist[row, 9] = ke_now
+            hist[row, 10] = strain
+            hist[row, 11] = fs[F_DAMP]
+            hist[row, 12] = fs[F_FRIC] + 0.0
+            hist[row, 13] = fs[F_FRAC]
+            hist[row, 14] = fs[F_IMPACT]
+            hist[row, 15] = fs[F_WORK]
+            hist[row, 16] = e0
+            hist[row, 17] = (ke_now + strain + fs[F_DAMP] + fs[F_FRIC] + fs[F_FRAC]
+                             + fs[F_IMPACT]) - (e0 + fs[F_WORK])
+            for col in range(18, hist.shape[1]):
+                hist[row, col] = 0.0
+            ist[I_ROW] = row + 1
+    return REACHED, pairs, pair_d
+
+
+class ExplicitLoop:
+    """The arrays of :func:`run_steps` for one run, set up from the stepper's model.
+
+    ``integ`` is an :class:`~icelattice.integrators.explicit.Explicit` over a model with a
+    rigid structure, ``s`` the :class:`~icelattice.model.State` after ``integ.init`` and
+    ``terms`` the :class:`~icelattice.model.ForceTerms` of that state. ``books`` holds the
+    run's energy books as :func:`icelattice.simulate.simulate` keeps them: ``acc`` (dict
+    damp, fric, frac, impact, work; J), ``e0`` (J), ``energy_floor`` (J), ``x_old``,
+    ``reaction_old``, ``peak_x`` (N, 2), ``hist`` (rows, 24), ``row``, ``x_edge0`` (m),
+    ``applied`` (N, 2), ``n_steps``, ``record_every``. The arrays are shared, not
+    copied: :meth:`advance` moves the state, the books and the model in place; its
+    scalars are read back through the attributes below and :meth:`write_back`.
+    """
+
+    def __init__(self, integ, s, terms, books):
+        m = integ.m
+        sc = m.scene
+        lp = m.lips
+        n, e = m.n, m.elements.shape[0]
+        self.m, self.s, self.integ = m, s, integ
+        self.hist = books["hist"]
+        fpar = np.zeros(N_FPAR)
+        fpar[P_DT] = integ.dt
+        fpar[P_HALF_DT] = 0.5 * integ.dt
+        fpar[P_MU_S] = sc.mu_structure
+        fpar[P_DEPTH] = m.contact_depth
+        fpar[P_MARGIN] = m.cand_margin
+        fpar[P_CAND_THR] = (0.5 * m.cand_margin) ** 2
+        fpar[P_LIP_FACTOR] = lp.factor
+        fpar[P_LIP_SKIN] = lp.skin
+        fpar[P_LIP_THR] = (0.5 * lp.skin) ** 2
+        fpar[P_D_FREE] = lp.d_free
+        fpar[P_K_LIP] = lp.k_lip
+        fpar[P_C_LIP] = lp.c_lip
+        fpar[P_MU_ICE] = lp.mu
+        fpar[P_TOL] = sc.energy_tolerance
+        fpar[P_FLOOR] = books["energy_floor"]
+        fpar[P_E0] = books["e0"]
+        fpar[P_X_EDGE0] = books["x_edge0"]
+        if lp.dt != integ.dt:
+            raise ValueError("the crack lips' time step differs from the stepper's")
+        ipar = np.zeros(N_IPAR, dtype=np.int64)
+        ipar[Q_CONTACT] = int(bool(m.contact_enabled))
+        ipar[Q_LIPS] = int(bool(m.lips_enabled))
+        ipar[Q_APPLIED] = int(m.f_applied is not None)
+        ipar[Q_N_STEPS] = books["n_steps"]
+        ipar[Q_REC_EVERY] = books["record_every"]
+        ipar[Q_FULL_EVERY] = lp.full_rebuild_every
+        self.fpar, self.ipar = fpar, ipar
+        acc = books["acc"]
+        fs = np.zeros(N_FS)
+        fs[F_T] = s.t
+        fs[F_DAMP], fs[F_FRIC], fs[F_FRAC] = acc["damp"], acc["fric"], acc["frac"]
+        fs[F_IMPACT], fs[F_WORK] = acc["impact"], acc["work"]
+        fs[F_PEAK], fs[F_PEAK_T], fs[F_MAX_PEN] = 0.0, 0.0, 0.0
+        fs[F_CUTOFF] = lp.cutoff
+        fs[F_STRAIN], fs[F_DAMP_W] = terms.strain_J, terms.damping_W
+        ist = np.zeros(N_IST, dtype=np.int64)
+        ist[I_STEP] = 0
+        ist[I_ROW] = books["row"]
+        ist[I_N_CAND] = m.n_cand
+        ist[I_N_BROKEN] = m.n_broken
+        ist[I_N_LIP] = terms.n_lip_contacts
+        ist[I_L_ACTIVE] = int(lp.active)
+        ist[I_L_DIRTY] = int(lp._dirty)
+        ist[I_L_PENDING] = int(lp._pending_full)
+        ist[I_L_SINCE] = lp._steps_since_build
+        ist[I_L_NPAIRS] = lp.n_pairs
+        ist[I_L_NCAND] = lp.n_cand
+        ist[I_L_BUILDS] = lp.n_builds
+        ist[I_L_LOCAL] = lp.n_local_adds
+        if lp._new_nodes or lp._both_old_pairs:
+            # lists left by breaks at set-up without lip forces (lips disabled): unused then
+            if m.lips_enabled:
+                raise RuntimeError("crack-lip additions pending at the start of the loop")
+        self.fs, self.ist = fs, ist
+        self.pairs, self.pair_d = lp.pairs, lp.pair_d
+        self.brk_step = np.zeros(e, dtype=np.int64)
+        self.brk_t = np.zeros(e)
+        self.brk_e = np.zeros(e, dtype=np.int64)
+        self.brk_mid = np.zeros((e, 2))
+        self._n_breaks_done = 0
+        pushed_idx = np.flatnonzero(m.pushed).astype(np.int64)
+        applied = books["applied"]
+        self._args = (
+            s.x, s.v, s.a, s.f, integ.vh,
+            m.mass, m.elements, m.k, m.c, m.l0, m.dl_lim, m.alive, m.break_flags,
+            m.pushed, m.movable, pushed_idx, np.zeros(pushed_idx.size),
+            np.zeros((64, 3), dtype=np.int64), np.zeros(64), m.ctype,
+            m.ctype_base, m.cnorm,
+            m.segments, m.normals, m.cstate, m.cseg, m.slip_sign, m.lam_n, m.cand,
+            m.cand_x_ref, np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
+            np.zeros(n, dtype=np.int64), m.contact_out,
+            m.f_fric, m.f_broken, m.friction_state, m.friction_applied, applied)
+        self._lip_args = (lp.is_cand, lp.cand, lp.x_ref, lp.contact_len, lp.adj_ptr, lp.adj)
+        self._lip_args2 = (lp.known, lp.is_new, np.zeros(n, dtype=np.int64),
+                           np.zeros(e, dtype=np.int64), np.zeros(e, dtype=np.int64),
+                           np.zeros(e, dtype=np.int64))
+        self._book_args = (books["x_old"], books["reaction_old"], books["peak_x"], self.hist,
+                           self.brk_step, self.brk_t, self.brk_e, self.brk_mid,
+                           fpar, ipar, fs, ist)
+
+    def advance(self, stop_step: int) -> int:
+        """Run steps until ``stop_step`` is done or the run diverged; returns the code
+        (REACHED, NON_FINITE, RESIDUAL, MECHANICAL) and writes the state back."""
+        code, self.pairs, self.pair_d = run_steps(
+            stop_step, *self._args, *self._lip_args, self.pairs, self.pair_d,
+            *self._lip_args2, *self._book_args)
+        self.write_back()
+        return int(code)
+
+    def write_back(self):
+        """The loop's scalars and lip list into the state, the model, its LipContacts and
+        its break list (``Model.breaks``: one entry per step with breaks)."""
+        m, lp, fs, ist = self.m, self.m.lips, self.fs, self.ist
+        self.s.t = float(fs[F_T])
+        m.n_cand = int(ist[I_N_CAND])
+        lp.pairs, lp.pair_d = self.pairs, self.pair_d
+        lp.cutoff = float(fs[F_CUTOFF])
+        lp.active = bool(ist[I_L_ACTIVE])
+        lp._dirty = bool(ist[I_L_DIRTY])
+        lp._pending_full = bool(ist[I_L_PENDING])
+        lp._steps_since_build = int(ist[I_L_SINCE])
+        lp.n_pairs = int(ist[I_L_NPAIRS])
+        lp.n_cand = int(ist[I_L_NCAND])
+        lp.n_builds = int(ist[I_L_BUILDS])
+        lp.n_local_adds = int(ist[I_L_LOCAL])
+        n_done, n_now = self._n_breaks_done, int(ist[I_N_BREAKS])
+        q = n_done
+        while q < n_now:
+            r = q
+            while r < n_now and self.brk_step[r] == self.brk_step[q]:
+                r += 1
+            m.breaks.append((int(self.brk_step[q]), float(self.brk_t[q]),
+                             self.brk_e[q:r].copy(), self.brk_mid[q:r].copy()))
+            q = r
+        self._n_breaks_done = n_now
+
+    # -- the loop's scalars, for the log, the summary and the stops --------------------
+    @property
+    def step(self) -> int:
+        return int(self.ist[I_STEP])
+
+    @property
+    def row(self) -> int:
+        return int(self.ist[I_ROW])
+
+    @property
+    def n_broken(self) -> int:
+        return int(self.ist[I_N_BROKEN])
+
+    def value(self, name: str) -> float:
+        """A float scalar of the loop: t, fnorm, ke, strain, work, resid, energy_in, mech,
+        peak, peak_t, max_pen, damp, fric, frac, impact."""
+        return float(self.fs[_FS_NAMES[name]])
+
+    @property
+    def peak_step(self) -> int:
+        return int(self.ist[I_PEAK_STEP])
+
+
+_FS_NAMES = dict(t=F_T, damp=F_DAMP, fric=F_FRIC, frac=F_FRAC, impact=F_IMPACT, work=F_WORK,
+                 peak=F_PEAK, peak_t=F_PEAK_T, max_pen=F_MAX_PEN, strain=F_STRAIN,
+                 fnorm=F_FNORM, ke=F_KE, resid=F_RESID, energy_in=F_E_IN, mech=F_MECH)
