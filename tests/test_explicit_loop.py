@@ -1,0 +1,219 @@
+"""The compiled explicit time loop (icelattice.integrators.explicit_loop) against the Python
+loop of ``simulate`` (``compiled=False``, the reference), bit for bit.
+
+Both loops run the same operations in the same order, so nothing here has a tolerance:
+history, breaks, snapshots and summary (runtime fields aside) must be identical, and so
+must the log (its thermo table; the closing line has the runtime). Scenes:
+
+- the paper-like 12 m x 8 m sheet of test_failure pushed into a wall: breaks in many steps,
+  crack lips, full and local lip-list updates; also with the lip list starting at a
+  capacity of 4 pairs, so that it outgrows its buffer many times (inside numba in the
+  compiled loop);
+- an impact across ``loading.gap_m`` > 0 with ``loading.initial_motion: sheet``;
+- structure friction mu = 0.3 on an inclined wall and on an indenter (sticking and
+  slipping nodes, catches, releases);
+- a block under applied forces (``scene.applied_force_N``), contact and lips off;
+- many re-entries (a snapshot every few steps) against a single call;
+- a run driven beyond the explicit limit: status, reason, history to the failure.
+
+And the pieces: ``numpy_sum`` gives ``np.sum``'s bits (the edge displacement is a numpy
+mean in the Python loop); which runs are compiled (``compiled=None``).
+"""
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from icelattice import simulate as simulate_module
+from icelattice.config import resolve_config
+from icelattice.contact.lips import LipContacts
+from icelattice.integrators import explicit_loop as el
+from icelattice.integrators.explicit import Explicit, stable_time_step
+from icelattice.sampling import sample_sheet
+from icelattice.scene import build_scene
+from icelattice.simulate import simulate
+
+from test_contact import block_scene
+
+RUNTIME_KEYS = ("runtime_s", "time_per_step_s", "setup_s")
+
+
+def assert_same(a, b):
+    """Two results of the same scene identical, bit for bit (runtime fields aside)."""
+    pd.testing.assert_frame_equal(a.history, b.history, check_exact=True)
+    pd.testing.assert_frame_equal(a.breaks, b.breaks, check_exact=True)
+    pd.testing.assert_frame_equal(a.snapshots, b.snapshots, check_exact=True)
+    ka = {k: v for k, v in a.summary.items() if k not in RUNTIME_KEYS}
+    kb = {k: v for k, v in b.summary.items() if k not in RUNTIME_KEYS}
+    assert ka.keys() == kb.keys()
+    for k in ka:
+        va, vb = ka[k], kb[k]
+        same = (va == vb) or (isinstance(va, float) and np.isnan(va) and np.isnan(vb))
+        assert same, (k, va, vb)
+    assert a.status == b.status and a.error == b.error
+    assert a.log[:-1] == b.log[:-1]  # the last line has the runtime
+
+
+def both(scene_fn, **kw):
+    """(Python loop, compiled loop) results of fresh copies of the same scene."""
+    ref = simulate(scene_fn(), compiled=False, **kw)
+    new = simulate(scene_fn(), compiled=True, **kw)
+    return ref, new
+
+
+SHEET_CFG = resolve_config({"sheet": {"length_m": 12.0, "width_m": 8.0},
+                            "loading": {"end_time_s": 0.5},
+                            "solver": {"alpha": 0.0, "record_every": 1, "n_snapshots": 5,
+                                       "integrator": "explicit"}})
+
+
+@pytest.fixture(scope="module")
+def breaking_sheet():
+    return sample_sheet(SHEET_CFG, np.random.default_rng(2008))
+
+
+def test_breaking_sheet_with_lips_is_bit_identical(breaking_sheet):
+    ref, new = both(lambda: build_scene(SHEET_CFG, breaking_sheet, 0.5))
+    assert_same(ref, new)
+    # the scene exercises what it is meant to: breaks in many steps, lips in contact,
+    # list rebuilds
+    assert ref.breaks["step"].nunique() > 10
+    assert ref.history["n_lip_contacts"].max() > 0
+    assert ref.summary["lip_list_builds"] > 3
+
+
+def test_lip_list_outgrowing_its_capacity_is_bit_identical(breaking_sheet, monkeypatch):
+    """Lip list capacity 4 at the start: both loops double it many times (the compiled
+    one inside numba, returning the new arrays)."""
+    init = LipContacts.__init__
+    caps = []
+
+    def small(self, *a, **k):
+        init(self, *a, **k)
+        self.pairs = np.empty((4, 2), dtype=np.int64)
+        self.pair_d = np.empty(4)
+        self.pblk = np.zeros((4, 3))
+        self.pfr = np.zeros((4, 3))
+        caps.append(self)
+
+    monkeypatch.setattr(LipContacts, "__init__", small)
+    ref, new = both(lambda: build_scene(SHEET_CFG, breaking_sheet, 0.5))
+    assert_same(ref, new)
+    assert caps[0].pairs.shape[0] >= 64 and caps[1].pairs.shape[0] == caps[0].pairs.shape[0]
+    assert caps[1].n_pairs == caps[0].n_pairs and caps[1].n_builds == caps[0].n_builds
+
+
+def test_many_reentries_match_one_call(breaking_sheet):
+    """A snapshot every ~3 steps: the compiled loop leaves and re-enters ~80 times; the
+    history every 7 steps (rows between re-entries)."""
+    cfg = resolve_config(SHEET_CFG, ["solver.n_snapshots=80", "solver.record_every=7"])
+    ref, new = both(lambda: build_scene(cfg, breaking_sheet, 0.5), n_steps=250)
+    assert_same(ref, new)
+    assert new.snapshots["snapshot"].nunique() > 60
+
+
+IMPACT_CFG = resolve_config({
+    "sheet": {"length_m": 6.0, "width_m": 4.0, "perturbation": 0.0},
+    "material": {"critical_strain": 1.0, "weak_fraction": 0.0, "damping_ratio": 0.0},
+    "contact": {"mu_structure": 0.3},
+    "loading": {"end_time_s": 0.6, "gap_m": 0.37, "initial_motion": "sheet"},
+    "solver": {"integrator": "explicit", "record_every": 1, "n_snapshots": 3}})
+
+
+def test_impact_across_a_gap_with_the_sheet_moving_is_bit_identical():
+    sheet = sample_sheet(IMPACT_CFG, 1)
+    ref, new = both(lambda: build_scene(IMPACT_CFG, sheet, 1.0))
+    assert_same(ref, new)
+    assert ref.history["impact_dissipated_J"].iloc[-1] > 0.0
+    assert ref.history["n_contacts"].max() > 0
+
+
+@pytest.mark.parametrize("structure", [
+    ["structure.kind=inclined", "structure.angle_deg=20", "structure.center_y_m=0"],
+    ["structure.kind=indenter", "structure.width_m=3"],
+], ids=["inclined", "indenter"])
+def test_structure_friction_is_bit_identical(structure):
+    cfg = resolve_config({}, ["sheet.length_m=10", "sheet.width_m=6", "loading.end_time_s=0.4",
+                              "contact.mu_structure=0.3", "solver.integrator=explicit",
+                              "solver.record_every=1", "solver.n_snapshots=2", *structure])
+    sheet = sample_sheet(cfg, np.random.default_rng(0))
+    ref, new = both(lambda: build_scene(cfg, sheet, 0.5))
+    assert_same(ref, new)
+    h = ref.history
+    assert (h["friction_dissipated_J"].diff().abs() > 0).sum() > 20  # friction acts
+    assert h["n_contacts"].max() > 0 and h["force_tangential_N"].abs().max() > 0.0
+
+
+def test_applied_forces_without_contact_or_lips_are_bit_identical():
+    def scene():
+        s = block_scene("explicit", 0.0, fy=300.0)
+        s.contact_enabled = False
+        s.n_snapshots = 0
+        s.end_time_s = 400 * s.dt_s
+        return s
+    ref, new = both(scene)
+    assert_same(ref, new)
+    assert ref.history["external_work_J"].abs().iloc[-1] > 0.0
+
+
+def test_diverging_run_stops_identically(breaking_sheet, monkeypatch):
+    """Beyond the explicit limit (bypassed): both loops stop at the same step with the same
+    status, reason and history up to the failure."""
+    limit = stable_time_step(breaking_sheet.positions_m, breaking_sheet.mass_kg,
+                             breaking_sheet.elements, breaking_sheet.k_N_m,
+                             breaking_sheet.c_N_s_m)
+    monkeypatch.setattr(simulate_module, "Explicit", functools.partial(Explicit, dt_limit=np.inf))
+
+    def scene():
+        s = build_scene(SHEET_CFG, breaking_sheet, 0.5)
+        s.dt_s = 2.0 * limit
+        return s
+    ref, new = both(scene, raise_on_divergence=False)
+    assert ref.status == "diverged" and "diverged at step" in ref.error
+    assert_same(ref, new)
+    with pytest.raises(simulate_module.SimulationDiverged) as info:
+        simulate(scene(), compiled=True)
+    assert str(info.value) == ref.error
+
+
+def test_nan_start_stops_identically(breaking_sheet):
+    x0 = breaking_sheet.positions_m.copy()
+    x0[len(x0) // 2, 0] = np.nan
+    ref, new = both(lambda: build_scene(SHEET_CFG, breaking_sheet, 0.5), x0=x0,
+                    raise_on_divergence=False)
+    assert ref.status == "diverged" and "non-finite" in ref.error
+    assert_same(ref, new)
+
+
+def test_which_runs_are_compiled(breaking_sheet, monkeypatch):
+    """compiled=None: the compiled loop for explicit without an observer; the Python loop
+    with an observer and for HHT; compiled=True where it does not apply is an error."""
+    calls = []
+    adv = el.ExplicitLoop.advance
+    monkeypatch.setattr(el.ExplicitLoop, "advance",
+                        lambda self, stop: calls.append(stop) or adv(self, stop))
+    sc = lambda: build_scene(SHEET_CFG, breaking_sheet, 0.5)  # noqa: E731
+    simulate(sc(), n_steps=5)
+    assert calls and calls[-1] == 5
+    calls.clear()
+    simulate(sc(), n_steps=5, observer=lambda *a: None)
+    assert not calls
+    h = sc()
+    h.integrator = "hht"
+    simulate(h, n_steps=2)
+    assert not calls
+    with pytest.raises(ValueError, match="no compiled loop"):
+        simulate(h, n_steps=2, compiled=True)
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 127, 128, 129, 130, 255, 256, 1000, 4097])
+def test_numpy_sum_has_numpy_bits(n):
+    """The edge displacement's mean: numpy's pairwise summation, reproduced exactly."""
+    rng = np.random.default_rng(n)
+    stack, vals = np.zeros((64, 3), dtype=np.int64), np.zeros(64)
+    for _ in range(20):
+        a = rng.standard_normal(n) * 10.0 ** rng.uniform(-4, 4, n) + 3.0
+        assert el.numpy_sum(a, n, stack, vals) == np.sum(a)
