@@ -249,6 +249,8 @@ def scene_for(cfg: dict, sheet, velocity: float, *, integrator: str = "hht",
 PROFILE_POINTS = (
     ("icelattice.integrators.hht", "HHT", "step", "integrator step (own)"),
     ("icelattice.integrators.explicit", "Explicit", "step", "integrator step (own)"),
+    ("icelattice.integrators.explicit_loop", "ExplicitLoop", "advance",
+     "compiled explicit loop (whole steps)"),
     ("icelattice.integrators.hht", "HHT", "_solve", "PCG solve"),
     ("icelattice.integrators.hht", None, "linearised_forces", "re-linearise after breaks"),
     ("icelattice.model", "Model", "total_force", "element pass + break books"),

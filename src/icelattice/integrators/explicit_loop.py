@@ -35,11 +35,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..constants import FREE, FULLY_FIXED
+from ..constants import FREE, FULLY_FIXED, NORMAL_FIXED
 from ..contact import lips as cl
 from ..contact import structure as cs
 from ..forces import broken_element_forces, element_forces
-from .kernels import add_into, axpby, explicit_accel, kinetic_energy, max_displacement2, step_books
+from .kernels import kinetic_energy
 
 # -- return codes of run_steps ----------------------------------------------------------
 REACHED = 0  # the requested stop step is done
@@ -150,13 +150,12 @@ def numpy_sum(a, n, stack, vals):
 
 
 @njit(cache=True)
-def _refresh_candidates(x, movable, segments, normals, margin, thr, cand, ist, cand_x_ref,
+def _refresh_candidates(x, movable, segments, normals, margin, cand, ist, cand_x_ref,
                         cstate, old, keep, merged):
-    """:meth:`icelattice.model.Model.refresh_candidates` (rigid structure, not forced):
-    re-select the nodes near the structure when anything moved margin/2; nodes in
-    contact stay candidates (their sorted union, as ``np.union1d``)."""
-    if max_displacement2(x, cand_x_ref) < thr:
-        return
+    """:meth:`icelattice.model.Model.refresh_candidates` (rigid structure), called when a
+    node moved margin/2 (the caller's check, as ``kernels.max_displacement2``): re-select
+    the nodes near the structure; nodes in contact stay candidates (their sorted union, as
+    ``np.union1d``)."""
     n_old = ist[I_N_CAND]
     for q in range(n_old):
         old[q] = cand[q]
@@ -259,24 +258,33 @@ def run_steps(stop_step,
         ist[I_STEP] = step
         n_cand = ist[I_N_CAND]
         # -- Explicit.step: constraints of the contact sets, kick, drift --------------
+        # one pass over the nodes (each row's operations as in the separate kernels):
+        # constraint types reset, v_{n+1/2}, x_{n+1}; the friction of x_n becomes its half
+        # of this step's applied friction; the friction forces are re-evaluated below
         for i in range(n_nodes):
             ctype[i] = ctype_base[i]
+            vh0 = 1.0 * v[i, 0] + half_dt * a[i, 0]
+            vh1 = 1.0 * v[i, 1] + half_dt * a[i, 1]
+            vh[i, 0] = vh0
+            vh[i, 1] = vh1
+            x[i, 0] = 1.0 * x[i, 0] + dt * vh0
+            x[i, 1] = 1.0 * x[i, 1] + dt * vh1
+            f_fric[i, 0] = 0.0
+            f_fric[i, 1] = 0.0
+            friction_applied[i, 0] = friction_state[i, 0]
+            friction_applied[i, 1] = friction_state[i, 1]
+            friction_state[i, 0] = 0.0
+            friction_state[i, 1] = 0.0
         if n_cand:
             cs.constraint_arrays(cand, n_cand, cstate, cseg, normals, ctype, cnorm)
             for q in range(n_pushed):
                 ctype[pushed_idx[q]] = FULLY_FIXED
-        axpby(1.0, v, half_dt, a, vh)
-        axpby(1.0, x, dt, vh, x)
         t = fs[F_T] + dt
         fs[F_T] = t
-        # structure friction of x_n (lagged multipliers): its half of this step
-        f_fric[:, :] = 0.0
+        # structure friction of x_n (lagged multipliers)
         if n_cand and mu_s > 0.0:
             cs.friction_forces(cand, n_cand, cstate, cseg, normals, slip_sign, lam_n, mu_s,
                                f_fric)
-        for i in range(n_nodes):
-            friction_applied[i, 0] = friction_state[i, 0]
-            friction_applied[i, 1] = friction_state[i, 1]
         # -- Model.total_force at (x_{n+1}, v_{n+1/2}) --------------------------------
         se, dp, fe, nb = element_forces(x, vh, elements, k, c, l0, dl_lim, alive, f,
                                         break_flags)
@@ -335,7 +343,6 @@ def run_steps(stop_step,
             ist[I_N_BROKEN] += nb
             broken_element_forces(x, vh, elements, k, c, l0, brk_idx[:m], f_broken)
             has_broken = True
-        friction_state[:, :] = 0.0
         if lips_on:
             pot = 0.0
             ldp = 0.0
@@ -418,41 +425,117 @@ def run_steps(stop_step,
             strain += pot
             damping_w += ldp
             ist[I_N_LIP] = nact
-        if n_cand and mu_s > 0.0:
-            add_into(f, f_fric)
-            add_into(friction_state, f_fric)
-        if has_applied:
-            add_into(f, f_applied)
         fs[F_STRAIN] = strain
         fs[F_DAMP_W] = damping_w
-        axpby(0.5, friction_applied, 0.5, friction_state, friction_applied)
-        # -- the closing half-kick ----------------------------------------------------
-        if has_broken:
-            # elements that broke at x_{n+1} still act in the closing half-kick
-            add_into(f, f_broken)
-            explicit_accel(f, mass, ctype, cnorm, a)
-            axpby(1.0, vh, half_dt, a, v)
-            for i in range(n_nodes):
-                f[i, 0] -= f_broken[i, 0]
-                f[i, 1] -= f_broken[i, 1]
-            explicit_accel(f, mass, ctype, cnorm, a)
-        else:
-            explicit_accel(f, mass, ctype, cnorm, a)
-            axpby(1.0, vh, half_dt, a, v)
+        # -- one pass over the nodes: the rest of the force (structure friction, applied
+        # forces), the applied friction of the step, the closing half-kick, the energy
+        # books (kernels.step_books, in node order) and the candidates' displacement
+        fric_on = n_cand != 0 and mu_s > 0.0
+        work = 0.0
+        fric = 0.0
+        moved2 = 0.0
+        for i in range(n_nodes):
+            f0 = f[i, 0]
+            f1 = f[i, 1]
+            s0 = friction_state[i, 0]
+            s1 = friction_state[i, 1]
+            if fric_on:
+                q0 = f_fric[i, 0]
+                q1 = f_fric[i, 1]
+                f0 += q0
+                f1 += q1
+                s0 += q0
+                s1 += q1
+                friction_state[i, 0] = s0
+                friction_state[i, 1] = s1
+            if has_applied:
+                f0 += f_applied[i, 0]
+                f1 += f_applied[i, 1]
+            fa0 = 0.5 * friction_applied[i, 0] + 0.5 * s0
+            fa1 = 0.5 * friction_applied[i, 1] + 0.5 * s1
+            friction_applied[i, 0] = fa0
+            friction_applied[i, 1] = fa1
+            # the closing half-kick (kernels.explicit_accel, axpby): elements that broke at
+            # x_{n+1} still act in it
+            mi = mass[i]
+            ct = ctype[i]
+            vh0 = vh[i, 0]
+            vh1 = vh[i, 1]
+            if has_broken:
+                fb0 = f_broken[i, 0]
+                fb1 = f_broken[i, 1]
+                g0 = f0 + fb0
+                g1 = f1 + fb1
+                a0 = g0 / mi
+                a1 = g1 / mi
+                if ct == FULLY_FIXED:
+                    a0 = 0.0
+                    a1 = 0.0
+                elif ct == NORMAL_FIXED:
+                    c0 = cnorm[i, 0]
+                    c1 = cnorm[i, 1]
+                    dd = a0 * c0 + a1 * c1
+                    a0 -= dd * c0
+                    a1 -= dd * c1
+                v[i, 0] = 1.0 * vh0 + half_dt * a0
+                v[i, 1] = 1.0 * vh1 + half_dt * a1
+                f0 = g0 - fb0
+                f1 = g1 - fb1
+            a0 = f0 / mi
+            a1 = f1 / mi
+            if ct == FULLY_FIXED:
+                a0 = 0.0
+                a1 = 0.0
+            elif ct == NORMAL_FIXED:
+                c0 = cnorm[i, 0]
+                c1 = cnorm[i, 1]
+                dd = a0 * c0 + a1 * c1
+                a0 -= dd * c0
+                a1 -= dd * c1
+            a[i, 0] = a0
+            a[i, 1] = a1
+            f[i, 0] = f0
+            f[i, 1] = f1
+            if not has_broken:
+                v[i, 0] = 1.0 * vh0 + half_dt * a0
+                v[i, 1] = 1.0 * vh1 + half_dt * a1
+            # kernels.step_books, row i (the same expressions)
+            x0 = x[i, 0]
+            x1 = x[i, 1]
+            d0 = x0 - x_old[i, 0]
+            d1 = x1 - x_old[i, 1]
+            fric -= fa0 * d0 + fa1 * d1
+            if pushed[i]:
+                r0 = -f0
+                r1 = -f1
+                if has_broken:
+                    r0 -= f_broken[i, 0]
+                    r1 -= f_broken[i, 1]
+                work += 0.5 * ((reaction_old[i, 0] + r0) * d0
+                               + (reaction_old[i, 1] + r1) * d1)
+            elif has_applied:
+                work += f_applied[i, 0] * d0 + f_applied[i, 1] * d1
+            reaction_old[i, 0] = -f0
+            reaction_old[i, 1] = -f1
+            x_old[i, 0] = x0
+            x_old[i, 1] = x1
+            if contact_on:
+                dx = x0 - cand_x_ref[i, 0]
+                dy = x1 - cand_x_ref[i, 1]
+                d2 = dx * dx + dy * dy
+                if d2 > moved2:
+                    moved2 = d2
         # -- energy books of the step ---------------------------------------------------
         fs[F_DAMP] += damping_w * dt
         fs[F_FRAC] += fe
-        work, fric = step_books(x, x_old, f, reaction_old, pushed, friction_applied,
-                                f_broken, has_broken, f_applied, has_applied)
         fs[F_WORK] += work
         fs[F_FRIC] += fric
         # -- structure contact: candidates, multipliers, active sets --------------------
         if not contact_on:
             ist[I_N_CAND] = 0
-        else:
-            _refresh_candidates(x, movable, segments, normals, fpar[P_MARGIN],
-                                fpar[P_CAND_THR], cand, ist, cand_x_ref, cstate, cand_old,
-                                cand_keep, cand_merged)
+        elif moved2 >= fpar[P_CAND_THR]:
+            _refresh_candidates(x, movable, segments, normals, fpar[P_MARGIN], cand, ist,
+                                cand_x_ref, cstate, cand_old, cand_keep, cand_merged)
         n_cand = ist[I_N_CAND]
         if not n_cand:
             contact_out[:] = 0.0
