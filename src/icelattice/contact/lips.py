@@ -219,8 +219,10 @@ def build_pairs(x, cand, n_cand, cutoff, skin, d_free, contact_len, adj_ptr, adj
 
 
 @njit(cache=True, inline="always")
-def _pair_force(x, v, i, j, d_c, k_lip, c_lip, mu, mass, dt):
-    """Eq. 7 for one pair (i, j) with contact distance d_c, at (x, v).
+def _pair_force(xi0, xi1, xj0, xj1, vi0, vi1, vj0, vj1, mi, mj, d_c, k_lip, c_lip, mu, dt):
+    """Eq. 7 for one pair (i, j) with contact distance d_c: positions (xi0, xi1), (xj0, xj1)
+    (m), velocities (m/s), masses mi, mj (kg) of its two nodes (scalars, not the arrays: an
+    inlined body over array arguments costs reference-count updates per pair, 3x slower).
 
     Returns (state, fn, nx, ny, ft, tx, ty, vt, delta, w): state 0 apart, 1 touching but
     separating faster than the spring relaxes (no force), 2 pushing; fn the normal force
@@ -232,16 +234,16 @@ def _pair_force(x, v, i, j, d_c, k_lip, c_lip, mu, mass, dt):
     the force that would stop the relative slip within one step, ``m_red |vt| / dt``
     (``m_red`` the pair's reduced mass): the lips then stick instead of chattering.
     """
-    dx = x[j, 0] - x[i, 0]
-    dy = x[j, 1] - x[i, 1]
+    dx = xj0 - xi0
+    dy = xj1 - xi1
     r = np.sqrt(dx * dx + dy * dy)
     if r >= d_c or r == 0.0:
         return 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     nx = dx / r
     ny = dy / r
     delta = d_c - r
-    dvx = v[j, 0] - v[i, 0]
-    dvy = v[j, 1] - v[i, 1]
+    dvx = vj0 - vi0
+    dvy = vj1 - vi1
     w = -(dvx * nx + dvy * ny)  # closing speed
     fn = k_lip * delta + c_lip * w
     tx = -ny
@@ -251,7 +253,7 @@ def _pair_force(x, v, i, j, d_c, k_lip, c_lip, mu, mass, dt):
         return 1, fn, nx, ny, 0.0, tx, ty, vt, delta, w
     ft = 0.0
     if mu > 0.0:
-        m_red = mass[i] * mass[j] / (mass[i] + mass[j])
+        m_red = mi * mj / (mi + mj)
         ft = min(mu * fn, m_red * abs(vt) / dt)
         if vt < 0.0:
             ft = -ft
@@ -301,7 +303,8 @@ def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f, ff):
         i = pairs[p, 0]
         j = pairs[p, 1]
         st, fn, nx, ny, ft, tx, ty, vt, delta, w = _pair_force(
-            x, v, i, j, pair_d[p], k_lip, c_lip, mu, mass, dt)
+            x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1], mass[i],
+            mass[j], pair_d[p], k_lip, c_lip, mu, dt)
         if st == 0:
             continue
         pot += 0.5 * k_lip * delta * delta
@@ -343,7 +346,8 @@ def lip_forces_implicit(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt
         i = pairs[p, 0]
         j = pairs[p, 1]
         st, fn, nx, ny, ft, tx, ty, vt, delta, w = _pair_force(
-            x, v, i, j, pair_d[p], k_lip, c_lip, mu, mass, dt)
+            x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1], mass[i],
+            mass[j], pair_d[p], k_lip, c_lip, mu, dt)
         pblk[p, 0] = 0.0
         pblk[p, 1] = 0.0
         pblk[p, 2] = 0.0
