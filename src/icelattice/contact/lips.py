@@ -70,8 +70,9 @@ def _contact_distance(i, j, r, e, d_free, contact_len, n_nodes, known):
     (contact starts at zero force).
     """
     key = i * n_nodes + j
-    if key in known:
-        return known[key]
+    seen = known.get(key, -1.0)  # one lookup (distances are >= 0)
+    if seen >= 0.0:
+        return seen
     d = d_free if e < 0 else contact_len[e]
     if r < d:
         d = r
