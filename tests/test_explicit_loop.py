@@ -217,3 +217,36 @@ def test_numpy_sum_has_numpy_bits(n):
     for _ in range(20):
         a = rng.standard_normal(n) * 10.0 ** rng.uniform(-4, 4, n) + 3.0
         assert el.numpy_sum(a, n, stack, vals) == np.sum(a)
+
+
+def test_progress_bar_ticks_do_not_change_the_run(breaking_sheet, monkeypatch):
+    """With a progress bar (a terminal), the compiled loop returns every ~0.25 s of
+    stepping (a step budget, starting at 16 steps) for the bar: same bits, and the bar
+    saw the steps."""
+    ticks = []
+
+    class Bar:
+        def set_postfix_str(self, s, refresh=False):
+            pass
+
+        def update(self, n):
+            ticks.append(n)
+
+        def close(self):
+            pass
+
+    class Progress(simulate_module._Progress):
+        def __init__(self, total, enabled):
+            super().__init__(total, False)
+            self.bar = Bar() if enabled else None
+            self.next_check = -1.0
+
+        def __call__(self, n, extra=""):
+            self.next_check = -1.0  # every call updates the bar
+            super().__call__(n, extra)
+
+    monkeypatch.setattr(simulate_module, "_Progress", Progress)
+    ref = simulate(build_scene(SHEET_CFG, breaking_sheet, 0.5), compiled=False)
+    new = simulate(build_scene(SHEET_CFG, breaking_sheet, 0.5), compiled=True, progress=True)
+    assert_same(ref, new)
+    assert sum(ticks) == ref.summary["n_steps"] and len(ticks) > 1
