@@ -245,72 +245,73 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     try:
         if loop is not None:
             _run_compiled(loop, n_steps, thermo_every, snap_steps, snapshots, log, bar, scene)
-        else:
-            for step in range(1, n_steps + 1):
-                try:
-                    terms = integ.step(s, step, terms)
-                except SolverDivergence as exc:
-                    finite = bool(np.isfinite(s.x).all() and np.isfinite(s.v).all()
-                                  and np.isfinite(s.a).all())
-                    raise SimulationDiverged(step, s.t + dt, "non-finite state (NaN or inf)" if not finite
-                                             else f"the implicit solve failed: {exc}") from None
-                # energy books for the step just taken
-                acc["damp"] += (0.5 * (p_damp_old + terms.damping_W) * dt
-                                if scene.integrator != "explicit" else terms.damping_W * dt)
-                acc["frac"] += terms.fracture_J
-                # edge reactions (a = 0 there) and applied forces; friction as applied
-                work, fric = step_books(s.x, x_old, s.f, reaction_old, model.pushed,
-                                        model.friction_applied, model.f_broken,
-                                        model.has_broken_force, applied, has_applied)
-                acc["work"] += work
-                acc["fric"] += fric
-                p_damp_old = terms.damping_W
-                # structure contact: multipliers, active sets, new contacts
-                model.refresh_candidates(s.x)
-                out = model.update_contacts(s)
-                fnorm, ftan, pen, imp, stick, nc = out
-                acc["impact"] += imp
-                acc["fric"] += stick
-                if pen > max_pen:
-                    max_pen = pen
-                if imp or stick:
-                    x_old[:] = s.x
-                integ.after_contact(s)
-                if observer is not None:
-                    observer(step, s, model)
-                if fnorm > peak_force:
-                    peak_force, peak_time, peak_step = float(fnorm), s.t, step
-                    peak_x[:] = s.x
-                # divergence checks: NaN, and energy the integrator created (the residual)
-                ke_now = kinetic_energy(s.v, model.mass)
-                mech = ke_now + terms.strain_J
-                dissipated = acc["damp"] + acc["fric"] + acc["frac"] + acc["impact"]
-                if mnt is not None:
-                    e_s, d_s = mount_energies(mnt.q, mnt.books, mnt.mass_kg, mnt.stiffness_N_m)
-                    mech += e_s
-                    dissipated += d_s
-                    u_max = max(u_max, abs(mnt.q[0]))
-                    w_max = max(w_max, abs(mnt.q[1]))
-                if not math.isfinite(mech) or not math.isfinite(fnorm):
-                    raise SimulationDiverged(step, s.t, "non-finite state (NaN or inf)")
-                energy_in = e0 + max(acc["work"], 0.0)
-                resid = mech + dissipated - (e0 + acc["work"])
-                if resid > scene.energy_tolerance * energy_in + energy_floor:
-                    raise SimulationDiverged(step, s.t, _residual_reason(resid, energy_in, scene))
-                if mech > (1.0 + scene.energy_tolerance) * energy_in + energy_floor:
-                    # more energy than was put in, whatever the books say (e.g. a dashpot
-                    # booked as negative damping pumping energy in)
-                    raise SimulationDiverged(step, s.t, _mechanical_reason(mech, energy_in, scene))
-                if step % rec_every == 0 or step == n_steps:
-                    record(row, step, fnorm, ftan, nc)
-                    row += 1
-                if step in snap_steps:
-                    snapshots.append((step, s.t, s.x.copy()))
-                if step % thermo_every == 0 or step == n_steps:
-                    log.append(_thermo_line(step, s.t, fnorm, model.n_broken, ke_now,
-                                            terms.strain_J, acc["work"], hist[row - 1],
-                                            integ.cg_iterations + integ.newton_iterations))
-                bar(step, f"t={s.t:.3f}s F={fnorm / 1e6:.3f}MN broken={model.n_broken}")
+        # the Python loop (the reference): every step of the runs the compiled loop does
+        # not cover
+        for step in range(1, (n_steps if loop is None else 0) + 1):
+            try:
+                terms = integ.step(s, step, terms)
+            except SolverDivergence as exc:
+                finite = bool(np.isfinite(s.x).all() and np.isfinite(s.v).all()
+                              and np.isfinite(s.a).all())
+                raise SimulationDiverged(step, s.t + dt, "non-finite state (NaN or inf)" if not finite
+                                         else f"the implicit solve failed: {exc}") from None
+            # energy books for the step just taken
+            acc["damp"] += (0.5 * (p_damp_old + terms.damping_W) * dt
+                            if scene.integrator != "explicit" else terms.damping_W * dt)
+            acc["frac"] += terms.fracture_J
+            # edge reactions (a = 0 there) and applied forces; friction as applied
+            work, fric = step_books(s.x, x_old, s.f, reaction_old, model.pushed,
+                                    model.friction_applied, model.f_broken,
+                                    model.has_broken_force, applied, has_applied)
+            acc["work"] += work
+            acc["fric"] += fric
+            p_damp_old = terms.damping_W
+            # structure contact: multipliers, active sets, new contacts
+            model.refresh_candidates(s.x)
+            out = model.update_contacts(s)
+            fnorm, ftan, pen, imp, stick, nc = out
+            acc["impact"] += imp
+            acc["fric"] += stick
+            if pen > max_pen:
+                max_pen = pen
+            if imp or stick:
+                x_old[:] = s.x
+            integ.after_contact(s)
+            if observer is not None:
+                observer(step, s, model)
+            if fnorm > peak_force:
+                peak_force, peak_time, peak_step = float(fnorm), s.t, step
+                peak_x[:] = s.x
+            # divergence checks: NaN, and energy the integrator created (the residual)
+            ke_now = kinetic_energy(s.v, model.mass)
+            mech = ke_now + terms.strain_J
+            dissipated = acc["damp"] + acc["fric"] + acc["frac"] + acc["impact"]
+            if mnt is not None:
+                e_s, d_s = mount_energies(mnt.q, mnt.books, mnt.mass_kg, mnt.stiffness_N_m)
+                mech += e_s
+                dissipated += d_s
+                u_max = max(u_max, abs(mnt.q[0]))
+                w_max = max(w_max, abs(mnt.q[1]))
+            if not math.isfinite(mech) or not math.isfinite(fnorm):
+                raise SimulationDiverged(step, s.t, "non-finite state (NaN or inf)")
+            energy_in = e0 + max(acc["work"], 0.0)
+            resid = mech + dissipated - (e0 + acc["work"])
+            if resid > scene.energy_tolerance * energy_in + energy_floor:
+                raise SimulationDiverged(step, s.t, _residual_reason(resid, energy_in, scene))
+            if mech > (1.0 + scene.energy_tolerance) * energy_in + energy_floor:
+                # more energy than was put in, whatever the books say (e.g. a dashpot
+                # booked as negative damping pumping energy in)
+                raise SimulationDiverged(step, s.t, _mechanical_reason(mech, energy_in, scene))
+            if step % rec_every == 0 or step == n_steps:
+                record(row, step, fnorm, ftan, nc)
+                row += 1
+            if step in snap_steps:
+                snapshots.append((step, s.t, s.x.copy()))
+            if step % thermo_every == 0 or step == n_steps:
+                log.append(_thermo_line(step, s.t, fnorm, model.n_broken, ke_now,
+                                        terms.strain_J, acc["work"], hist[row - 1],
+                                        integ.cg_iterations + integ.newton_iterations))
+            bar(step, f"t={s.t:.3f}s F={fnorm / 1e6:.3f}MN broken={model.n_broken}")
     except SimulationDiverged as exc:
         if loop is not None:
             step = loop.step
