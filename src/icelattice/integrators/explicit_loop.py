@@ -18,6 +18,12 @@ reference: same operations, same order, so the same bits):
   (:mod:`icelattice.contact.structure`), the peak tracking, the energy-residual and NaN
   stops, the history rows.
 
+The node-wise work of a step runs in two fused passes over the nodes (kick, drift and
+the friction books' reset; the rest of the force, the closing half-kick, the row of
+``step_books`` and the candidates' displacement) instead of a dozen kernel calls: each
+row's operations are those of the separate kernels and every sum runs in node order, so
+the bits are the same. The kinetic energy is its own pass (after the contact update).
+
 State is plain arrays; the scalars that live across calls are two small arrays,
 ``fs`` (float64) and ``ist`` (int64), indexed by the constants below. Nothing is
 allocated per step: buffers are sized once (the break log has a row per element, as
