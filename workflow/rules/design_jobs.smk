@@ -219,6 +219,19 @@ def ss_priority(wildcards):
     return int(round(ss_batch(wildcards)[1] * end_time(CFG, VELOCITIES[int(wildcards.vi)])))
 
 
+def ss_run_priority(wildcards):
+    """Scheduling priority of a settings_statistics run job: its estimated CPU seconds (the
+    pre-flight model of its setting: steps and integrator, x sheets), so that the long jobs
+    (the reference at T_crit/80 has 16x the steps of T_crit/5) start first and do not form
+    the tail of the schedule."""
+    from icelattice.preflight import estimate_run
+    from icelattice.sensitivity.parameters import set_keys
+
+    cfg = set_keys(_SS_BASE, SS_SETTINGS[wildcards.ssetting])
+    est = estimate_run(cfg, VELOCITIES[int(wildcards.vi)])
+    return int(round(ss_batch(wildcards)[1] * est.cpu_time_s))
+
+
 def ss_sample_runtime_min(wildcards):
     return int(5 + ss_batch(wildcards)[1])
 

@@ -81,6 +81,7 @@ rule settings_statistics_run:
     benchmark:
         f"{RESULTS}/benchmarks/settings_statistics/run_{{ssetting}}_v{{vi}}_b{{b}}.tsv"
     threads: 1
+    priority: ss_run_priority
     conda:
         "../envs/icelattice.yaml"
     resources:

@@ -41,11 +41,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..constants import FREE, FULLY_FIXED, NORMAL_FIXED
+from ..constants import FREE, FULLY_FIXED
 from ..contact import lips as cl
 from ..contact import structure as cs
 from ..forces import broken_element_forces, element_forces
-from .kernels import kinetic_energy
+from .kernels import constrained_accel, kinetic_energy
 
 # -- return codes of run_steps ----------------------------------------------------------
 REACHED = 0  # the requested stop step is done
@@ -472,32 +472,12 @@ def run_steps(stop_step,
                 fb1 = f_broken[i, 1]
                 g0 = f0 + fb0
                 g1 = f1 + fb1
-                a0 = g0 / mi
-                a1 = g1 / mi
-                if ct == FULLY_FIXED:
-                    a0 = 0.0
-                    a1 = 0.0
-                elif ct == NORMAL_FIXED:
-                    c0 = cnorm[i, 0]
-                    c1 = cnorm[i, 1]
-                    dd = a0 * c0 + a1 * c1
-                    a0 -= dd * c0
-                    a1 -= dd * c1
+                a0, a1 = constrained_accel(g0, g1, mi, ct, cnorm, i)
                 v[i, 0] = 1.0 * vh0 + half_dt * a0
                 v[i, 1] = 1.0 * vh1 + half_dt * a1
                 f0 = g0 - fb0
                 f1 = g1 - fb1
-            a0 = f0 / mi
-            a1 = f1 / mi
-            if ct == FULLY_FIXED:
-                a0 = 0.0
-                a1 = 0.0
-            elif ct == NORMAL_FIXED:
-                c0 = cnorm[i, 0]
-                c1 = cnorm[i, 1]
-                dd = a0 * c0 + a1 * c1
-                a0 -= dd * c0
-                a1 -= dd * c1
+            a0, a1 = constrained_accel(f0, f1, mi, ct, cnorm, i)
             a[i, 0] = a0
             a[i, 1] = a1
             f[i, 0] = f0

@@ -67,20 +67,26 @@ def masked_dot(f, d, mask):
     return s
 
 
+@njit(inline="always")
+def constrained_accel(f0, f1, m, t, cnorm, i):
+    """Node i's acceleration (f0, f1) / m (m/s^2) with its constrained components removed
+    (``t`` its constraint code, ``cnorm`` (N, 2) the normals); returns (a0, a1)."""
+    a0 = f0 / m
+    a1 = f1 / m
+    if t == FULLY_FIXED:
+        return 0.0, 0.0
+    if t == NORMAL_FIXED:
+        d = a0 * cnorm[i, 0] + a1 * cnorm[i, 1]
+        a0 -= d * cnorm[i, 0]
+        a1 -= d * cnorm[i, 1]
+    return a0, a1
+
+
 @njit(cache=True)
 def explicit_accel(f, mass, ctype, cnorm, a):
     """a = f / m with the constrained components removed (lumped mass)."""
     for i in range(f.shape[0]):
-        a[i, 0] = f[i, 0] / mass[i]
-        a[i, 1] = f[i, 1] / mass[i]
-        t = ctype[i]
-        if t == FULLY_FIXED:
-            a[i, 0] = 0.0
-            a[i, 1] = 0.0
-        elif t == NORMAL_FIXED:
-            d = a[i, 0] * cnorm[i, 0] + a[i, 1] * cnorm[i, 1]
-            a[i, 0] -= d * cnorm[i, 0]
-            a[i, 1] -= d * cnorm[i, 1]
+        a[i, 0], a[i, 1] = constrained_accel(f[i, 0], f[i, 1], mass[i], ctype[i], cnorm, i)
 
 
 @njit(cache=True)
