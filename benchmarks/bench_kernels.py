@@ -418,7 +418,7 @@ def _ours(scene):
     model = Model(scene, implicit=True)
     integ = simulate.make_integrator(scene, model)
     s = simulate.initial_state(scene, model)
-    terms = model.total_force(s.x, s.v, s.f, step=0, t=0.0, terms=ForceTerms())
+    terms = integ.forces(s.x, s.v, s.f, step=0, t=0.0, terms=ForceTerms())
     model.refresh_candidates(s.x, force=True)
     integ.init(s, terms)
     return model, integ, s

@@ -78,11 +78,6 @@ class Model:
         self.ctype_base = np.where(self.pushed, FULLY_FIXED, UNCONSTRAINED).astype(np.int8)
         self.ctype[:] = self.ctype_base
         self.matrix = SystemMatrix.for_sheet(n, sh.elements) if implicit else None
-        # (a_k, a_c, geometric) of the matrix the force kernel assembles, set by the integrator
-        self.matrix_coefficients = None
-        # predictor coefficients ((dt, dt^2 (1-2 beta)/2), dt (1-gamma)) for the linearised
-        # force g of the paper's one-solve HHT step, or None
-        self.predictor = None
         self.g = np.zeros((n, 2))
         self._zero_a = np.zeros((n, 2))
         self.all_nodes = np.ones(n, dtype=bool)
@@ -110,10 +105,9 @@ class Model:
         self.contact_out = np.zeros(6)
         self.f_fric = np.zeros((n, 2))
         self.f_broken = np.zeros((n, 2))
-        # friction (structure + lips) in the last exact evaluation, and the friction the
-        # integrator actually applied over the last step (for the energy books)
+        # friction (structure + lips) in the last exact evaluation (the friction an
+        # integrator applied over a step is its own: ``friction_applied`` there)
         self.friction_state = np.zeros((n, 2))
-        self.friction_applied = np.zeros((n, 2))
         self.has_broken_force = False
         self.f_applied = None
         if scene.applied_force_N is not None:
@@ -230,27 +224,30 @@ class Model:
 
     # -- forces -------------------------------------------------------------
     def total_force(self, x, v, f, step=-1, t=0.0, allow_break=True, terms=None, a=None,
-                    lips=True):
+                    lips=True, matrix=None, predictor=None):
         """f = element + lip + structure-friction forces at (x, v); returns ForceTerms.
 
         With ``allow_break`` the failure rule is applied (and recorded); Newton
-        iterates evaluate trial states without it. For implicit integrators
-        (``matrix_coefficients`` set) the same pass assembles the system
-        matrix at (x, v), stores element directions and lengths and, with
-        ``predictor`` set, the linearised element force ``self.g`` at the next
-        step's Newmark predictor built from ``a`` (N, 2).
+        iterates evaluate trial states without it. ``matrix = (a_k, a_c, geometric)``
+        (implicit integrators; None: forces only) makes the same pass assemble the
+        system matrix ``M + a_k K + a_c C`` (s^2 and s times N/m, N s/m; ``geometric``:
+        with the geometric stiffness) at (x, v) and store element directions and
+        lengths; with ``predictor = ((dt, dt^2 (1-2 beta)/2), dt (1-gamma))`` (s, s^2;
+        s) as well and ``a`` (N, 2) given, it also writes the linearised element force
+        ``self.g`` at the next step's Newmark predictor built from ``a``. The integrator
+        owns these coefficients and passes them on every call.
         """
         terms = terms or ForceTerms()
         # trial states see an infinite limit, so nothing breaks and alive is untouched
         limit = self.dl_lim if allow_break else self.no_limit
-        if self.matrix_coefficients is None:
+        if matrix is None:
             se, dp, fe, nb = element_forces(x, v, self.elements, self.k, self.c, self.l0, limit,
                                             self.alive, f, self.break_flags)
         else:
-            a_k, a_c, geometric = self.matrix_coefficients
+            a_k, a_c, geometric = matrix
             mat = self.matrix
-            if self.predictor is not None and a is not None:
-                c_x, c_v = self.predictor
+            if predictor is not None and a is not None:
+                c_x, c_v = predictor
                 predict = True
             else:
                 c_x, c_v, predict, a = _NO_PREDICT, 0.0, False, self._zero_a
@@ -284,6 +281,17 @@ class Model:
         if self.f_applied is not None:
             f += self.f_applied
         return terms
+
+    def lip_forces_implicit(self, x, v, f, ff, a_k, a_c):
+        """Crack-lip forces (N) at the Newmark predictors (x, v) of an implicit step added
+        into ``f`` (their friction also into ``ff``), and their matrix blocks with the
+        step's coefficients ``a_k`` (s^2), ``a_c`` (s) in ``lips.pblk``/``lips.pfr``
+        (:meth:`~icelattice.contact.lips.LipContacts.forces_implicit`). Returns the number
+        of pairs in those blocks, 0 with the lips disabled or inactive."""
+        if not (self.lips_enabled and self.lips.active):
+            return 0
+        self.lips.forces_implicit(x, v, self.alive, f, ff, a_k, a_c)
+        return self.lips.n_pairs
 
     def _broken_force(self, x, v, idx):
         """``f_broken`` (N, 2): the force the elements ``idx`` exerted at (x, v) just before

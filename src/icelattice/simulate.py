@@ -171,7 +171,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     n_rec = n_steps // rec_every + 2
     hist = np.full((n_rec, len(HISTORY_COLUMNS)), np.nan)
     terms = ForceTerms()
-    terms = model.total_force(s.x, s.v, s.f, step=0, t=0.0, terms=terms)
+    terms = integ.forces(s.x, s.v, s.f, step=0, t=0.0, terms=terms)
     model.refresh_candidates(s.x, force=True)
     terms = integ.init(s, terms) or terms
     x_edge0 = s.x[model.pushed, 0].mean() if model.pushed.any() else 0.0
@@ -261,7 +261,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
             acc["frac"] += terms.fracture_J
             # edge reactions (a = 0 there) and applied forces; friction as applied
             work, fric = step_books(s.x, x_old, s.f, reaction_old, model.pushed,
-                                    model.friction_applied, model.f_broken,
+                                    integ.friction_applied, model.f_broken,
                                     model.has_broken_force, applied, has_applied)
             acc["work"] += work
             acc["fric"] += fric

@@ -118,8 +118,16 @@ class Explicit:
         self.m = model
         self.dt = float(dt)
         self.vh = np.zeros((model.n, 2))
+        # the friction (N, (N, 2)) this integrator applied over the last step, for the
+        # energy books: the mean of the lagged friction at x_n and at x_{n+1}
+        self.friction_applied = np.zeros((model.n, 2))
         self.cg_iterations = 0
         self.newton_iterations = 0
+
+    def forces(self, x, v, f, **kw):
+        """:meth:`~icelattice.model.Model.total_force` (same keywords): forces only, no
+        matrix (the explicit step assembles none)."""
+        return self.m.total_force(x, v, f, **kw)
 
     def init(self, s, terms):
         m = self.m
@@ -161,9 +169,9 @@ class Explicit:
         cmount.verlet_drift(ms.q, dt, m.segments, ms.segments0)
         s.t += dt
         m.friction(m.f_fric)
-        m.friction_applied[:] = m.friction_state
-        terms = m.total_force(s.x, self.vh, s.f, step=step_index, t=s.t, terms=terms)
-        axpby(0.5, m.friction_applied, 0.5, m.friction_state, m.friction_applied)
+        self.friction_applied[:] = m.friction_state
+        terms = self.forces(s.x, self.vh, s.f, step=step_index, t=s.t, terms=terms)
+        axpby(0.5, self.friction_applied, 0.5, m.friction_state, self.friction_applied)
         fx = self._fric_x()
         if m.has_broken_force:
             add_into(s.f, m.f_broken)
@@ -190,9 +198,9 @@ class Explicit:
         axpby(1.0, s.x, dt, self.vh, s.x)
         s.t += dt
         m.friction(m.f_fric)
-        m.friction_applied[:] = m.friction_state  # friction of x_n: its half of this step
-        terms = m.total_force(s.x, self.vh, s.f, step=step_index, t=s.t, terms=terms)
-        axpby(0.5, m.friction_applied, 0.5, m.friction_state, m.friction_applied)
+        self.friction_applied[:] = m.friction_state  # friction of x_n: its half of this step
+        terms = self.forces(s.x, self.vh, s.f, step=step_index, t=s.t, terms=terms)
+        axpby(0.5, self.friction_applied, 0.5, m.friction_state, self.friction_applied)
         if m.has_broken_force:
             # elements that broke at x_{n+1} still act in the closing half-kick of this
             # step (they were intact over it); the next step starts without them

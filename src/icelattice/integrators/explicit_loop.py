@@ -696,7 +696,7 @@ class ExplicitLoop:
             m.segments, m.normals, m.cstate, m.cseg, m.slip_sign, m.lam_n, m.cand,
             m.cand_x_ref, np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
             np.zeros(n, dtype=np.int64), m.contact_out,
-            m.f_fric, m.f_broken, m.friction_state, m.friction_applied, applied)
+            m.f_fric, m.f_broken, m.friction_state, integ.friction_applied, applied)
         self._lip_args = (lp.is_cand, lp.cand, lp.x_ref, lp.contact_len, lp.adj_ptr, lp.adj)
         self._lip_args2 = (lp.known, lp.is_new, np.zeros(n, dtype=np.int64),
                            np.zeros(e, dtype=np.int64), np.zeros(e, dtype=np.int64),

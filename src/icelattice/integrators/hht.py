@@ -83,11 +83,16 @@ class HHT:
         # every exact force evaluation also assembles M + (1-alpha)(beta dt^2 K + gamma dt C)
         # (tangent stiffness for Newton) and, for the one-solve scheme, the linearised force
         # at the next step's predictor
-        model.matrix_coefficients = ((1.0 - alpha) * self.beta * dt * dt,
-                                     (1.0 - alpha) * self.gamma * dt, bool(newton))
+        # (this integrator's coefficients, passed to Model.total_force on every call)
+        self.matrix_coefficients = ((1.0 - alpha) * self.beta * dt * dt,
+                                    (1.0 - alpha) * self.gamma * dt, bool(newton))
+        self.predictor = None
         if not newton:
-            model.predictor = (np.array([dt, 0.5 * dt * dt * (1.0 - 2.0 * self.beta)]),
-                               dt * (1.0 - self.gamma))
+            self.predictor = (np.array([dt, 0.5 * dt * dt * (1.0 - 2.0 * self.beta)]),
+                              dt * (1.0 - self.gamma))
+        # the friction (N, (N, 2)) this integrator applied over the last step, for the
+        # energy books: alpha x friction at n + (1 - alpha) x friction of the n+1 side
+        self.friction_applied = np.zeros((n, 2))
         if model.mount is not None:
             if newton:
                 raise ValueError("structure.mount 'spring' is not available with integrator "
@@ -109,6 +114,13 @@ class HHT:
             cmount.set_body_components(ms.body_idx, 0, model.cstate, model.cseg,
                                        model.normals, 0.0, np.zeros((n, 2)))
 
+    def forces(self, x, v, f, **kw):
+        """:meth:`~icelattice.model.Model.total_force` with this integrator's matrix and
+        predictor coefficients (same keywords); every force evaluation of an HHT run goes
+        through here, so the matrix of the step is assembled with the exact forces."""
+        return self.m.total_force(x, v, f, matrix=self.matrix_coefficients,
+                                  predictor=self.predictor, **kw)
+
     def init(self, s, terms):
         """Initial acceleration from ``M a0 = F0`` (constraints applied).
 
@@ -123,7 +135,7 @@ class HHT:
         self.a_prev[:] = s.a
         if m.mount is not None:
             self._mount_init(s)
-        return m.total_force(s.x, s.v, s.f, step=0, t=s.t, terms=terms, a=s.a)
+        return self.forces(s.x, s.v, s.f, step=0, t=s.t, terms=terms, a=s.a)
 
     # -- spring-mounted structure ---------------------------------------------------------
     def _fric_x(self):
@@ -221,18 +233,15 @@ class HHT:
         implicitly, as the elements do. Sets ``n_lip``, the pairs in the matrix."""
         m = self.m
         self.fl[:] = 0.0
-        self.n_lip = 0
-        if m.lips_enabled and m.lips.active:
-            a_k, a_c, _ = m.matrix_coefficients
+        a_k, a_c, _ = self.matrix_coefficients
+        self.n_lip = m.lip_forces_implicit(self.xt, self.vt, self.fl, self.ffl, a_k, a_c)
+        if self.n_lip:
+            # the pushing pairs in the order the preconditioner's sweeps take them
             lp = m.lips
-            lp.forces_implicit(self.xt, self.vt, m.alive, self.fl, self.ffl, a_k, a_c)
-            self.n_lip = lp.n_pairs
-            if self.n_lip:
-                # the pushing pairs in the order the preconditioner's sweeps take them
-                if self.porder.shape[0] < lp.pairs.shape[0]:
-                    self.porder = np.zeros(lp.pairs.shape[0], dtype=np.int64)
-                self.n_porder = pair_order(lp.pairs, lp.pblk, self.n_lip, self.pcount,
-                                           self.porder)
+            if self.porder.shape[0] < lp.pairs.shape[0]:
+                self.porder = np.zeros(lp.pairs.shape[0], dtype=np.int64)
+            self.n_porder = pair_order(lp.pairs, lp.pblk, self.n_lip, self.pcount,
+                                       self.porder)
 
     def _lip_friction_applied(self, v):
         """ffl = the lip friction the step applied on its n+1 side: the linearised
@@ -251,7 +260,7 @@ class HHT:
         self.f_old[:] = s.f  # F_n (exact, incl. lips and friction at n)
         # friction applied over the step: alpha x friction at n + (1 - alpha) x friction of
         # the n+1 side (structure friction of the new multipliers, lips at the new state)
-        axpby(al, m.friction_state, 0.0, m.friction_state, m.friction_applied)
+        axpby(al, m.friction_state, 0.0, m.friction_state, self.friction_applied)
         m.friction(m.f_fric)
         self.ffl[:] = 0.0
         self._lips_at_predictor()
@@ -276,7 +285,7 @@ class HHT:
             lp = m.lips
             for it in range(self.newton_max_iter + 1):
                 newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
-                m.total_force(s.x, s.v, s.f, allow_break=False, terms=terms, lips=False)
+                self.forces(s.x, s.v, s.f, allow_break=False, terms=terms, lips=False)
                 add_into(s.f, self.fl)
                 residual_hht(m.mass, s.a, al, s.f, self.f_old, self.r)
                 if self.n_lip:
@@ -297,10 +306,10 @@ class HHT:
                 self.newton_iterations += 1
         self._lip_friction_applied(s.v)
         add_into(self.ffl, m.f_fric)
-        axpby(1.0 - al, self.ffl, 1.0, m.friction_applied, m.friction_applied)
+        axpby(1.0 - al, self.ffl, 1.0, self.friction_applied, self.friction_applied)
         s.t += dt
         # exact forces at the new state, failure rule applied; assembles the next matrix
-        terms = m.total_force(s.x, s.v, s.f, step=step_index, t=s.t, terms=terms, a=s.a)
+        terms = self.forces(s.x, s.v, s.f, step=step_index, t=s.t, terms=terms, a=s.a)
         if m.has_broken_force:
             # elements broken at the new state no longer push: take their (1 - alpha)
             # share out of a_{n+1}, so the next predictor does not carry them on, and
@@ -312,8 +321,8 @@ class HHT:
                 # the contact nodes keep the structure's acceleration
                 cmount.set_body_components(m.cand, m.n_cand, m.cstate, m.cseg, m.normals,
                                            m.mount.q[cmount.A], s.a)
-            if m.predictor is not None:
-                c_x, c_v = m.predictor
+            if self.predictor is not None:
+                c_x, c_v = self.predictor
                 axpby(c_x[0], s.v, c_x[1], s.a, self.xt)  # predictor increment dx
                 axpby(1.0, s.v, c_v, s.a, self.vt)  # velocity predictor
                 linearised_forces(m.elements, m.k, m.c, m.l0, m.alive, m.u, m.length,

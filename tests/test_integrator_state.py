@@ -1,0 +1,100 @@
+"""Integrators own only their own state (issue 9 item 2).
+
+- making an integrator writes nothing on the ``Model``: the matrix and predictor
+  coefficients of HHT and the friction an integrator applied over a step
+  (``friction_applied``, read by the energy books) are the integrator's;
+- ``Model.total_force`` takes the matrix coefficients as an argument: with them it gives the
+  same forces as without (one per-bond rule in both kernels, summed in the same element
+  order) and assembles ``M + a_k K + a_c C``, checked against an independent scipy assembly.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from icelattice.config import resolve_config
+from icelattice.integrators.explicit import _element_matrix
+from icelattice.model import ForceTerms, Model
+from icelattice.sampling import sample_sheet
+from icelattice.scene import build_scene
+from icelattice.simulate import initial_state, make_integrator
+
+
+def _scene(integrator):
+    cfg = resolve_config({"sheet": {"length_m": 6.0, "width_m": 4.0},
+                          "loading": {"end_time_s": 0.01},
+                          "solver": {"integrator": integrator, "n_snapshots": 0}})
+    return build_scene(cfg, sample_sheet(cfg, 3), 0.5)
+
+
+def _snapshot(model):
+    """The model's attributes: names, and each one's identity (arrays are allocated once, so
+    an integrator that re-binds one, or sets a scalar/tuple, changes this)."""
+    return {name: id(value) for name, value in vars(model).items()}
+
+
+@pytest.mark.parametrize("integrator", ["explicit", "hht", "hht-newton"])
+def test_integrator_writes_no_model_attribute(integrator):
+    scene = _scene(integrator)
+    model = Model(scene, implicit=integrator != "explicit")
+    before = _snapshot(model)
+    integ = make_integrator(scene, model)
+    assert _snapshot(model) == before
+    for name in ("matrix_coefficients", "predictor", "friction_applied"):
+        assert not hasattr(model, name), name
+    assert integ.friction_applied.shape == (model.n, 2)
+    # the first steps (set-up, init, a step) re-bind nothing on the model either
+    s = initial_state(scene, model)
+    terms = integ.forces(s.x, s.v, s.f, step=0, t=0.0, terms=ForceTerms())
+    model.refresh_candidates(s.x, force=True)
+    terms = integ.init(s, terms) or terms
+    after_init = _snapshot(model)
+    integ.step(s, 1, terms)
+    assert _snapshot(model) == after_init
+    for name in ("matrix_coefficients", "predictor", "friction_applied"):
+        assert not hasattr(model, name), name
+
+
+def test_total_force_matrix_argument():
+    scene = _scene("hht")
+    model = Model(scene, implicit=True)
+    rng = np.random.default_rng(7)
+    s = initial_state(scene, model)
+    h = scene.sheet.spacing_m
+    # a strained, moving state below the failure strain (no element breaks: both calls see
+    # the same alive mask)
+    x = s.x + 1e-4 * h * rng.standard_normal(s.x.shape)
+    v = 0.1 * rng.standard_normal(s.v.shape)
+    f_plain, f_mat = np.zeros_like(x), np.zeros_like(x)
+    a_k, a_c = 3.0e-7, 2.0e-4  # s^2, s: any positive values
+    t0 = model.total_force(x, v, f_plain, allow_break=False)
+    t1 = model.total_force(x, v, f_mat, allow_break=False, matrix=(a_k, a_c, False))
+    # the same bond rule and element order, compiled in two kernels (which may contract
+    # a multiply-add differently): each node sums <= 6 element forces, so the two agree to
+    # a few eps times the sum of the magnitudes of the element forces at the node
+    el, alive = model.elements, model.alive != 0
+    d = x[el[:, 1]] - x[el[:, 0]]
+    length = np.hypot(d[:, 0], d[:, 1])
+    u = d / length[:, None]
+    dvn = np.einsum("ij,ij->i", v[el[:, 1]] - v[el[:, 0]], u)
+    s_e = np.abs(model.k * (length - model.l0)) + np.abs(model.c * dvn)
+    mag = np.zeros(model.n)
+    np.add.at(mag, el[:, 0], s_e)
+    np.add.at(mag, el[:, 1], s_e)
+    tol_f = 8.0 * np.finfo(float).eps * mag[:, None]
+    assert (np.abs(f_mat - f_plain) <= tol_f).all()
+    # energy sums over the E elements in the same order: they differ by ~E eps relative
+    # (E ~ 1e2 here), far below 1e-12
+    assert t1.strain_J == pytest.approx(t0.strain_J, rel=1e-12)
+    assert t1.damping_W == pytest.approx(t0.damping_W, rel=1e-12)
+    # independent assembly: M + sum_e (a_k k_e + a_c c_e) B_e^T u u^T B_e at x
+    w = np.where(alive, a_k * model.k + a_c * model.c, 0.0)
+    ref = _element_matrix(model.n, el, w, u).toarray() + np.diag(np.repeat(model.mass, 2))
+    got = model.matrix.to_scipy().toarray()
+    # the entries are sums of <= 7 terms of magnitude <= max|ref|: round-off 8 eps max|ref|
+    tol = 8.0 * np.finfo(float).eps * np.abs(ref).max()
+    np.testing.assert_allclose(got, ref, rtol=0.0, atol=tol)
+    # without the argument nothing is assembled: the matrix keeps its values
+    model.matrix.diag[:] = -1.0
+    model.total_force(x, v, f_plain, allow_break=False)
+    assert (model.matrix.diag == -1.0).all()
