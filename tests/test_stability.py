@@ -170,6 +170,18 @@ def test_explicit_dt_cap_steps_at_the_cap_where_dt_factor_is_unstable(tmp_path):
     assert row["dt_factor"] == pytest.approx(0.9 * factor, rel=1e-9)
 
 
+def test_explicit_limit_is_the_same_bits_on_every_call():
+    """The limit (and so a dt capped at it) must not depend on how many limits the process
+    computed before: a design-run job runs several points in one process. ARPACK's own start
+    vector comes from a generator that persists across calls (it differed in the 12th digit
+    from call to call on the paper sheet); the eigen-solve starts from a fixed vector."""
+    sh = sample_sheet(resolve_config({}), SEED)  # the paper sheet: the sparse (Lanczos) branch
+    assert 2 * sh.n_nodes > 400
+    limits = {stable_time_step(sh.positions_m, sh.mass_kg, sh.elements, sh.k_N_m, sh.c_N_s_m)
+              for _ in range(3)}
+    assert len(limits) == 1, limits
+
+
 def test_explicit_dt_cap_leaves_a_stable_dt_alone_bit_for_bit(tmp_path):
     """Below the cap the run is the uncapped run: same dt, same history, bit for bit."""
     over = {"solver.integrator": "explicit", "solver.dt_factor": 0.1}

@@ -75,7 +75,12 @@ def stable_time_step(positions_m, mass_kg, elements, k, c, alive=None, *, k_lip=
     if a.shape[0] <= 400:
         lam = float(np.linalg.eigvalsh(a.toarray()).max())
     else:
-        lam = float(spla.eigsh(a, k=1, which="LA", tol=1e-6, return_eigenvectors=False)[0])
+        # a fixed start vector: ARPACK's own is drawn from a generator that persists across
+        # calls, so the n-th limit computed in a process (and a dt capped at it) would depend
+        # on how many came before it, i.e. on how runs are batched into jobs
+        v0 = np.random.default_rng(0).standard_normal(a.shape[0])
+        lam = float(spla.eigsh(a, k=1, which="LA", tol=1e-6, v0=v0,
+                               return_eigenvectors=False)[0])
     omega = np.sqrt(max(lam, 1e-300))
     zeta = 0.5 * omega * ratio
     return float(2.0 / omega * (np.sqrt(1.0 + zeta * zeta) - zeta))
