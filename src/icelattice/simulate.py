@@ -35,33 +35,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from .contact.mount import energies as mount_energies
+from .books import EnergyBooks, SimulationDiverged, mechanical_reason, residual_reason
 from .integrators.explicit import Explicit
 from .integrators.hht import HHT, SolverDivergence
-from .integrators.kernels import kinetic_energy, step_books
 from .model import ForceTerms, Model, State
+from .recording import HISTORY_COLUMNS, Recorder, thermo_line
 from .scene import Scene
 from .spectra import dominant_frequency
 
-HISTORY_COLUMNS = [
-    "time_s", "step", "edge_displacement_m", "force_normal_N", "force_tangential_N",
-    "max_penetration_m", "n_contacts", "n_broken", "n_lip_contacts",
-    "kinetic_energy_J", "strain_energy_J", "damping_dissipated_J", "friction_dissipated_J",
-    "fracture_energy_J", "impact_dissipated_J", "external_work_J", "initial_energy_J",
-    "energy_residual_J", "solver_iterations",
-    "structure_displacement_m", "structure_velocity_m_s", "structure_kinetic_J",
-    "structure_spring_J", "structure_damping_dissipated_J",
-]
-
-
-class SimulationDiverged(RuntimeError):
-    """A run produced NaN or gained energy it was not given."""
-
-    def __init__(self, step, time_s, reason):
-        super().__init__(f"diverged at step {step} (t = {time_s:.6g} s): {reason}")
-        self.step = step
-        self.time_s = time_s
-        self.reason = reason
+__all__ = ["HISTORY_COLUMNS", "Result", "SimulationDiverged", "initial_state",
+           "make_integrator", "simulate", "vibration_summary"]
 
 
 @dataclass
@@ -155,6 +138,11 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     gives the same bits as the Python loop here. None (default): the compiled loop
     where it applies; False: the Python loop always (the reference); True: the
     compiled loop, or a ValueError where it does not apply.
+
+    The loop: the integrator's step, the structure contact, then the observers: the
+    energy books (:class:`icelattice.books.EnergyBooks`, which also stop a diverging
+    run) and the recorder (:class:`icelattice.recording.Recorder`: history rows,
+    snapshots, the peak, the thermo log, the progress bar).
     """
     t_setup = time.perf_counter()
     model = Model(scene, implicit=scene.integrator != "explicit")
@@ -167,72 +155,19 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     dt = scene.dt_s
     if n_steps is None:
         n_steps = int(math.ceil(scene.end_time_s / dt - 1e-9))
-    rec_every = scene.record_every
-    n_rec = n_steps // rec_every + 2
-    hist = np.full((n_rec, len(HISTORY_COLUMNS)), np.nan)
     terms = ForceTerms()
     terms = integ.forces(s.x, s.v, s.f, step=0, t=0.0, terms=terms)
     model.refresh_candidates(s.x, force=True)
     terms = integ.init(s, terms) or terms
-    x_edge0 = s.x[model.pushed, 0].mean() if model.pushed.any() else 0.0
-
-    ke = kinetic_energy(s.v, model.mass)
-    e0 = ke + terms.strain_J
-    if mnt is not None:
-        e0 += mnt.kinetic_J() + mnt.spring_J()
-    u_max, w_max = 0.0, 0.0
-    energy_floor = _energy_floor(scene)
-    acc = dict(damp=0.0, fric=0.0, frac=terms.fracture_J, impact=0.0, work=0.0)
-    p_damp_old = terms.damping_W
-    reaction_old = -s.f  # only the pushed rows are used
-    x_old = s.x.copy()
-    has_applied = model.f_applied is not None
-    applied = model.f_applied if has_applied else np.zeros((model.n, 2))
-    peak_force, peak_time, peak_step = 0.0, 0.0, 0
-    max_pen = 0.0
-    snap_steps = set()
-    if scene.n_snapshots > 0:
-        snap_steps = {int(round(q)) for q in np.linspace(0, n_steps, scene.n_snapshots)}
-    snapshots = []
-    peak_x = s.x.copy()
-    log = [f"icelattice run: {scene.sheet.n_nodes} nodes, {scene.sheet.n_elements} elements, "
-           f"integrator {scene.integrator}, alpha {scene.alpha:g}, dt {dt:.4e} s "
-           f"(T_crit/{scene.t_crit_s / dt:.3g}), {n_steps} steps to t = {n_steps * dt:.4g} s, "
-           f"v = {scene.velocity_m_s:g} m/s"]
-    header = (f"{'step':>8} {'time_s':>9} {'force_N':>11} {'broken':>7} {'KE_J':>10} "
-              f"{'SE_J':>10} {'work_J':>10} {'resid_J':>10} {'iters':>6}")
-    log.append(header)
-    thermo_every = max(1, n_steps // 20)
+    books = EnergyBooks(scene, model, integ, s, terms)
     bar = _Progress(n_steps, progress)
-
-    def record(row, step, fnorm, ftan, nc):
-        ke_now = kinetic_energy(s.v, model.mass)
-        if mnt is None:
-            resid = (ke_now + terms.strain_J + acc["damp"] + acc["fric"] + acc["frac"]
-                     + acc["impact"]) - (e0 + acc["work"])
-            struct = (0.0, 0.0, 0.0, 0.0, 0.0)
-        else:
-            sk, ss, sd = mnt.kinetic_J(), mnt.spring_J(), float(mnt.books[0])
-            resid = (ke_now + terms.strain_J + acc["damp"] + acc["fric"] + float(mnt.books[2])
-                     + acc["frac"] + acc["impact"] + sk + ss + sd) - (e0 + acc["work"])
-            struct = (float(mnt.q[0]), float(mnt.q[1]), sk, ss, sd)
-        hist[row] = (s.t, step, (s.x[model.pushed, 0].mean() - x_edge0) if model.pushed.any()
-                     else 0.0, fnorm, ftan, max_pen, nc, model.n_broken, terms.n_lip_contacts,
-                     ke_now, terms.strain_J, acc["damp"],
-                     acc["fric"] + (0.0 if mnt is None else float(mnt.books[2])), acc["frac"],
-                     acc["impact"], acc["work"], e0, resid,
-                     integ.cg_iterations + integ.newton_iterations) + struct
-        return ke_now, resid
-
-    record(0, 0, 0.0, 0.0, 0)
-    snapshots.append((0, 0.0, s.x.copy()))
-    row = 1
+    rec = Recorder(scene, model, integ, s, books, n_steps, bar)
+    rec.start(s, terms)
     loop = None
     if compiled is not False and observer is None and hasattr(integ, "compiled_loop"):
         loop = integ.compiled_loop(s, terms, dict(
-            acc=acc, e0=e0, energy_floor=energy_floor, x_old=x_old, reaction_old=reaction_old,
-            peak_x=peak_x, hist=hist, row=row, x_edge0=x_edge0, applied=applied,
-            n_steps=n_steps, record_every=rec_every))
+            books.compiled_books(), peak_x=rec.peak_x, hist=rec.hist, row=rec.row,
+            x_edge0=rec.x_edge0, n_steps=n_steps, record_every=rec.rec_every))
     if compiled and loop is None:
         raise ValueError(f"simulate(compiled=True): no compiled loop for integrator "
                          f"{scene.integrator!r}" + (" with an observer" if observer else "")
@@ -244,100 +179,69 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     step = 0
     try:
         if loop is not None:
-            _run_compiled(loop, n_steps, thermo_every, snap_steps, snapshots, log, bar, scene)
+            _run_compiled(loop, n_steps, rec, scene)
         # the Python loop (the reference): every step of the runs the compiled loop does
         # not cover
         for step in range(1, (n_steps if loop is None else 0) + 1):
-            try:
-                terms = integ.step(s, step, terms)
-            except SolverDivergence as exc:
-                finite = bool(np.isfinite(s.x).all() and np.isfinite(s.v).all()
-                              and np.isfinite(s.a).all())
-                raise SimulationDiverged(step, s.t + dt, "non-finite state (NaN or inf)" if not finite
-                                         else f"the implicit solve failed: {exc}") from None
-            # energy books for the step just taken
-            acc["damp"] += (0.5 * (p_damp_old + terms.damping_W) * dt
-                            if scene.integrator != "explicit" else terms.damping_W * dt)
-            acc["frac"] += terms.fracture_J
-            # edge reactions (a = 0 there) and applied forces; friction as applied
-            work, fric = step_books(s.x, x_old, s.f, reaction_old, model.pushed,
-                                    integ.friction_applied, model.f_broken,
-                                    model.has_broken_force, applied, has_applied)
-            acc["work"] += work
-            acc["fric"] += fric
-            p_damp_old = terms.damping_W
+            terms = _integrator_step(integ, s, step, terms, dt)
+            books.on_step(s, terms)
             # structure contact: multipliers, active sets, new contacts
             model.refresh_candidates(s.x)
-            out = model.update_contacts(s)
-            fnorm, ftan, pen, imp, stick, nc = out
-            acc["impact"] += imp
-            acc["fric"] += stick
-            if pen > max_pen:
-                max_pen = pen
-            if imp or stick:
-                x_old[:] = s.x
+            fnorm, ftan, pen, imp, stick, nc = model.update_contacts(s)
+            books.on_contact(s, pen, imp, stick)
             integ.after_contact(s)
             if observer is not None:
                 observer(step, s, model)
-            if fnorm > peak_force:
-                peak_force, peak_time, peak_step = float(fnorm), s.t, step
-                peak_x[:] = s.x
-            # divergence checks: NaN, and energy the integrator created (the residual)
-            ke_now = kinetic_energy(s.v, model.mass)
-            mech = ke_now + terms.strain_J
-            dissipated = acc["damp"] + acc["fric"] + acc["frac"] + acc["impact"]
-            if mnt is not None:
-                e_s, d_s = mount_energies(mnt.q, mnt.books, mnt.mass_kg, mnt.stiffness_N_m)
-                mech += e_s
-                dissipated += d_s
-                u_max = max(u_max, abs(mnt.q[0]))
-                w_max = max(w_max, abs(mnt.q[1]))
-            if not math.isfinite(mech) or not math.isfinite(fnorm):
-                raise SimulationDiverged(step, s.t, "non-finite state (NaN or inf)")
-            energy_in = e0 + max(acc["work"], 0.0)
-            resid = mech + dissipated - (e0 + acc["work"])
-            if resid > scene.energy_tolerance * energy_in + energy_floor:
-                raise SimulationDiverged(step, s.t, _residual_reason(resid, energy_in, scene))
-            if mech > (1.0 + scene.energy_tolerance) * energy_in + energy_floor:
-                # more energy than was put in, whatever the books say (e.g. a dashpot
-                # booked as negative damping pumping energy in)
-                raise SimulationDiverged(step, s.t, _mechanical_reason(mech, energy_in, scene))
-            if step % rec_every == 0 or step == n_steps:
-                record(row, step, fnorm, ftan, nc)
-                row += 1
-            if step in snap_steps:
-                snapshots.append((step, s.t, s.x.copy()))
-            if step % thermo_every == 0 or step == n_steps:
-                log.append(_thermo_line(step, s.t, fnorm, model.n_broken, ke_now,
-                                        terms.strain_J, acc["work"], hist[row - 1],
-                                        integ.cg_iterations + integ.newton_iterations))
-            bar(step, f"t={s.t:.3f}s F={fnorm / 1e6:.3f}MN broken={model.n_broken}")
+            rec.on_peak(step, s, fnorm)
+            ke_now = books.check(step, s, terms, fnorm)
+            rec.on_step(step, s, terms, fnorm, ftan, nc, ke_now)
     except SimulationDiverged as exc:
         if loop is not None:
             step = loop.step
         if raise_on_divergence:
             raise
         status, error = "diverged", str(exc)
-        log.append(f"DIVERGED: {exc}")
+        rec.log.append(f"DIVERGED: {exc}")
     except Exception as exc:  # solver failures become a failed, recorded run
         if loop is not None:
             step = loop.step
         if raise_on_divergence:
             raise
         status, error = "failed", f"{type(exc).__name__}: {exc}"
-        log.append(f"FAILED at step {step}: {error}")
+        rec.log.append(f"FAILED at step {step}: {error}")
     runtime = time.perf_counter() - t_loop
     bar.close()
     if loop is not None:
-        step, row = loop.step, loop.row
-        peak_force, peak_time = loop.value("peak"), loop.value("peak_t")
-        peak_step, max_pen = loop.peak_step, loop.value("max_pen")
+        step, rec.row = loop.step, loop.row
+        rec.peak_force, rec.peak_time = loop.value("peak"), loop.value("peak_t")
+        rec.peak_step, books.max_pen = loop.peak_step, loop.value("max_pen")
+    return _finish(scene, model, integ, s, books, rec, step, status, error, runtime,
+                   t_loop - t_setup)
+
+
+def _integrator_step(integ, s, step, terms, dt):
+    """One step of ``integ``; a failed implicit solve raises :class:`SimulationDiverged`."""
+    try:
+        return integ.step(s, step, terms)
+    except SolverDivergence as exc:
+        finite = bool(np.isfinite(s.x).all() and np.isfinite(s.v).all()
+                      and np.isfinite(s.a).all())
+        raise SimulationDiverged(step, s.t + dt, "non-finite state (NaN or inf)" if not finite
+                                 else f"the implicit solve failed: {exc}") from None
+
+
+def _finish(scene, model, integ, s, books, rec, step, status, error, runtime,
+            setup_s) -> Result:
+    """The run's frames, summary and closing log line after its last step ``step``."""
+    dt = scene.dt_s
     steps_done = step if status == "ok" else step - 1
-    history = pd.DataFrame(hist[:row], columns=HISTORY_COLUMNS)
+    history = pd.DataFrame(rec.hist[:rec.row], columns=HISTORY_COLUMNS)
     for col in ("step", "n_contacts", "n_broken", "n_lip_contacts", "solver_iterations"):
         history[col] = history[col].astype(np.int64)
     breaks = _breaks_frame(model, scene)
-    snapshots.append((peak_step, peak_time, peak_x))
+    peak_force, peak_time, peak_step = rec.peak_force, rec.peak_time, rec.peak_step
+    snapshots = rec.snapshots
+    snapshots.append((peak_step, peak_time, rec.peak_x))
     snap = _snapshots_frame(snapshots, peak_step)
     last = history.iloc[-1]
     work = float(last["external_work_J"] + last["initial_energy_J"])
@@ -345,17 +249,18 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
         peak_force_N=peak_force, time_of_peak_s=peak_time, n_broken=model.n_broken,
         n_nodes=scene.sheet.n_nodes, n_elements=scene.sheet.n_elements, n_steps=int(steps_done),
         runtime_s=runtime, time_per_step_s=runtime / max(steps_done, 1),
-        setup_s=t_loop - t_setup, integrator=scene.integrator, alpha=scene.alpha,
+        setup_s=setup_s, integrator=scene.integrator, alpha=scene.alpha,
         dt_s=dt, dt_factor=dt / scene.t_crit_s, spacing_m=scene.sheet.spacing_m,
         velocity_m_s=scene.velocity_m_s, end_time_s=float(s.t),
-        max_penetration_m=max_pen, final_force_normal_N=float(last["force_normal_N"]),
+        max_penetration_m=books.max_pen, final_force_normal_N=float(last["force_normal_N"]),
         energy_residual_J=float(last["energy_residual_J"]),
         energy_residual_rel=float(last["energy_residual_J"]) / work if work > 0 else 0.0,
         solver_iterations_per_step=(integ.cg_iterations + integ.newton_iterations)
         / max(steps_done, 1),
         lip_list_builds=model.lips.n_builds, status=status, reason=error,
-        **vibration_summary(history, scene, u_max, w_max),
+        **vibration_summary(history, scene, books.u_max, books.w_max),
     )
+    log = rec.log
     log.append(f"done: {steps_done} steps in {runtime:.3f} s ({1e6 * summary['time_per_step_s']:.1f} "
                f"us/step), peak {peak_force:.4e} N at {peak_time:.4f} s, {model.n_broken} broken, "
                f"energy residual {summary['energy_residual_J']:.4e} J "
@@ -363,13 +268,17 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     return Result(history, breaks, snap, summary, log, status, error)
 
 
-def _run_compiled(loop, n_steps, thermo_every, snap_steps, snapshots, log, bar, scene):
+def _run_compiled(loop, n_steps, rec, scene):
     """Drive the compiled loop to ``n_steps``: it returns to Python for each snapshot, log
     line and progress-bar tick (a step budget of about 0.25 s per call, on a terminal
-    only); a divergence raises :class:`SimulationDiverged` as the Python loop does."""
+    only); a divergence raises :class:`SimulationDiverged` as the Python loop does. The
+    loop writes the history rows and the peak itself; ``rec`` (a
+    :class:`~icelattice.recording.Recorder`) takes the snapshots and log lines."""
     from .integrators import explicit_loop as el
 
-    snaps = sorted(q for q in snap_steps if q >= 1)
+    bar = rec.bar
+    thermo_every = rec.thermo_every
+    snaps = sorted(q for q in rec.snap_steps if q >= 1)
     budget = n_steps if bar.bar is None else 16
     step = done = 0
     hist = loop.hist
@@ -387,17 +296,18 @@ def _run_compiled(loop, n_steps, thermo_every, snap_steps, snapshots, log, bar, 
             if code == el.NON_FINITE:
                 reason = "non-finite state (NaN or inf)"
             elif code == el.RESIDUAL:
-                reason = _residual_reason(loop.value("resid"), loop.value("energy_in"), scene)
+                reason = residual_reason(loop.value("resid"), loop.value("energy_in"), scene)
             else:
-                reason = _mechanical_reason(loop.value("mech"), loop.value("energy_in"), scene)
+                reason = mechanical_reason(loop.value("mech"), loop.value("energy_in"), scene)
             raise SimulationDiverged(step, s.t, reason)
-        if step in snap_steps:
-            snapshots.append((step, s.t, s.x.copy()))
-        if step % thermo_every == 0 or step == n_steps:
-            log.append(_thermo_line(step, s.t, loop.value("fnorm"), loop.n_broken,
-                                    loop.value("ke"), loop.value("strain"), loop.value("work"),
-                                    hist[loop.row - 1],
-                                    loop.integ.cg_iterations + loop.integ.newton_iterations))
+        if rec.snapshot_due(step):
+            rec.snapshots.append((step, s.t, s.x.copy()))
+        if rec.thermo_due(step):
+            rec.log.append(thermo_line(step, s.t, loop.value("fnorm"), loop.n_broken,
+                                       loop.value("ke"), loop.value("strain"),
+                                       loop.value("work"), hist[loop.row - 1],
+                                       loop.integ.cg_iterations
+                                       + loop.integ.newton_iterations))
         if bar.bar is not None:
             bar(step, f"t={s.t:.3f}s F={loop.value('fnorm') / 1e6:.3f}MN "
                       f"broken={loop.n_broken}")
@@ -405,24 +315,6 @@ def _run_compiled(loop, n_steps, thermo_every, snap_steps, snapshots, log, bar, 
             if took > 0.0:  # about 0.25 s of stepping per call
                 budget = max(1, min(n_steps, int(0.25 * (step - done) / took)))
         done = step
-
-
-def _thermo_line(step, t, fnorm, n_broken, ke, strain, work, hist_row, iters) -> str:
-    """One row of run.log's thermo table."""
-    return (f"{step:>8d} {t:>9.4f} {fnorm:>11.4e} {n_broken:>7d} {ke:>10.3e} {strain:>10.3e} "
-            f"{work:>10.3e} {hist_row[HISTORY_COLUMNS.index('energy_residual_J')]:>10.3e} "
-            f"{iters:>6d}")
-
-
-def _residual_reason(resid, energy_in, scene) -> str:
-    return (f"energy residual {resid:.4e} J (energy the integrator created) exceeds "
-            f"solver.energy_tolerance = {scene.energy_tolerance:g} of the energy put in, "
-            f"{energy_in:.4e} J")
-
-
-def _mechanical_reason(mech, energy_in, scene) -> str:
-    return (f"mechanical energy {mech:.4e} J exceeds the energy put in {energy_in:.4e} J by "
-            f"more than solver.energy_tolerance = {scene.energy_tolerance:g}")
 
 
 def vibration_summary(history: pd.DataFrame, scene: Scene, u_max: float, w_max: float) -> dict:
@@ -445,21 +337,6 @@ def vibration_summary(history: pd.DataFrame, scene: Scene, u_max: float, w_max: 
         structure_velocity_ratio=(float(w_max) / scene.velocity_m_s
                                   if scene.velocity_m_s > 0 else float("nan")),
     )
-
-
-def _energy_floor(scene: Scene) -> float:
-    """Absolute floor (J) of the energy-residual check: what a run may create before any
-    fraction of the energy put in counts, so that the first steps of a run starting from
-    rest (energy put in ~0) are not flagged. One element's strain energy at 1e-3 of its
-    breaking elongation, ``k (1e-3 dl_lim)^2 / 2``: far below the energy of a single
-    break, far above the round-off of the books. An unbreakable element (``dl_lim = inf``)
-    counts with 1 % of its length (the paper's critical elongation), so the floor stays
-    finite and the check stays on."""
-    sh = scene.sheet
-    if sh.n_elements == 0:
-        return 1e-12
-    dl = np.where(np.isfinite(sh.dl_lim_m), sh.dl_lim_m, 0.01 * sh.l0_m)
-    return float(0.5 * np.max(sh.k_N_m) * (1e-3 * np.max(dl)) ** 2)
 
 
 def _breaks_frame(model: Model, scene: Scene) -> pd.DataFrame:
