@@ -180,21 +180,20 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     try:
         if loop is not None:
             _run_compiled(loop, n_steps, rec, scene)
-        # the Python loop (the reference): every step of the runs the compiled loop does
-        # not cover
-        for step in range(1, (n_steps if loop is None else 0) + 1):
-            terms = _integrator_step(integ, s, step, terms, dt)
-            books.on_step(s, terms)
-            # structure contact: multipliers, active sets, new contacts
-            model.refresh_candidates(s.x)
-            fnorm, ftan, pen, imp, stick, nc = model.update_contacts(s)
-            books.on_contact(s, pen, imp, stick)
-            integ.after_contact(s)
-            if observer is not None:
-                observer(step, s, model)
-            rec.on_peak(step, s, fnorm)
-            ke_now = books.check(step, s, terms, fnorm)
-            rec.on_step(step, s, terms, fnorm, ftan, nc, ke_now)
+        else:  # the Python loop (the reference): HHT, the spring mount, observer runs
+            for step in range(1, n_steps + 1):
+                terms = _integrator_step(integ, s, step, terms, dt)
+                books.on_step(s, terms)
+                # structure contact: multipliers, active sets, new contacts
+                model.refresh_candidates(s.x)
+                fnorm, ftan, pen, imp, stick, nc = model.update_contacts(s)
+                books.on_contact(s, pen, imp, stick)
+                integ.after_contact(s)
+                if observer is not None:
+                    observer(step, s, model)
+                rec.on_peak(step, s, fnorm)
+                ke_now = books.check(step, s, terms, fnorm)
+                rec.on_step(step, s, terms, fnorm, ftan, nc, ke_now)
     except SimulationDiverged as exc:
         if loop is not None:
             step = loop.step
