@@ -5,14 +5,22 @@
   (``friction_applied``, read by the energy books) are the integrator's;
 - ``Model.total_force`` takes the matrix coefficients as an argument: with them it gives the
   same forces as without (one per-bond rule in both kernels, summed in the same element
-  order) and assembles ``M + a_k K + a_c C``, checked against an independent scipy assembly.
+  order) and assembles ``M + a_k K + a_c C``, checked against an independent scipy assembly;
+- integrators call the force field and the constraint set, not the model: a step reads no
+  attribute of the ``Model`` at all (a proxy records every read), the set-up only which
+  parts to call, and the integrators' source names none of the model's arrays.
 """
 from __future__ import annotations
+
+import ast
+import inspect
 
 import numpy as np
 import pytest
 
 from icelattice.config import resolve_config
+from icelattice.integrators import explicit as explicit_mod
+from icelattice.integrators import hht as hht_mod
 from icelattice.integrators.explicit import _element_matrix
 from icelattice.model import ForceTerms, Model
 from icelattice.sampling import sample_sheet
@@ -98,3 +106,103 @@ def test_total_force_matrix_argument():
     model.matrix.diag[:] = -1.0
     model.total_force(x, v, f_plain, allow_break=False)
     assert (model.matrix.diag == -1.0).all()
+
+
+class _ReadRecorder:
+    """A stand-in for a Model that records the name of every attribute read through it."""
+
+    def __init__(self, model):
+        object.__setattr__(self, "_model", model)
+        object.__setattr__(self, "reads", [])
+
+    def __getattr__(self, name):
+        self.reads.append(name)
+        return getattr(self._model, name)
+
+    def __setattr__(self, name, value):
+        self.reads.append("set " + name)
+        setattr(self._model, name, value)
+
+
+#: what an integrator may take from the model at set-up: the parts it calls, the scene
+#: (data: dt, the sheet for its scales) and the node count (its own buffers)
+SETUP_READS = {"forcefield", "constraints", "scene", "n"}
+
+
+def _part_arrays(model):
+    """(part, name) -> id of every array the parts own (allocated once per run)."""
+    parts = dict(ff=model.forcefield, bonds=model.forcefield.bonds,
+                 friction=model.forcefield.friction, applied=model.forcefield.applied,
+                 cons=model.constraints)
+    return {(p, name): id(v) for p, obj in parts.items() for name, v in vars(obj).items()
+            if isinstance(v, np.ndarray)}
+
+
+@pytest.mark.parametrize("integrator,mount", [("explicit", False), ("hht", False),
+                                              ("hht-newton", False), ("explicit", True),
+                                              ("hht", True)])
+def test_integrators_read_no_model_attribute(integrator, mount):
+    over = {"sheet": {"length_m": 12.0, "width_m": 8.0}, "loading": {"end_time_s": 0.4},
+            "solver": {"integrator": integrator, "n_snapshots": 0}}
+    if mount:
+        over["structure"] = {"mount": "spring", "mass_kg": 2.0e4, "stiffness_N_m": 5.0e6,
+                             "damping_ratio": 0.05}
+    cfg = resolve_config(over)
+    scene = build_scene(cfg, sample_sheet(cfg, 3), 0.5)
+    model = Model(scene, implicit=integrator != "explicit")
+    proxy = _ReadRecorder(model)
+    integ = make_integrator(scene, proxy)
+    s = initial_state(scene, model)
+    terms = integ.forces(s.x, s.v, s.f, step=0, t=0.0, terms=ForceTerms())
+    model.refresh_candidates(s.x, force=True)
+    terms = integ.init(s, terms) or terms
+    assert set(proxy.reads) <= SETUP_READS, sorted(set(proxy.reads) - SETUP_READS)
+    proxy.reads.clear()
+    arrays = _part_arrays(model)
+    n_contact = 0
+    for step in range(1, 400):
+        terms = integ.step(s, step, terms)
+        model.refresh_candidates(s.x)
+        n_contact = max(n_contact, int(model.update_contacts(s)[5]))
+        integ.after_contact(s)
+    assert proxy.reads == []
+    assert _part_arrays(model) == arrays  # no integrator re-binds a part's array
+    # the steps took every path: breaks (the closing correction), lip pairs in the
+    # matrix / forces, structure contact
+    assert model.n_broken > 0 and model.lips.n_pairs > 0 and n_contact > 0
+
+
+#: every name a Model delegates to its parts, and its force/contact methods
+MODEL_NAMES = ({name for name, v in vars(Model).items() if isinstance(v, property)}
+               | {"total_force", "apply_constraints", "friction", "update_contacts",
+                  "refresh_candidates", "lip_forces_implicit"})
+
+
+def _model_reads(source):
+    """(method, attribute) for each ``m.X`` / ``model.X`` / ``self.m.X`` in ``source`` with X
+    a model name (the compiled loop's set-up, ``compiled_loop``, excepted: the loops are
+    set up from the model's arrays)."""
+    out = []
+    for fn in ast.walk(ast.parse(source)):
+        if not isinstance(fn, ast.FunctionDef) or fn.name == "compiled_loop":
+            continue
+        for node in ast.walk(fn):
+            if not isinstance(node, ast.Attribute) or node.attr not in MODEL_NAMES:
+                continue
+            base = node.value
+            if (isinstance(base, ast.Name) and base.id in ("m", "model")) or (
+                    isinstance(base, ast.Attribute) and base.attr == "m"
+                    and isinstance(base.value, ast.Name) and base.value.id == "self"):
+                out.append((fn.name, node.attr))
+    return out
+
+
+def test_integrator_source_names_no_model_array():
+    assert {"mass", "ctype", "cnorm", "g", "matrix", "lips", "f_fric"} <= MODEL_NAMES
+    for cls in (hht_mod.HHT, explicit_mod.Explicit):
+        assert _model_reads(inspect.getsource(cls)) == [], cls.__name__
+    # the check finds such reads where there are some
+    src = ("class A:\n    def step(self, model):\n        m = self.m\n"
+           "        return self.m.mass, m.ctype, model.g, self.ff.mass\n"
+           "    def compiled_loop(self):\n        return self.m.k\n")
+    assert _model_reads(src) == [("step", "mass"), ("step", "ctype"), ("step", "g")]

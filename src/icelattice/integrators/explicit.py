@@ -97,7 +97,10 @@ def scene_time_step_limit(scene) -> float:
 
 
 class Explicit:
-    """Velocity-Verlet stepper over a :class:`~icelattice.model.Model`."""
+    """Velocity-Verlet stepper over a :class:`~icelattice.model.Model`: it calls the model's
+    force field (``ff``, :class:`~icelattice.forcefield.ForceField`) and constraint set
+    (``cons``, :class:`~icelattice.contact.constraints.ConstraintSet`) and reads no model
+    array."""
 
     def __init__(self, model, dt, dt_limit=None):
         self.dt_limit = dt_limit if dt_limit is not None else scene_time_step_limit(model.scene)
@@ -107,10 +110,11 @@ class Explicit:
                 f"of this lattice (solver.dt_factor = {dt / model.scene.t_crit_s:.4g}; the limit is "
                 f"dt_factor <= {self.dt_limit / model.scene.t_crit_s:.4g}); use a smaller "
                 f"solver.dt_factor or integrator hht")
-        if model.mount is not None:
+        mount = model.constraints.mount
+        if mount is not None:
             # the structure on its spring alone (the body of it and its contact nodes is
             # heavier, so slower): central differences need omega dt < 2 (damped: less)
-            ms = model.mount
+            ms = mount
             om = 2.0 * np.pi * ms.natural_frequency_Hz
             z = ms.damping_N_s_m / (2.0 * np.sqrt(ms.stiffness_N_m * ms.mass_kg))
             limit = 2.0 / om * (np.sqrt(1.0 + z * z) - z)
@@ -121,6 +125,9 @@ class Explicit:
                     f"structure.mass_kg) = {om:.4g} rad/s); use a heavier or softer mount, a "
                     f"smaller solver.dt_factor or integrator hht")
         self.m = model
+        self.ff = model.forcefield
+        self.cons = model.constraints
+        self.mass = self.ff.mass  # (N,) kg
         self.dt = float(dt)
         self.vh = np.zeros((model.n, 2))
         # the friction (N, (N, 2)) this integrator applied over the last step, for the
@@ -130,36 +137,28 @@ class Explicit:
         self.newton_iterations = 0
 
     def forces(self, x, v, f, **kw):
-        """:meth:`~icelattice.model.Model.total_force` (same keywords): forces only, no
-        matrix (the explicit step assembles none)."""
-        return self.m.total_force(x, v, f, **kw)
+        """:meth:`~icelattice.forcefield.ForceField.forces` (same keywords): forces only,
+        no matrix (the explicit step assembles none)."""
+        return self.ff.forces(x, v, f, **kw)
 
     def init(self, s, terms):
-        m = self.m
-        m.apply_constraints()
-        explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
-        if m.mount is not None:
-            q = m.mount.q
+        cons = self.cons
+        cons.apply()
+        explicit_accel(s.f, self.mass, cons.ctype, cons.cnorm, s.a)
+        if cons.mount is not None:
+            q = cons.mount.q
             q[cmount.W_DAMP] = q[cmount.W]
             self._mount_accel(s.f, s.a)
-            m.mount.books[1] = self._fric_x()
+            cons.mount.books[1] = self.ff.friction.x_component()
         return terms
 
     # -- spring-mounted structure ---------------------------------------------------------
-    def _fric_x(self):
-        m = self.m
-        if not m.n_cand or m.scene.mu_structure == 0.0:
-            return 0.0
-        return cmount.friction_x(m.cand, m.n_cand, m.cstate, m.f_fric)
-
     def _mount_accel(self, f, a, fric_x=None):
         """a (projected f/m on entry) and the structure's A, the contact nodes and the
-        structure as one body (:func:`icelattice.contact.mount.body_accel`)."""
-        m = self.m
-        ms = m.mount
-        fx = self._fric_x() if fric_x is None else fric_x
-        cmount.body_accel(f, m.mass, m.cand, m.n_cand, m.cstate, m.cseg, m.normals, fx,
-                          ms.mass_kg, ms.stiffness_N_m, ms.damping_N_s_m, ms.q, a)
+        structure as one body (:meth:`~icelattice.contact.constraints.ConstraintSet.
+        body_accel`)."""
+        fx = self.ff.friction.x_component() if fric_x is None else fric_x
+        self.cons.body_accel(f, self.mass, fx, a)
 
     def _step_spring(self, s, step_index, terms):
         """:meth:`step` with the structure on its spring: velocity Verlet for the body of the
@@ -167,55 +166,58 @@ class Explicit:
         the structure, so a node in contact stays on the moving surface). The dashpot sees
         the half-step velocity, as the lattice's; the books are the structure's
         (:class:`icelattice.contact.mount.MountState`)."""
-        m, dt, ms = self.m, self.dt, self.m.mount
-        m.apply_constraints()
+        ff, cons, dt, mass = self.ff, self.cons, self.dt, self.mass
+        ms = cons.mount
+        cons.apply()
         axpby(1.0, s.v, 0.5 * dt, s.a, self.vh)
         axpby(1.0, s.x, dt, self.vh, s.x)
-        cmount.verlet_drift(ms.q, dt, m.segments, ms.segments0)
+        cmount.verlet_drift(ms.q, dt, cons.segments, ms.segments0)
         s.t += dt
-        m.friction(m.f_fric)
-        self.friction_applied[:] = m.friction_state
+        ff.friction.update()
+        self.friction_applied[:] = ff.friction_state
         terms = self.forces(s.x, self.vh, s.f, step=step_index, t=s.t, terms=terms)
-        axpby(0.5, self.friction_applied, 0.5, m.friction_state, self.friction_applied)
-        fx = self._fric_x()
-        if m.has_broken_force:
-            add_into(s.f, m.f_broken)
-            explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+        axpby(0.5, self.friction_applied, 0.5, ff.friction_state, self.friction_applied)
+        fx = ff.friction.x_component()
+        f_broken = ff.broken_force
+        if f_broken is not None:
+            add_into(s.f, f_broken)
+            explicit_accel(s.f, mass, cons.ctype, cons.cnorm, s.a)
             self._mount_accel(s.f, s.a, fx)
             axpby(1.0, self.vh, 0.5 * dt, s.a, s.v)
             cmount.verlet_close(ms.q, ms.books, ms.damping_N_s_m, dt, fx)
-            s.f -= m.f_broken
-            explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+            s.f -= f_broken
+            explicit_accel(s.f, mass, cons.ctype, cons.cnorm, s.a)
             self._mount_accel(s.f, s.a, fx)
             return terms
-        explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+        explicit_accel(s.f, mass, cons.ctype, cons.cnorm, s.a)
         self._mount_accel(s.f, s.a, fx)
         axpby(1.0, self.vh, 0.5 * dt, s.a, s.v)
         cmount.verlet_close(ms.q, ms.books, ms.damping_N_s_m, dt, fx)
         return terms
 
     def step(self, s, step_index, terms):
-        m, dt = self.m, self.dt
-        if m.mount is not None:
+        ff, cons, dt, mass = self.ff, self.cons, self.dt, self.mass
+        if cons.mount is not None:
             return self._step_spring(s, step_index, terms)
-        m.apply_constraints()
+        cons.apply()
         axpby(1.0, s.v, 0.5 * dt, s.a, self.vh)
         axpby(1.0, s.x, dt, self.vh, s.x)
         s.t += dt
-        m.friction(m.f_fric)
-        self.friction_applied[:] = m.friction_state  # friction of x_n: its half of this step
+        ff.friction.update()
+        self.friction_applied[:] = ff.friction_state  # friction of x_n: its half of this step
         terms = self.forces(s.x, self.vh, s.f, step=step_index, t=s.t, terms=terms)
-        axpby(0.5, self.friction_applied, 0.5, m.friction_state, self.friction_applied)
-        if m.has_broken_force:
+        axpby(0.5, self.friction_applied, 0.5, ff.friction_state, self.friction_applied)
+        f_broken = ff.broken_force
+        if f_broken is not None:
             # elements that broke at x_{n+1} still act in the closing half-kick of this
             # step (they were intact over it); the next step starts without them
-            add_into(s.f, m.f_broken)
-            explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+            add_into(s.f, f_broken)
+            explicit_accel(s.f, mass, cons.ctype, cons.cnorm, s.a)
             axpby(1.0, self.vh, 0.5 * dt, s.a, s.v)
-            s.f -= m.f_broken
-            explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+            s.f -= f_broken
+            explicit_accel(s.f, mass, cons.ctype, cons.cnorm, s.a)
             return terms
-        explicit_accel(s.f, m.mass, m.ctype, m.cnorm, s.a)
+        explicit_accel(s.f, mass, cons.ctype, cons.cnorm, s.a)
         axpby(1.0, self.vh, 0.5 * dt, s.a, s.v)
         return terms
 
@@ -224,17 +226,16 @@ class Explicit:
         (:class:`~icelattice.integrators.explicit_loop.ExplicitLoop`, see there for
         ``books``), or None where it does not apply (a spring-mounted structure: the
         Python loop of :func:`icelattice.simulate.simulate` runs it)."""
-        if self.m.mount is not None:
+        if self.cons.mount is not None:
             return None
         from .explicit_loop import ExplicitLoop
 
         return ExplicitLoop(self, s, terms, books)
 
     def after_contact(self, s):
-        m = self.m
-        if m.mount is not None and m.mount_changes:
+        cons = self.cons
+        if cons.mount is not None and cons.mount_changes:
             # the contact sets changed the body: a_{n+1} and A of the new sets (only the
             # candidates' constraints changed)
-            cmount.candidate_accel(s.f, m.mass, m.cand, m.n_cand, m.cstate, m.cseg, m.normals,
-                                   s.a)
+            cons.candidate_accel(s.f, self.mass, s.a)
             self._mount_accel(s.f, s.a)

@@ -32,8 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..contact import mount as cmount
-from ..forces import linearised_forces
-from ..contact.lips import lip_friction_at, pair_apply, pair_diag
+from ..contact.lips import pair_apply, pair_diag
 from ..linsolve import _NO_BLOCKS, _NO_ORDER, _NO_PAIRS, pair_order, pcg, pcg_pairs, project
 from .kernels import add_into, axpby, hht_rhs, newmark_correct, newmark_predict, residual_hht
 
@@ -43,13 +42,19 @@ class SolverDivergence(RuntimeError):
 
 
 class HHT:
-    """HHT-alpha stepper over a :class:`~icelattice.model.Model`."""
+    """HHT-alpha stepper over a :class:`~icelattice.model.Model`: it calls the model's
+    force field (``ff``, :class:`~icelattice.forcefield.ForceField`) and constraint set
+    (``cons``, :class:`~icelattice.contact.constraints.ConstraintSet`) and reads no model
+    array."""
 
     def __init__(self, model, dt, alpha, *, newton=False, cg_tol=1e-10, cg_max_iter=500,
                  newton_tol=1e-8, newton_max_iter=20):
         if not (0.0 <= alpha <= 1.0 / 3.0 + 1e-12):
             raise ValueError(f"solver.alpha must be in [0, 1/3], got {alpha}")
         self.m = model
+        self.ff = ff = model.forcefield
+        self.cons = cons = model.constraints
+        self.mass = ff.mass  # (N,) kg
         self.dt = dt = float(dt)
         self.alpha = float(alpha)
         self.beta = 0.25 * (1.0 + alpha) ** 2
@@ -93,11 +98,11 @@ class HHT:
         # the friction (N, (N, 2)) this integrator applied over the last step, for the
         # energy books: alpha x friction at n + (1 - alpha) x friction of the n+1 side
         self.friction_applied = np.zeros((n, 2))
-        if model.mount is not None:
+        if cons.mount is not None:
             if newton:
                 raise ValueError("structure.mount 'spring' is not available with integrator "
                                  "'hht-newton': allowed 'hht', 'explicit'")
-            ms = model.mount
+            ms = cons.mount
             # the structure's diagonal of the step's system
             self.s_ss = ms.mass_kg + (1.0 - alpha) * (self.beta * dt * dt * ms.stiffness_N_m
                                                       + self.gamma * dt * ms.damping_N_s_m)
@@ -106,20 +111,20 @@ class HHT:
             # load the bordered CG from numba's cache now, not in the timed loop
             d = np.zeros((n, 3))
             d[:, 0] = d[:, 2] = 1.0
-            cmount.pcg_bordered(d, model.matrix.off, model.matrix.elements, _NO_PAIRS,
-                                _NO_BLOCKS, _NO_ORDER, 0, model.ctype, model.cnorm,
+            cmount.pcg_bordered(d, ff.matrix.off, ff.matrix.elements, _NO_PAIRS,
+                                _NO_BLOCKS, _NO_ORDER, 0, cons.ctype, cons.cnorm,
                                 np.zeros((n, 2)), np.zeros((n, 2)), 1e-8, 1, self.r, self.z,
                                 self.p, self.q, self.dinv, ms.body_idx, ms.body_c, 0, 1.0, 0.0,
                                 np.zeros(1))
-            cmount.set_body_components(ms.body_idx, 0, model.cstate, model.cseg,
-                                       model.normals, 0.0, np.zeros((n, 2)))
+            cmount.set_body_components(ms.body_idx, 0, cons.cstate, cons.cseg,
+                                       cons.normals, 0.0, np.zeros((n, 2)))
 
     def forces(self, x, v, f, **kw):
-        """:meth:`~icelattice.model.Model.total_force` with this integrator's matrix and
-        predictor coefficients (same keywords); every force evaluation of an HHT run goes
-        through here, so the matrix of the step is assembled with the exact forces."""
-        return self.m.total_force(x, v, f, matrix=self.matrix_coefficients,
-                                  predictor=self.predictor, **kw)
+        """:meth:`~icelattice.forcefield.ForceField.forces` with this integrator's matrix
+        and predictor coefficients (same keywords); every force evaluation of an HHT run
+        goes through here, so the matrix of the step is assembled with the exact forces."""
+        return self.ff.forces(x, v, f, matrix=self.matrix_coefficients,
+                              predictor=self.predictor, **kw)
 
     def init(self, s, terms):
         """Initial acceleration from ``M a0 = F0`` (constraints applied).
@@ -127,32 +132,24 @@ class HHT:
         Call after the first force evaluation; re-evaluates once so that the
         linearised force sees ``a0``.
         """
-        m = self.m
-        m.apply_constraints()
+        cons = self.cons
+        cons.apply()
         for d in range(2):
-            s.a[:, d] = s.f[:, d] / m.mass
-        project(s.a, m.ctype, m.cnorm)
+            s.a[:, d] = s.f[:, d] / self.mass
+        project(s.a, cons.ctype, cons.cnorm)
         self.a_prev[:] = s.a
-        if m.mount is not None:
+        if cons.mount is not None:
             self._mount_init(s)
         return self.forces(s.x, s.v, s.f, step=0, t=s.t, terms=terms, a=s.a)
 
     # -- spring-mounted structure ---------------------------------------------------------
-    def _fric_x(self):
-        m = self.m
-        if not m.n_cand or m.scene.mu_structure == 0.0:
-            return 0.0
-        return cmount.friction_x(m.cand, m.n_cand, m.cstate, m.f_fric)
-
     def _mount_init(self, s):
         """A_0 from the structure's equation with its initial contact nodes as one body."""
-        m = self.m
-        ms = m.mount
+        ms = self.cons.mount
         q = ms.q
-        ms.books[1] = self._fric_x()
+        ms.books[1] = self.ff.friction.x_component()
         q[cmount.W_DAMP] = q[cmount.W]
-        cmount.body_accel(s.f, m.mass, m.cand, m.n_cand, m.cstate, m.cseg, m.normals,
-                          ms.books[1], ms.mass_kg, ms.stiffness_N_m, ms.damping_N_s_m, q, s.a)
+        self.cons.body_accel(s.f, self.mass, ms.books[1], s.a)
         self.a_s_prev = q[cmount.A]
         ms.books[3] = ms.damping_N_s_m * q[cmount.W] ** 2
 
@@ -160,31 +157,29 @@ class HHT:
         """The step's system with the structure's acceleration as an unknown
         (:func:`icelattice.contact.mount.pcg_bordered`); then the Newmark updates of the
         nodes and the structure."""
-        m, dt, al = self.m, self.dt, self.alpha
-        ms = m.mount
+        cons, ff, dt, al = self.cons, self.ff, self.dt, self.alpha
+        ms = cons.mount
         q = ms.q
         k_s, c_s = ms.stiffness_N_m, ms.damping_N_s_m
         u_n, w_n, a_n = q[cmount.U], q[cmount.W], q[cmount.A]
         ut = u_n + dt * w_n + 0.5 * dt * dt * (1.0 - 2.0 * self.beta) * a_n
         wt = w_n + dt * (1.0 - self.gamma) * a_n
-        fx_new = self._fric_x()  # structure friction of the n+1 side (lagged multipliers)
+        fx_new = ff.friction.x_component()  # structure friction of the n+1 side (lagged multipliers)
         fx_old = ms.books[1]
         b_s = ((1.0 - al) * (-k_s * ut - c_s * wt - fx_new)
                + al * (-k_s * u_n - c_s * w_n - fx_old))
         self.xs[0] = 2.0 * a_n - self.a_s_prev  # warm start, as the nodes'
         self.a_s_prev = a_n
-        nb = cmount.body_modes(m.cand, m.n_cand, m.cstate, m.cseg, m.normals, ms.body_idx,
-                               ms.body_c) if m.n_cand else 0
-        mat = m.matrix
+        nb = cons.body_modes()
+        mat = ff.matrix
         if self.n_lip:
-            lp = m.lips
-            pair_diag(mat.diag, lp.pairs, lp.pblk, self.n_lip, self.diag_w)
-            diag, pairs, pblk, porder, n_p = (self.diag_w, lp.pairs, lp.pblk, self.porder,
-                                              self.n_porder)
+            pairs, pblk, _ = ff.lips.blocks()
+            pair_diag(mat.diag, pairs, pblk, self.n_lip, self.diag_w)
+            diag, porder, n_p = self.diag_w, self.porder, self.n_porder
         else:
             diag, pairs, pblk, porder, n_p = mat.diag, _NO_PAIRS, _NO_BLOCKS, _NO_ORDER, 0
         it, res = cmount.pcg_bordered(diag, mat.off, mat.elements, pairs, pblk, porder, n_p,
-                                      m.ctype, m.cnorm, self.b, s.a, self.cg_tol,
+                                      cons.ctype, cons.cnorm, self.b, s.a, self.cg_tol,
                                       self.cg_max_iter, self.r, self.z, self.p, self.q,
                                       self.dinv, ms.body_idx, ms.body_c, nb, self.s_ss, b_s,
                                       self.xs)
@@ -203,21 +198,21 @@ class HHT:
         ms.books[1] = fx_new
         ms.books[3] = p_new
         q[cmount.U], q[cmount.W], q[cmount.A] = u_new, w_new, a_new
-        ms.place(m.segments)
+        ms.place(cons.segments)
 
     def _solve(self, rhs, x):
-        m, mat = self.m, self.m.matrix
+        cons, mat = self.cons, self.ff.matrix
         if self.n_lip:
-            lp = m.lips
+            pairs, pblk, _ = self.ff.lips.blocks()
             # the element matrix is re-assembled between Newton iterations: diagonal share
             # of the pairs each solve
-            pair_diag(mat.diag, lp.pairs, lp.pblk, self.n_lip, self.diag_w)
-            it, res = pcg_pairs(self.diag_w, mat.off, mat.elements, lp.pairs, lp.pblk,
-                                self.porder, self.n_porder, m.ctype, m.cnorm, rhs, x,
+            pair_diag(mat.diag, pairs, pblk, self.n_lip, self.diag_w)
+            it, res = pcg_pairs(self.diag_w, mat.off, mat.elements, pairs, pblk,
+                                self.porder, self.n_porder, cons.ctype, cons.cnorm, rhs, x,
                                 self.cg_tol, self.cg_max_iter, self.r, self.z, self.p, self.q,
                                 self.dinv)
         else:
-            it, res = pcg(mat.diag, mat.off, mat.elements, m.ctype, m.cnorm, rhs, x,
+            it, res = pcg(mat.diag, mat.off, mat.elements, cons.ctype, cons.cnorm, rhs, x,
                           self.cg_tol, self.cg_max_iter, self.r, self.z, self.p, self.q,
                           self.dinv)
         if it < 0:
@@ -231,47 +226,46 @@ class HHT:
         into ``ffl``), and their linearisation about them into the step's matrix: the lip
         springs, dashpots and (as tangential dashpots) friction act at the new state,
         implicitly, as the elements do. Sets ``n_lip``, the pairs in the matrix."""
-        m = self.m
+        lips = self.ff.lips
         self.fl[:] = 0.0
         a_k, a_c, _ = self.matrix_coefficients
-        self.n_lip = m.lip_forces_implicit(self.xt, self.vt, self.fl, self.ffl, a_k, a_c)
+        self.n_lip = lips.linearise(self.xt, self.vt, self.fl, self.ffl, a_k, a_c)
         if self.n_lip:
             # the pushing pairs in the order the preconditioner's sweeps take them
-            lp = m.lips
-            if self.porder.shape[0] < lp.pairs.shape[0]:
-                self.porder = np.zeros(lp.pairs.shape[0], dtype=np.int64)
-            self.n_porder = pair_order(lp.pairs, lp.pblk, self.n_lip, self.pcount,
-                                       self.porder)
+            pairs, pblk, _ = lips.blocks()
+            if self.porder.shape[0] < pairs.shape[0]:
+                self.porder = np.zeros(pairs.shape[0], dtype=np.int64)
+            self.n_porder = pair_order(pairs, pblk, self.n_lip, self.pcount, self.porder)
 
     def _lip_friction_applied(self, v):
         """ffl = the lip friction the step applied on its n+1 side: the linearised
         tangential dashpots at the new velocities v."""
         self.ffl[:] = 0.0
         if self.n_lip:
-            lp = self.m.lips
-            lip_friction_at(v, lp.pairs, lp.pfr, self.n_lip, self.ffl)
+            self.ff.lips.friction_at(v, self.n_lip, self.ffl)
 
     def step(self, s, step_index, terms):
         """Advance ``s`` by dt in place; returns the ForceTerms of the new state."""
-        m, dt, al = self.m, self.dt, self.alpha
-        m.apply_constraints()
+        ff, cons, dt, al = self.ff, self.cons, self.dt, self.alpha
+        cons.apply()
         newmark_predict(s.x, s.v, s.a, dt, self.beta, self.gamma, self.xt, self.vt,
                         self.dx_unused)
         self.f_old[:] = s.f  # F_n (exact, incl. lips and friction at n)
         # friction applied over the step: alpha x friction at n + (1 - alpha) x friction of
         # the n+1 side (structure friction of the new multipliers, lips at the new state)
-        axpby(al, m.friction_state, 0.0, m.friction_state, self.friction_applied)
-        m.friction(m.f_fric)
+        axpby(al, ff.friction_state, 0.0, ff.friction_state, self.friction_applied)
+        ff.friction.update()
         self.ffl[:] = 0.0
         self._lips_at_predictor()
         if not self.newton:
             # b = (1-alpha)[F0_n - K_n xt - C_n vt + lips(xt, vt) + friction] + alpha F_n,
-            # with the element part (m.g) from the previous exact evaluation
-            has_app = m.f_applied is not None
+            # with the element part (g) from the previous exact evaluation
+            g, f_fric, applied = ff.predictor_forces()
+            has_app = applied is not None
             # ... and the warm start: linear extrapolation of the acceleration
-            hht_rhs(m.g, self.fl, m.f_fric, m.f_applied if has_app else self.fl, has_app,
+            hht_rhs(g, self.fl, f_fric, applied if has_app else self.fl, has_app,
                     self.f_old, al, self.b, s.a, self.a_prev)
-            if m.mount is None:
+            if cons.mount is None:
                 self._solve(self.b, s.a)
                 newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
             else:
@@ -282,15 +276,15 @@ class HHT:
             # contact onset are not differentiable): fl - B a, B in the matrix, so the
             # residual Newton solves is smooth
             scale = 0.0
-            lp = m.lips
+            pairs, pblk, _ = ff.lips.blocks()
             for it in range(self.newton_max_iter + 1):
                 newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
                 self.forces(s.x, s.v, s.f, allow_break=False, terms=terms, lips=False)
                 add_into(s.f, self.fl)
-                residual_hht(m.mass, s.a, al, s.f, self.f_old, self.r)
+                residual_hht(self.mass, s.a, al, s.f, self.f_old, self.r)
                 if self.n_lip:
-                    pair_apply(lp.pairs, lp.pblk, self.n_lip, s.a, self.r)
-                project(self.r, m.ctype, m.cnorm)
+                    pair_apply(pairs, pblk, self.n_lip, s.a, self.r)
+                project(self.r, cons.ctype, cons.cnorm)
                 rn = float(np.sqrt(np.sum(self.r * self.r)))
                 scale = max(scale, float(np.sqrt(np.sum(s.f * s.f))),
                             float(np.sqrt(np.sum(self.f_old * self.f_old))))
@@ -305,28 +299,27 @@ class HHT:
                 add_into(s.a, self.da)
                 self.newton_iterations += 1
         self._lip_friction_applied(s.v)
-        add_into(self.ffl, m.f_fric)
+        add_into(self.ffl, ff.friction.force)
         axpby(1.0 - al, self.ffl, 1.0, self.friction_applied, self.friction_applied)
         s.t += dt
         # exact forces at the new state, failure rule applied; assembles the next matrix
         terms = self.forces(s.x, s.v, s.f, step=step_index, t=s.t, terms=terms, a=s.a)
-        if m.has_broken_force:
+        f_broken = ff.broken_force
+        if f_broken is not None:
             # elements broken at the new state no longer push: take their (1 - alpha)
             # share out of a_{n+1}, so the next predictor does not carry them on, and
             # redo the next step's linearised force, which depends on a
             for d in range(2):
-                s.a[:, d] -= (1.0 - al) * m.f_broken[:, d] / m.mass
-            project(s.a, m.ctype, m.cnorm)
-            if m.mount is not None and m.n_cand:
+                s.a[:, d] -= (1.0 - al) * f_broken[:, d] / self.mass
+            project(s.a, cons.ctype, cons.cnorm)
+            if cons.mount is not None and cons.n_cand:
                 # the contact nodes keep the structure's acceleration
-                cmount.set_body_components(m.cand, m.n_cand, m.cstate, m.cseg, m.normals,
-                                           m.mount.q[cmount.A], s.a)
+                cons.set_body_components(cons.mount.q[cmount.A], s.a)
             if self.predictor is not None:
                 c_x, c_v = self.predictor
                 axpby(c_x[0], s.v, c_x[1], s.a, self.xt)  # predictor increment dx
                 axpby(1.0, s.v, c_v, s.a, self.vt)  # velocity predictor
-                linearised_forces(m.elements, m.k, m.c, m.l0, m.alive, m.u, m.length,
-                                  self.xt, self.vt, m.g)
+                ff.bonds.linearise(self.xt, self.vt)
         return terms
 
     def after_contact(self, s):
