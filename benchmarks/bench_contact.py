@@ -40,7 +40,7 @@ def instrumented(scene, n_steps):
     cnt = {"rebuild_breaks": 0, "rebuild_skin": 0, "lip_calls": 0}
 
     def on_call(attr, obj):
-        if attr == "forces":
+        if attr == "forces" and type(obj).__name__ == "LipContacts":  # not Bonds.forces
             cnt["lip_calls"] += 1
         elif attr == "_rebuild":
             cnt["rebuild_breaks" if obj._dirty else "rebuild_skin"] += 1
