@@ -206,3 +206,68 @@ def test_integrator_source_names_no_model_array():
            "        return self.m.mass, m.ctype, model.g, self.ff.mass\n"
            "    def compiled_loop(self):\n        return self.m.k\n")
     assert _model_reads(src) == [("step", "mass"), ("step", "ctype"), ("step", "g")]
+
+
+def test_force_field_sums_its_parts():
+    """ForceField.forces = bonds + crack lips + structure friction + applied forces, each
+    part's force computed on its own (the bonds by numpy), at a broken, contacting state;
+    its friction output is the lips' and the structure's friction."""
+    from icelattice.contact.lips import lip_forces
+
+    cfg = resolve_config({"sheet": {"length_m": 12.0, "width_m": 8.0},
+                          "loading": {"end_time_s": 0.4},
+                          "solver": {"integrator": "explicit", "n_snapshots": 0}})
+    scene = build_scene(cfg, sample_sheet(cfg, 3), 0.5)
+    rng = np.random.default_rng(11)
+    scene.applied_force_N = 1e3 * rng.standard_normal((scene.sheet.n_nodes, 2))
+    model = Model(scene, implicit=False)
+    integ = make_integrator(scene, model)
+    s = initial_state(scene, model)
+    terms = integ.forces(s.x, s.v, s.f, step=0, t=0.0, terms=ForceTerms())
+    model.refresh_candidates(s.x, force=True)
+    terms = integ.init(s, terms) or terms
+    for step in range(1, 400):  # to a state with breaks, lip pairs, slipping contacts
+        terms = integ.step(s, step, terms)
+        model.refresh_candidates(s.x)
+        model.update_contacts(s)
+        integ.after_contact(s)
+    ff = model.forcefield
+    ff.friction.update()
+    assert ff.friction.active and np.abs(ff.friction.force).max() > 0.0
+    f = np.zeros_like(s.x)
+    t = ff.forces(s.x, s.v, f, allow_break=False, terms=ForceTerms())
+    assert t.n_lip_contacts > 0 and model.n_broken > 0
+    # the parts on their own: intact elements by numpy (eq. 5), the lips' kernel on the
+    # pair list the evaluation kept, the friction and the applied forces
+    el, alive = model.elements, model.alive != 0
+    d = s.x[el[:, 1]] - s.x[el[:, 0]]
+    length = np.hypot(d[:, 0], d[:, 1])
+    u = d / length[:, None]
+    dvn = np.einsum("ij,ij->i", s.v[el[:, 1]] - s.v[el[:, 0]], u)
+    sig = np.where(alive, model.k * (length - model.l0) + model.c * dvn, 0.0)
+    f_bonds = np.zeros_like(f)
+    np.add.at(f_bonds, el[:, 0], sig[:, None] * u)
+    np.add.at(f_bonds, el[:, 1], -sig[:, None] * u)
+    lp = model.lips
+    f_lips, ff_lips = np.zeros_like(f), np.zeros_like(f)
+    pot, _, _, nact = lip_forces(s.x, s.v, lp.pairs, lp.pair_d, lp.n_pairs, lp.k_lip, lp.c_lip,
+                                 lp.mu, model.mass, lp.dt, f_lips, ff_lips)
+    assert nact == t.n_lip_contacts
+    ref = f_bonds + f_lips + ff.friction.force + scene.applied_force_N
+    # each node sums <= 6 element forces, a few lip forces, the friction and the applied
+    # force in another order than numpy, and numpy's hypot rounds l differently from the
+    # kernel's sqrt: an element force k (l - l0) + c dvn carries ~eps (k l + c |v_j - v_i|)
+    # (the round-off of l and dvn, not of the small difference). So they agree to a few eps
+    # times the sum of those magnitudes at the node
+    s_mag = np.abs(sig) + model.k * length + model.c * np.hypot(
+        *(s.v[el[:, 1]] - s.v[el[:, 0]]).T)
+    s_mag = np.where(alive, s_mag, 0.0)
+    mag = np.zeros(model.n)
+    np.add.at(mag, el[:, 0], s_mag)
+    np.add.at(mag, el[:, 1], s_mag)
+    mag = (mag[:, None] + np.abs(f_lips) + np.abs(ff.friction.force)
+           + np.abs(scene.applied_force_N))
+    assert (np.abs(f - ref) <= 16.0 * np.finfo(float).eps * mag).all()
+    np.testing.assert_array_equal(ff.friction_state, ff_lips + ff.friction.force)
+    se = 0.5 * np.sum(np.where(alive, model.k * (length - model.l0) ** 2, 0.0))
+    assert t.strain_J == pytest.approx(se + pot, rel=1e-12)  # E ~ 3e2 terms: ~E eps
