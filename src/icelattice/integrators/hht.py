@@ -164,7 +164,8 @@ class HHT:
         u_n, w_n, a_n = q[cmount.U], q[cmount.W], q[cmount.A]
         ut = u_n + dt * w_n + 0.5 * dt * dt * (1.0 - 2.0 * self.beta) * a_n
         wt = w_n + dt * (1.0 - self.gamma) * a_n
-        fx_new = ff.friction.x_component()  # structure friction of the n+1 side (lagged multipliers)
+        # structure friction of the n+1 side (lagged multipliers)
+        fx_new = ff.friction.x_component()
         fx_old = ms.books[1]
         b_s = ((1.0 - al) * (-k_s * ut - c_s * wt - fx_new)
                + al * (-k_s * u_n - c_s * w_n - fx_old))
