@@ -1,0 +1,475 @@
+"""The pieces of a step shared by the compiled time loops (rigid structure).
+
+:mod:`icelattice.integrators.explicit_loop` (velocity Verlet) and
+:mod:`icelattice.integrators.hht_loop` (HHT-alpha, one solve per step) step a run inside
+numba; what does not depend on the integrator is written here once, as the Python loop of
+:func:`icelattice.simulate.simulate` does it (same operations, same order, so the same
+bits):
+
+- :func:`log_breaks`: the break log of a force evaluation, the crack-lip candidates of
+  the new breaks (``LipContacts.add_broken``) and the broken elements' closing force;
+- :func:`maintain_lips`: the crack-lip Verlet list kept valid at a state
+  (``LipContacts._maintain``: full rebuilds, local additions through the lattice
+  topology; the list may grow, the only allocation besides a rebuild's cell list);
+- :func:`end_of_step`: the structure's candidate refresh and contact update
+  (:mod:`icelattice.contact.structure`), the impact and stick books, the peak, the NaN,
+  energy-residual and mechanical-energy stops and the history row.
+
+The loops keep their scalars in two small arrays, ``fs`` (float64) and ``ist`` (int64),
+and their parameters in ``fpar`` (float64) and ``ipar`` (int64), indexed by the constants
+below (a loop leaves the slots it does not use at zero); :func:`run_steps`-style kernels
+return one of the codes below.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..constants import FREE
+from ..contact import lips as cl
+from ..contact import structure as cs
+from ..forces import broken_element_forces
+from .kernels import kinetic_energy
+
+# -- return codes of the loops ----------------------------------------------------------
+REACHED = 0  # the requested stop step is done
+NON_FINITE = 1  # NaN or inf in the energy or the contact force
+RESIDUAL = 2  # the energy residual exceeds the tolerance
+MECHANICAL = 3  # the mechanical energy exceeds the energy put in
+CG_FAILED = 4  # the implicit step's CG did not converge (state as the solve left it)
+
+# -- float parameters (fpar) ------------------------------------------------------------
+P_DT, P_HALF_DT, P_MU_S, P_DEPTH, P_MARGIN, P_CAND_THR = 0, 1, 2, 3, 4, 5
+P_LIP_FACTOR, P_LIP_SKIN, P_LIP_THR, P_D_FREE, P_K_LIP, P_C_LIP, P_MU_ICE = 6, 7, 8, 9, 10, 11, 12
+P_TOL, P_FLOOR, P_E0, P_X_EDGE0 = 13, 14, 15, 16
+# HHT: alpha, beta, gamma, the matrix coefficients a_k (s^2), a_c (s), the predictor's
+# (dt, dt^2 (1 - 2 beta)/2) and dt (1 - gamma), the CG tolerance
+P_ALPHA, P_BETA, P_GAMMA, P_A_K, P_A_C, P_CX0, P_CX1, P_CV, P_CG_TOL = (
+    17, 18, 19, 20, 21, 22, 23, 24, 25)
+N_FPAR = 26
+# -- int parameters (ipar) --------------------------------------------------------------
+Q_CONTACT, Q_LIPS, Q_APPLIED, Q_N_STEPS, Q_REC_EVERY, Q_FULL_EVERY = 0, 1, 2, 3, 4, 5
+Q_CG_MAX = 6  # HHT: CG's iteration limit
+N_IPAR = 7
+# -- float state (fs) -------------------------------------------------------------------
+F_T, F_DAMP, F_FRIC, F_FRAC, F_IMPACT, F_WORK = 0, 1, 2, 3, 4, 5
+F_PEAK, F_PEAK_T, F_MAX_PEN, F_CUTOFF, F_STRAIN, F_DAMP_W = 6, 7, 8, 9, 10, 11
+F_FNORM, F_KE, F_RESID, F_E_IN, F_MECH = 12, 13, 14, 15, 16
+F_CG_RES = 17  # HHT: the relative residual of a CG that failed
+N_FS = 18
+# -- int state (ist) --------------------------------------------------------------------
+I_STEP, I_ROW, I_N_CAND, I_PEAK_STEP, I_N_BROKEN, I_N_LIP = 0, 1, 2, 3, 4, 5
+I_L_ACTIVE, I_L_DIRTY, I_L_PENDING, I_L_SINCE, I_L_NPAIRS, I_L_NCAND = 6, 7, 8, 9, 10, 11
+I_L_BUILDS, I_L_LOCAL, I_N_BREAKS = 12, 13, 14
+I_CG_ITERS, I_N_MAT_PAIRS, I_N_PORDER = 15, 16, 17  # HHT: CG iterations, lip pairs in the matrix
+N_IST = 18
+
+FS_NAMES = dict(t=F_T, damp=F_DAMP, fric=F_FRIC, frac=F_FRAC, impact=F_IMPACT, work=F_WORK,
+                peak=F_PEAK, peak_t=F_PEAK_T, max_pen=F_MAX_PEN, strain=F_STRAIN,
+                fnorm=F_FNORM, ke=F_KE, resid=F_RESID, energy_in=F_E_IN, mech=F_MECH,
+                cg_res=F_CG_RES)
+
+
+@njit(cache=True)
+def _block_sum(a, lo, n):
+    """numpy's pairwise summation of ``a[lo:lo + n]`` for n <= 128: a plain loop below 8
+    terms, else 8 interleaved partial sums combined as a tree, then the tail."""
+    if n < 8:
+        r = 0.0
+        for i in range(lo, lo + n):
+            r += a[i]
+        return r
+    r0 = a[lo]
+    r1 = a[lo + 1]
+    r2 = a[lo + 2]
+    r3 = a[lo + 3]
+    r4 = a[lo + 4]
+    r5 = a[lo + 5]
+    r6 = a[lo + 6]
+    r7 = a[lo + 7]
+    i = 8
+    stop = n - (n % 8)
+    while i < stop:
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def numpy_sum(a, n, stack, vals):
+    """``np.sum(a[:n])`` for float64 ``a``, bit for bit: numpy's pairwise summation
+    (blocks of up to 128 terms, :func:`_block_sum`; longer runs split in two halves
+    rounded to a multiple of 8, summed left + right), plus numpy's identity 0.0.
+
+    Without recursion (a cached recursive kernel crashes numba's cache loader): the
+    split tree is walked with ``stack`` (64, 3) int64 and ``vals`` (64,) float64 scratch
+    (depth <= log2(n))."""
+    if n <= 128:
+        return 0.0 + _block_sum(a, 0, n)
+    top = 0
+    stack[0, 0] = 0
+    stack[0, 1] = n
+    stack[0, 2] = 0
+    nv = 0
+    while top >= 0:
+        lo = stack[top, 0]
+        m = stack[top, 1]
+        if m <= 128:
+            vals[nv] = _block_sum(a, lo, m)
+            nv += 1
+            top -= 1
+            continue
+        n2 = m // 2
+        n2 -= n2 % 8
+        state = stack[top, 2]
+        if state == 0:
+            stack[top, 2] = 1
+            top += 1
+            stack[top, 0] = lo
+            stack[top, 1] = n2
+            stack[top, 2] = 0
+        elif state == 1:
+            stack[top, 2] = 2
+            top += 1
+            stack[top, 0] = lo + n2
+            stack[top, 1] = m - n2
+            stack[top, 2] = 0
+        else:
+            vals[nv - 2] = vals[nv - 2] + vals[nv - 1]
+            nv -= 1
+            top -= 1
+    return 0.0 + vals[0]
+
+
+@njit(cache=True)
+def refresh_candidates(x, movable, segments, normals, margin, cand, ist, cand_x_ref,
+                        cstate, old, keep, merged):
+    """:meth:`icelattice.model.Model.refresh_candidates` (rigid structure), called when a
+    node moved margin/2 (the caller's check, as ``kernels.max_displacement2``): re-select
+    the nodes near the structure; nodes in contact stay candidates (their sorted union, as
+    ``np.union1d``)."""
+    n_old = ist[I_N_CAND]
+    for q in range(n_old):
+        old[q] = cand[q]
+    n_new = cs.find_candidates(x, movable, segments, normals, margin, cand)
+    n_keep = 0
+    for q in range(n_old):
+        if cstate[old[q]] != FREE:
+            keep[n_keep] = old[q]
+            n_keep += 1
+    if n_keep > 0:
+        # both ascending and unique: merge
+        p = 0
+        r = 0
+        m = 0
+        while p < n_new or r < n_keep:
+            if r >= n_keep or (p < n_new and cand[p] < keep[r]):
+                merged[m] = cand[p]
+                p += 1
+            elif p >= n_new or keep[r] < cand[p]:
+                merged[m] = keep[r]
+                r += 1
+            else:
+                merged[m] = cand[p]
+                p += 1
+                r += 1
+            m += 1
+        for q in range(m):
+            cand[q] = merged[q]
+        n_new = m
+    ist[I_N_CAND] = n_new
+    for i in range(x.shape[0]):
+        cand_x_ref[i, 0] = x[i, 0]
+        cand_x_ref[i, 1] = x[i, 1]
+
+
+@njit(cache=True)
+def grow(pairs, pair_d):
+    """The lip list doubled (as LipContacts._grow): the first rows copied."""
+    cap = pairs.shape[0]
+    p2 = np.empty((2 * cap, 2), dtype=np.int64)
+    d2 = np.empty(2 * cap, dtype=np.float64)
+    for q in range(cap):
+        p2[q, 0] = pairs[q, 0]
+        p2[q, 1] = pairs[q, 1]
+        d2[q] = pair_d[q]
+    return p2, d2
+
+
+@njit(cache=True)
+def insert_sorted(buf, n, value):
+    """Insert ``value`` into the ascending unique ``buf[:n]``; returns the new count."""
+    q = n
+    while q > 0 and buf[q - 1] > value:
+        q -= 1
+    if q > 0 and buf[q - 1] == value:
+        return n
+    for r in range(n, q, -1):
+        buf[r] = buf[r - 1]
+    buf[q] = value
+    return n + 1
+
+
+
+
+@njit(cache=True)
+def log_breaks(step, t, x, vel, elements, k, c, l0, break_flags, brk_idx, contact_len,
+               is_cand, new_nodes, both_a, both_b, f_broken, brk_step, brk_t, brk_e, brk_mid,
+               nb, fpar, fs, ist):
+    """After a force evaluation at (x, vel) that broke ``nb`` > 0 elements (``break_flags``
+    set, as :func:`icelattice.forces.element_forces` leaves them): the break log
+    (``Model.breaks``: rows ``brk_*`` from ``ist[I_N_BREAKS]`` on, midpoints at x), the
+    flags cleared, the lip candidates and contact distances of the broken elements
+    (``LipContacts.add_broken``: with a valid list, the lips whose nodes both were
+    candidates into ``both_a``/``both_b`` and the fresh candidates, ascending, into
+    ``new_nodes``), ``ist[I_N_BROKEN]`` and the elements' closing force ``f_broken``
+    (``Model._broken_force``). ``brk_idx`` (E,) int64 is scratch. Returns
+    ``(n_fresh, n_both)``, the additions :func:`maintain_lips` makes at the next lip
+    evaluation."""
+    n_fresh = 0
+    n_both = 0
+    m = 0
+    for e in range(elements.shape[0]):
+        if break_flags[e]:
+            brk_idx[m] = e
+            m += 1
+    row_b = ist[I_N_BREAKS]
+    dmax = -np.inf
+    l_active = ist[I_L_ACTIVE] != 0
+    l_dirty = ist[I_L_DIRTY] != 0
+    for q in range(m):
+        e = brk_idx[q]
+        break_flags[e] = 0
+        i = elements[e, 0]
+        j = elements[e, 1]
+        brk_step[row_b] = step
+        brk_t[row_b] = t
+        brk_e[row_b] = e
+        brk_mid[row_b, 0] = 0.5 * (x[i, 0] + x[j, 0])
+        brk_mid[row_b, 1] = 0.5 * (x[i, 1] + x[j, 1])
+        row_b += 1
+        d = fpar[P_LIP_FACTOR] * min(l0[e], np.hypot(x[j, 0] - x[i, 0],
+                                                      x[j, 1] - x[i, 1]))
+        contact_len[e] = d
+        dmax = max(dmax, d)
+        if l_active and not l_dirty:
+            wi = is_cand[i]
+            wj = is_cand[j]
+            if wi and wj:
+                both_a[n_both] = i
+                both_b[n_both] = j
+                n_both += 1
+            else:
+                if not wi:
+                    n_fresh = insert_sorted(new_nodes, n_fresh, i)
+                if not wj:
+                    n_fresh = insert_sorted(new_nodes, n_fresh, j)
+    ist[I_N_BREAKS] = row_b
+    fs[F_CUTOFF] = max(fs[F_CUTOFF], dmax + fpar[P_LIP_SKIN])
+    if not l_active or l_dirty:
+        ist[I_L_DIRTY] = 1
+    for q in range(m):
+        e = brk_idx[q]
+        is_cand[elements[e, 0]] = True
+        is_cand[elements[e, 1]] = True
+    ist[I_L_ACTIVE] = 1
+    ist[I_N_BROKEN] += nb
+    broken_element_forces(x, vel, elements, k, c, l0, brk_idx[:m], f_broken)
+    return n_fresh, n_both
+
+
+@njit(cache=True)
+def maintain_lips(x, n_fresh, n_both, elements, alive, is_cand, lcand, lx_ref, contact_len,
+                  adj_ptr, adj, pairs, pair_d, known, is_new, new_nodes, both_a, both_b,
+                  fpar, ipar, fs, ist):
+    """``LipContacts._maintain`` at positions x (the list is active): a full rebuild when
+    the list is dirty, a candidate moved half the skin or a full rebuild is due after
+    local additions; else the local additions of the breaks :func:`log_breaks` returned
+    (``n_fresh`` nodes in ``new_nodes``, ``n_both`` lips in ``both_a``/``both_b``).
+    Returns the lip list ``(pairs, pair_d)`` (new arrays if it grew)."""
+    n_nodes = x.shape[0]
+    ist[I_L_SINCE] += 1
+    if (ist[I_L_DIRTY] != 0
+            or cl.max_displacement2(x, lx_ref, lcand, ist[I_L_NCAND]) > fpar[P_LIP_THR]
+            or (ist[I_L_PENDING] != 0 and ist[I_L_SINCE] >= ipar[Q_FULL_EVERY])):
+        ist[I_L_PENDING] = 0
+        nc_l = 0
+        for i in range(n_nodes):
+            if is_cand[i]:
+                lcand[nc_l] = i
+                nc_l += 1
+        ist[I_L_NCAND] = nc_l
+        while True:
+            npairs = cl.build_pairs(x, lcand, nc_l, fs[F_CUTOFF], fpar[P_LIP_SKIN],
+                                    fpar[P_D_FREE], contact_len, adj_ptr, adj,
+                                    elements, alive, pairs, pair_d,
+                                    pairs.shape[0], known)
+            if npairs >= 0:
+                break
+            pairs, pair_d = grow(pairs, pair_d)
+        ist[I_L_NPAIRS] = npairs
+        for i in range(n_nodes):
+            lx_ref[i, 0] = x[i, 0]
+            lx_ref[i, 1] = x[i, 1]
+        ist[I_L_BUILDS] += 1
+        ist[I_L_DIRTY] = 0
+        ist[I_L_SINCE] = 0
+    elif n_fresh > 0 or n_both > 0:
+        # LipContacts._add_local
+        skin = fpar[P_LIP_SKIN]
+        npairs = ist[I_L_NPAIRS]
+        for q in range(n_both):
+            aa = both_a[q]
+            bb = both_b[q]
+            if bb < aa:
+                aa, bb = bb, aa
+            r = np.hypot(x[bb, 0] - x[aa, 0], x[bb, 1] - x[aa, 1])
+            e = cl._joining_element(aa, bb, adj_ptr, adj, elements)
+            d = cl._contact_distance(aa, bb, r, e, fpar[P_D_FREE], contact_len,
+                                     n_nodes, known)
+            if r < d + skin:
+                if npairs >= pairs.shape[0]:
+                    pairs, pair_d = grow(pairs, pair_d)
+                pairs[npairs, 0] = aa
+                pairs[npairs, 1] = bb
+                pair_d[npairs] = d
+                npairs += 1
+        if n_fresh > 0:
+            new = new_nodes[:n_fresh]
+            for q in range(n_fresh):
+                is_new[new[q]] = True
+            while True:
+                nn = cl.add_local_pairs(x, new, is_new, is_cand, skin,
+                                        fpar[P_D_FREE], contact_len, adj_ptr, adj,
+                                        elements, alive, pairs, pair_d, npairs,
+                                        known)
+                if nn >= 0:
+                    break
+                pairs, pair_d = grow(pairs, pair_d)
+            npairs = nn
+            nc_l = ist[I_L_NCAND]
+            for q in range(n_fresh):
+                i = new[q]
+                is_new[i] = False
+                lcand[nc_l + q] = i
+                lx_ref[i, 0] = x[i, 0]
+                lx_ref[i, 1] = x[i, 1]
+            ist[I_L_NCAND] = nc_l + n_fresh
+            ist[I_L_PENDING] = 1
+        ist[I_L_NPAIRS] = npairs
+        ist[I_L_LOCAL] += 1
+    return pairs, pair_d
+
+
+@njit(cache=True)
+def end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate, cseg,
+                slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep, cand_merged,
+                contact_out, x_old, peak_x, moved2, strain, iters, pushed_idx, edge_buf,
+                sum_stack, sum_vals, hist, fpar, ipar, fs, ist):
+    """The end of step ``step`` (time t) after the integrator's update and the step's
+    energy books: the structure's candidate refresh (``moved2``, the largest squared
+    displacement since the candidates were taken, against margin/2 squared) and contact
+    update (``Model.update_contacts``: multipliers, active sets, ``contact_out``), the
+    impact and stick books, the peak, the kinetic energy; the stops (``EnergyBooks.check``)
+    and, when due, the history row (``Recorder.record``, rigid structure; ``strain`` the
+    strain energy (J) of the step's force evaluation, ``iters`` the solver iterations so
+    far). Returns REACHED (go on), NON_FINITE, RESIDUAL or MECHANICAL."""
+    n_nodes = x.shape[0]
+    n_pushed = pushed_idx.shape[0]
+    # -- structure contact: candidates, multipliers, active sets ------------------------
+    if ipar[Q_CONTACT] == 0:
+        ist[I_N_CAND] = 0
+    elif moved2 >= fpar[P_CAND_THR]:
+        refresh_candidates(x, movable, segments, normals, fpar[P_MARGIN], cand, ist,
+                           cand_x_ref, cstate, cand_old, cand_keep, cand_merged)
+    n_cand = ist[I_N_CAND]
+    if not n_cand:
+        contact_out[:] = 0.0
+    else:
+        cs.update_contacts(x, v, a, f, mass, cand, n_cand, cstate, cseg, slip_sign, lam_n,
+                           segments, normals, fpar[P_MU_S], fpar[P_DEPTH], contact_out)
+    fnorm = contact_out[0]
+    ftan = contact_out[1]
+    pen = contact_out[2]
+    imp = contact_out[3]
+    stick = contact_out[4]
+    nc = contact_out[5]
+    fs[F_IMPACT] += imp
+    fs[F_FRIC] += stick
+    if pen > fs[F_MAX_PEN]:
+        fs[F_MAX_PEN] = pen
+    if imp != 0.0 or stick != 0.0:
+        for i in range(n_nodes):
+            x_old[i, 0] = x[i, 0]
+            x_old[i, 1] = x[i, 1]
+    if fnorm > fs[F_PEAK]:
+        fs[F_PEAK] = fnorm
+        fs[F_PEAK_T] = t
+        ist[I_PEAK_STEP] = step
+        for i in range(n_nodes):
+            peak_x[i, 0] = x[i, 0]
+            peak_x[i, 1] = x[i, 1]
+    # -- divergence checks: NaN, and energy the integrator created ---------------------
+    ke_now = kinetic_energy(v, mass)
+    fs[F_KE] = ke_now
+    fs[F_FNORM] = fnorm
+    mech = ke_now + strain
+    dissipated = fs[F_DAMP] + fs[F_FRIC] + fs[F_FRAC] + fs[F_IMPACT]
+    e0 = fpar[P_E0]
+    tol = fpar[P_TOL]
+    floor = fpar[P_FLOOR]
+    if not np.isfinite(mech) or not np.isfinite(fnorm):
+        return NON_FINITE
+    energy_in = e0 + max(fs[F_WORK], 0.0)
+    resid = mech + dissipated - (e0 + fs[F_WORK])
+    fs[F_RESID] = resid
+    fs[F_E_IN] = energy_in
+    fs[F_MECH] = mech
+    if resid > tol * energy_in + floor:
+        return RESIDUAL
+    if mech > (1.0 + tol) * energy_in + floor:
+        return MECHANICAL
+    # -- a history row (simulate's record(), rigid structure) -------------------------
+    if step % ipar[Q_REC_EVERY] == 0 or step == ipar[Q_N_STEPS]:
+        row = ist[I_ROW]
+        edge = 0.0
+        if n_pushed > 0:
+            for q in range(n_pushed):
+                edge_buf[q] = x[pushed_idx[q], 0]
+            edge = (numpy_sum(edge_buf, n_pushed, sum_stack, sum_vals) / n_pushed
+                    - fpar[P_X_EDGE0])
+        hist[row, 0] = t
+        hist[row, 1] = step
+        hist[row, 2] = edge
+        hist[row, 3] = fnorm
+        hist[row, 4] = ftan
+        hist[row, 5] = fs[F_MAX_PEN]
+        hist[row, 6] = nc
+        hist[row, 7] = ist[I_N_BROKEN]
+        hist[row, 8] = ist[I_N_LIP]
+        hist[row, 9] = ke_now
+        hist[row, 10] = strain
+        hist[row, 11] = fs[F_DAMP]
+        hist[row, 12] = fs[F_FRIC] + 0.0
+        hist[row, 13] = fs[F_FRAC]
+        hist[row, 14] = fs[F_IMPACT]
+        hist[row, 15] = fs[F_WORK]
+        hist[row, 16] = e0
+        hist[row, 17] = (ke_now + strain + fs[F_DAMP] + fs[F_FRIC] + fs[F_FRAC]
+                         + fs[F_IMPACT]) - (e0 + fs[F_WORK])
+        hist[row, 18] = iters
+        for col in range(19, hist.shape[1]):
+            hist[row, col] = 0.0
+        ist[I_ROW] = row + 1
+    return REACHED
