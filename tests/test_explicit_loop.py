@@ -24,50 +24,20 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from icelattice import simulate as simulate_module
 from icelattice.config import resolve_config
-from icelattice.contact.lips import LipContacts
 from icelattice.integrators import explicit_loop as el
 from icelattice.integrators.explicit import Explicit, stable_time_step
 from icelattice.sampling import sample_sheet
 from icelattice.scene import build_scene
 from icelattice.simulate import simulate
 
-from test_contact import block_scene
+from _loop_scenes import (INCLINED, INDENTER, applied_force_scene, assert_same, both,
+                          friction_cfg, impact_cfg, sheet_cfg, small_lip_lists)
 
-RUNTIME_KEYS = ("runtime_s", "time_per_step_s", "setup_s")
-
-
-def assert_same(a, b):
-    """Two results of the same scene identical, bit for bit (runtime fields aside)."""
-    pd.testing.assert_frame_equal(a.history, b.history, check_exact=True)
-    pd.testing.assert_frame_equal(a.breaks, b.breaks, check_exact=True)
-    pd.testing.assert_frame_equal(a.snapshots, b.snapshots, check_exact=True)
-    ka = {k: v for k, v in a.summary.items() if k not in RUNTIME_KEYS}
-    kb = {k: v for k, v in b.summary.items() if k not in RUNTIME_KEYS}
-    assert ka.keys() == kb.keys()
-    for k in ka:
-        va, vb = ka[k], kb[k]
-        same = (va == vb) or (isinstance(va, float) and np.isnan(va) and np.isnan(vb))
-        assert same, (k, va, vb)
-    assert a.status == b.status and a.error == b.error
-    assert a.log[:-1] == b.log[:-1]  # the last line has the runtime
-
-
-def both(scene_fn, **kw):
-    """(Python loop, compiled loop) results of fresh copies of the same scene."""
-    ref = simulate(scene_fn(), compiled=False, **kw)
-    new = simulate(scene_fn(), compiled=True, **kw)
-    return ref, new
-
-
-SHEET_CFG = resolve_config({"sheet": {"length_m": 12.0, "width_m": 8.0},
-                            "loading": {"end_time_s": 0.5},
-                            "solver": {"alpha": 0.0, "record_every": 1, "n_snapshots": 5,
-                                       "integrator": "explicit"}})
+SHEET_CFG = sheet_cfg("explicit")
 
 
 @pytest.fixture(scope="module")
@@ -88,18 +58,7 @@ def test_breaking_sheet_with_lips_is_bit_identical(breaking_sheet):
 def test_lip_list_outgrowing_its_capacity_is_bit_identical(breaking_sheet, monkeypatch):
     """Lip list capacity 4 at the start: both loops double it many times (the compiled
     one inside numba, returning the new arrays)."""
-    init = LipContacts.__init__
-    caps = []
-
-    def small(self, *a, **k):
-        init(self, *a, **k)
-        self.pairs = np.empty((4, 2), dtype=np.int64)
-        self.pair_d = np.empty(4)
-        self.pblk = np.zeros((4, 3))
-        self.pfr = np.zeros((4, 3))
-        caps.append(self)
-
-    monkeypatch.setattr(LipContacts, "__init__", small)
+    caps = small_lip_lists(monkeypatch)
     ref, new = both(lambda: build_scene(SHEET_CFG, breaking_sheet, 0.5))
     assert_same(ref, new)
     assert caps[0].pairs.shape[0] >= 64 and caps[1].pairs.shape[0] == caps[0].pairs.shape[0]
@@ -115,12 +74,7 @@ def test_many_reentries_match_one_call(breaking_sheet):
     assert new.snapshots["snapshot"].nunique() > 60
 
 
-IMPACT_CFG = resolve_config({
-    "sheet": {"length_m": 6.0, "width_m": 4.0, "perturbation": 0.0},
-    "material": {"critical_strain": 1.0, "weak_fraction": 0.0, "damping_ratio": 0.0},
-    "contact": {"mu_structure": 0.3},
-    "loading": {"end_time_s": 0.6, "gap_m": 0.37, "initial_motion": "sheet"},
-    "solver": {"integrator": "explicit", "record_every": 1, "n_snapshots": 3}})
+IMPACT_CFG = impact_cfg("explicit")
 
 
 def test_impact_across_a_gap_with_the_sheet_moving_is_bit_identical():
@@ -131,14 +85,9 @@ def test_impact_across_a_gap_with_the_sheet_moving_is_bit_identical():
     assert ref.history["n_contacts"].max() > 0
 
 
-@pytest.mark.parametrize("structure", [
-    ["structure.kind=inclined", "structure.angle_deg=20", "structure.center_y_m=0"],
-    ["structure.kind=indenter", "structure.width_m=3"],
-], ids=["inclined", "indenter"])
+@pytest.mark.parametrize("structure", [INCLINED, INDENTER], ids=["inclined", "indenter"])
 def test_structure_friction_is_bit_identical(structure):
-    cfg = resolve_config({}, ["sheet.length_m=10", "sheet.width_m=6", "loading.end_time_s=0.4",
-                              "contact.mu_structure=0.3", "solver.integrator=explicit",
-                              "solver.record_every=1", "solver.n_snapshots=2", *structure])
+    cfg = friction_cfg(structure, "explicit")
     sheet = sample_sheet(cfg, np.random.default_rng(0))
     ref, new = both(lambda: build_scene(cfg, sheet, 0.5))
     assert_same(ref, new)
@@ -148,13 +97,7 @@ def test_structure_friction_is_bit_identical(structure):
 
 
 def test_applied_forces_without_contact_or_lips_are_bit_identical():
-    def scene():
-        s = block_scene("explicit", 0.0, fy=300.0)
-        s.contact_enabled = False
-        s.n_snapshots = 0
-        s.end_time_s = 400 * s.dt_s
-        return s
-    ref, new = both(scene)
+    ref, new = both(lambda: applied_force_scene("explicit"))
     assert_same(ref, new)
     assert ref.history["external_work_J"].abs().iloc[-1] > 0.0
 
@@ -190,7 +133,8 @@ def test_nan_start_stops_identically(breaking_sheet):
 
 def test_which_runs_are_compiled(breaking_sheet, monkeypatch):
     """compiled=None: the compiled loop for explicit without an observer; the Python loop
-    with an observer and for HHT; compiled=True where it does not apply is an error."""
+    with an observer (and not this loop for HHT: test_hht_loop); compiled=True where no
+    compiled loop applies (hht-newton) is an error."""
     calls = []
     adv = el.ExplicitLoop.advance
     monkeypatch.setattr(el.ExplicitLoop, "advance",
@@ -205,6 +149,7 @@ def test_which_runs_are_compiled(breaking_sheet, monkeypatch):
     h.integrator = "hht"
     simulate(h, n_steps=2)
     assert not calls
+    h.integrator = "hht-newton"
     with pytest.raises(ValueError, match="no compiled loop"):
         simulate(h, n_steps=2, compiled=True)
 

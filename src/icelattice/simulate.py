@@ -132,12 +132,14 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     at every step's contact state. It must not change the state. ``mount0 = (u0, w0)``
     (m, m/s) is the initial state of a spring-mounted structure (default at rest).
 
-    ``compiled``: the explicit integrator with a rigid structure and no ``observer``
-    steps in its compiled loop (:mod:`icelattice.integrators.explicit_loop`; Python
-    is entered only for snapshots, log lines, the progress bar and the end), which
-    gives the same bits as the Python loop here. None (default): the compiled loop
-    where it applies; False: the Python loop always (the reference); True: the
-    compiled loop, or a ValueError where it does not apply.
+    ``compiled``: a run with a rigid structure and no ``observer`` steps in a compiled
+    loop, with the integrators ``explicit`` (:mod:`icelattice.integrators.explicit_loop`)
+    and ``hht`` (:mod:`icelattice.integrators.hht_loop`; Python is entered only for
+    snapshots, log lines, the progress bar and the end), which gives the same bits as
+    the Python loop here; ``hht-newton`` and a spring-mounted structure run the Python
+    loop. None (default): the compiled loop where it applies; False: the Python loop
+    always (the reference); True: the compiled loop, or a ValueError where it does not
+    apply.
 
     The loop: the integrator's step, the structure contact, then the observers: the
     energy books (:class:`icelattice.books.EnergyBooks`, which also stop a diverging
@@ -166,7 +168,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     loop = None
     if compiled is not False and observer is None and hasattr(integ, "compiled_loop"):
         loop = integ.compiled_loop(s, terms, dict(
-            books.compiled_books(), peak_x=rec.peak_x, hist=rec.hist, row=rec.row,
+            books.compiled_books(), p_damp_old=books.p_damp_old, peak_x=rec.peak_x, hist=rec.hist, row=rec.row,
             x_edge0=rec.x_edge0, n_steps=n_steps, record_every=rec.rec_every))
     if compiled and loop is None:
         raise ValueError(f"simulate(compiled=True): no compiled loop for integrator "
@@ -180,7 +182,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     try:
         if loop is not None:
             _run_compiled(loop, n_steps, rec, scene)
-        else:  # the Python loop (the reference): HHT, the spring mount, observer runs
+        else:  # the Python loop (the reference): hht-newton, the spring mount, observers
             for step in range(1, n_steps + 1):
                 terms = _integrator_step(integ, s, step, terms, dt)
                 books.on_step(s, terms)
@@ -268,12 +270,14 @@ def _finish(scene, model, integ, s, books, rec, step, status, error, runtime,
 
 
 def _run_compiled(loop, n_steps, rec, scene):
-    """Drive the compiled loop to ``n_steps``: it returns to Python for each snapshot, log
-    line and progress-bar tick (a step budget of about 0.25 s per call, on a terminal
-    only); a divergence raises :class:`SimulationDiverged` as the Python loop does. The
+    """Drive the compiled loop ``loop`` (a
+    :class:`~icelattice.integrators.loop_parts.CompiledLoop`: explicit or HHT) to
+    ``n_steps``: it returns to Python for each snapshot, log line and progress-bar tick (a
+    step budget of about 0.25 s per call, on a terminal only); a divergence or a failed
+    solve raises :class:`SimulationDiverged` as the Python loop does. The
     loop writes the history rows and the peak itself; ``rec`` (a
     :class:`~icelattice.recording.Recorder`) takes the snapshots and log lines."""
-    from .integrators import explicit_loop as el
+    from .integrators import loop_parts as lp
 
     bar = rec.bar
     thermo_every = rec.thermo_every
@@ -291,22 +295,24 @@ def _run_compiled(loop, n_steps, rec, scene):
         t0 = time.monotonic()
         code = loop.advance(stop)
         step = loop.step
-        if code != el.REACHED:
-            if code == el.NON_FINITE:
+        if code != lp.REACHED:
+            t_stop = s.t
+            if code == lp.CG_FAILED:  # as _integrator_step words a failed solve
+                reason, t_stop = loop.failure_reason(), s.t + scene.dt_s
+            elif code == lp.NON_FINITE:
                 reason = "non-finite state (NaN or inf)"
-            elif code == el.RESIDUAL:
+            elif code == lp.RESIDUAL:
                 reason = residual_reason(loop.value("resid"), loop.value("energy_in"), scene)
             else:
                 reason = mechanical_reason(loop.value("mech"), loop.value("energy_in"), scene)
-            raise SimulationDiverged(step, s.t, reason)
+            raise SimulationDiverged(step, t_stop, reason)
         if rec.snapshot_due(step):
             rec.snapshots.append((step, s.t, s.x.copy()))
         if rec.thermo_due(step):
             rec.log.append(thermo_line(step, s.t, loop.value("fnorm"), loop.n_broken,
                                        loop.value("ke"), loop.value("strain"),
                                        loop.value("work"), hist[loop.row - 1],
-                                       loop.integ.cg_iterations
-                                       + loop.integ.newton_iterations))
+                                       loop.iterations))
         if bar.bar is not None:
             bar(step, f"t={s.t:.3f}s F={loop.value('fnorm') / 1e6:.3f}MN "
                       f"broken={loop.n_broken}")

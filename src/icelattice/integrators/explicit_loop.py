@@ -62,7 +62,7 @@ from .loop_parts import (  # noqa: F401  (the codes and the state layout, shared
     P_DEPTH, P_DT, P_E0, P_FLOOR, P_HALF_DT, P_K_LIP, P_LIP_FACTOR, P_LIP_SKIN, P_LIP_THR,
     P_MARGIN, P_MU_ICE, P_MU_S, P_TOL, P_X_EDGE0, Q_APPLIED, Q_CONTACT, Q_FULL_EVERY,
     Q_LIPS, Q_N_STEPS, Q_REC_EVERY, REACHED, RESIDUAL, end_of_step, log_breaks,
-    maintain_lips, numpy_sum)
+    CompiledLoop, maintain_lips, numpy_sum)
 
 
 @njit(cache=True)
@@ -258,89 +258,24 @@ def run_steps(stop_step,
     return REACHED, pairs, pair_d
 
 
-class ExplicitLoop:
+class ExplicitLoop(CompiledLoop):
     """The arrays of :func:`run_steps` for one run, set up from the stepper's model.
 
     ``integ`` is an :class:`~icelattice.integrators.explicit.Explicit` over a model with a
     rigid structure, ``s`` the :class:`~icelattice.model.State` after ``integ.init`` and
-    ``terms`` the :class:`~icelattice.model.ForceTerms` of that state. ``books`` holds the
-    run's energy books as :func:`icelattice.simulate.simulate` keeps them: ``acc`` (dict
-    damp, fric, frac, impact, work; J), ``e0`` (J), ``energy_floor`` (J), ``x_old``,
-    ``reaction_old``, ``peak_x`` (N, 2), ``hist`` (rows, 24), ``row``, ``x_edge0`` (m),
-    ``applied`` (N, 2), ``n_steps``, ``record_every``. The arrays are shared, not
-    copied: :meth:`advance` moves the state, the books and the model in place; its
-    scalars are read back through the attributes below and :meth:`write_back`.
+    ``terms`` the :class:`~icelattice.model.ForceTerms` of that state; ``books`` as
+    :class:`~icelattice.integrators.loop_parts.CompiledLoop` takes them. The arrays are
+    shared, not copied: :meth:`advance` moves the state, the books and the model in
+    place; its scalars are read back through the attributes of
+    :class:`~icelattice.integrators.loop_parts.CompiledLoop` and :meth:`write_back`.
     """
 
     def __init__(self, integ, s, terms, books):
-        m = integ.m
-        sc = m.scene
-        lp = m.lips
+        self._setup(integ, s, terms, books)
+        m, lp = self.m, self.m.lips
         n, e = m.n, m.elements.shape[0]
-        self.m, self.s, self.integ = m, s, integ
-        self.hist = books["hist"]
-        fpar = np.zeros(N_FPAR)
-        fpar[P_DT] = integ.dt
-        fpar[P_HALF_DT] = 0.5 * integ.dt
-        fpar[P_MU_S] = sc.mu_structure
-        fpar[P_DEPTH] = m.contact_depth
-        fpar[P_MARGIN] = m.cand_margin
-        fpar[P_CAND_THR] = (0.5 * m.cand_margin) ** 2
-        fpar[P_LIP_FACTOR] = lp.factor
-        fpar[P_LIP_SKIN] = lp.skin
-        fpar[P_LIP_THR] = (0.5 * lp.skin) ** 2
-        fpar[P_D_FREE] = lp.d_free
-        fpar[P_K_LIP] = lp.k_lip
-        fpar[P_C_LIP] = lp.c_lip
-        fpar[P_MU_ICE] = lp.mu
-        fpar[P_TOL] = sc.energy_tolerance
-        fpar[P_FLOOR] = books["energy_floor"]
-        fpar[P_E0] = books["e0"]
-        fpar[P_X_EDGE0] = books["x_edge0"]
-        if lp.dt != integ.dt:
-            raise ValueError("the crack lips' time step differs from the stepper's")
-        ipar = np.zeros(N_IPAR, dtype=np.int64)
-        ipar[Q_CONTACT] = int(bool(m.contact_enabled))
-        ipar[Q_LIPS] = int(bool(m.lips_enabled))
-        ipar[Q_APPLIED] = int(m.f_applied is not None)
-        ipar[Q_N_STEPS] = books["n_steps"]
-        ipar[Q_REC_EVERY] = books["record_every"]
-        ipar[Q_FULL_EVERY] = lp.full_rebuild_every
-        self.fpar, self.ipar = fpar, ipar
-        acc = books["acc"]
-        fs = np.zeros(N_FS)
-        fs[F_T] = s.t
-        fs[F_DAMP], fs[F_FRIC], fs[F_FRAC] = acc["damp"], acc["fric"], acc["frac"]
-        fs[F_IMPACT], fs[F_WORK] = acc["impact"], acc["work"]
-        fs[F_PEAK], fs[F_PEAK_T], fs[F_MAX_PEN] = 0.0, 0.0, 0.0
-        fs[F_CUTOFF] = lp.cutoff
-        fs[F_STRAIN], fs[F_DAMP_W] = terms.strain_J, terms.damping_W
-        ist = np.zeros(N_IST, dtype=np.int64)
-        ist[I_STEP] = 0
-        ist[I_ROW] = books["row"]
-        ist[I_N_CAND] = m.n_cand
-        ist[I_N_BROKEN] = m.n_broken
-        ist[I_N_LIP] = terms.n_lip_contacts
-        ist[I_L_ACTIVE] = int(lp.active)
-        ist[I_L_DIRTY] = int(lp._dirty)
-        ist[I_L_PENDING] = int(lp._pending_full)
-        ist[I_L_SINCE] = lp._steps_since_build
-        ist[I_L_NPAIRS] = lp.n_pairs
-        ist[I_L_NCAND] = lp.n_cand
-        ist[I_L_BUILDS] = lp.n_builds
-        ist[I_L_LOCAL] = lp.n_local_adds
-        if lp._new_nodes or lp._both_old_pairs:
-            # lists left by breaks at set-up without lip forces (lips disabled): unused then
-            if m.lips_enabled:
-                raise RuntimeError("crack-lip additions pending at the start of the loop")
-        self.fs, self.ist = fs, ist
-        self.pairs, self.pair_d = lp.pairs, lp.pair_d
-        self.brk_step = np.zeros(e, dtype=np.int64)
-        self.brk_t = np.zeros(e)
-        self.brk_e = np.zeros(e, dtype=np.int64)
-        self.brk_mid = np.zeros((e, 2))
-        self._n_breaks_done = 0
-        pushed_idx = np.flatnonzero(m.pushed).astype(np.int64)
+        self.fpar[P_HALF_DT] = 0.5 * integ.dt
+        pushed_idx = self.pushed_idx
         applied = books["applied"]
         self._args = (
             s.x, s.v, s.a, s.f, integ.vh,
@@ -358,7 +293,7 @@ class ExplicitLoop:
                            np.zeros(e, dtype=np.int64))
         self._book_args = (books["x_old"], books["reaction_old"], books["peak_x"], self.hist,
                            self.brk_step, self.brk_t, self.brk_e, self.brk_mid,
-                           fpar, ipar, fs, ist)
+                           self.fpar, self.ipar, self.fs, self.ist)
 
     def advance(self, stop_step: int) -> int:
         """Run steps until ``stop_step`` is done or the run diverged; returns the code
@@ -368,55 +303,3 @@ class ExplicitLoop:
             *self._lip_args2, *self._book_args)
         self.write_back()
         return int(code)
-
-    def write_back(self):
-        """The loop's scalars and lip list into the state, the model, its LipContacts and
-        its break list (``Model.breaks``: one entry per step with breaks)."""
-        m, lp, fs, ist = self.m, self.m.lips, self.fs, self.ist
-        self.s.t = float(fs[F_T])
-        m.n_cand = int(ist[I_N_CAND])
-        lp.pairs, lp.pair_d = self.pairs, self.pair_d
-        lp.cutoff = float(fs[F_CUTOFF])
-        lp.active = bool(ist[I_L_ACTIVE])
-        lp._dirty = bool(ist[I_L_DIRTY])
-        lp._pending_full = bool(ist[I_L_PENDING])
-        lp._steps_since_build = int(ist[I_L_SINCE])
-        lp.n_pairs = int(ist[I_L_NPAIRS])
-        lp.n_cand = int(ist[I_L_NCAND])
-        lp.n_builds = int(ist[I_L_BUILDS])
-        lp.n_local_adds = int(ist[I_L_LOCAL])
-        n_done, n_now = self._n_breaks_done, int(ist[I_N_BREAKS])
-        q = n_done
-        while q < n_now:
-            r = q
-            while r < n_now and self.brk_step[r] == self.brk_step[q]:
-                r += 1
-            m.breaks.append((int(self.brk_step[q]), float(self.brk_t[q]),
-                             self.brk_e[q:r].copy(), self.brk_mid[q:r].copy()))
-            q = r
-        self._n_breaks_done = n_now
-
-    # -- the loop's scalars, for the log, the summary and the stops --------------------
-    @property
-    def step(self) -> int:
-        return int(self.ist[I_STEP])
-
-    @property
-    def row(self) -> int:
-        return int(self.ist[I_ROW])
-
-    @property
-    def n_broken(self) -> int:
-        return int(self.ist[I_N_BROKEN])
-
-    def value(self, name: str) -> float:
-        """A float scalar of the loop: t, fnorm, ke, strain, work, resid, energy_in, mech,
-        peak, peak_t, max_pen, damp, fric, frac, impact."""
-        return float(self.fs[FS_NAMES[name]])
-
-    @property
-    def peak_step(self) -> int:
-        return int(self.ist[I_PEAK_STEP])
-
-
-

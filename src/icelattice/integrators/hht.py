@@ -331,3 +331,15 @@ class HHT:
 
     def after_contact(self, s):
         """Nothing to do: the matrix was assembled with the exact forces of the new state."""
+
+    def compiled_loop(self, s, terms, books):
+        """The compiled time loop of this run (:class:`~icelattice.integrators.hht_loop.
+        HhtLoop`; ``books`` as :class:`~icelattice.integrators.loop_parts.CompiledLoop`
+        takes them), or None where it does not apply: Newton iterations (``hht-newton``)
+        and a spring-mounted structure keep the Python loop of
+        :func:`icelattice.simulate.simulate`."""
+        if self.newton or self.m.mount is not None:
+            return None
+        from .hht_loop import HhtLoop
+
+        return HhtLoop(self, s, terms, books)

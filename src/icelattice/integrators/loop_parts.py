@@ -56,7 +56,8 @@ F_T, F_DAMP, F_FRIC, F_FRAC, F_IMPACT, F_WORK = 0, 1, 2, 3, 4, 5
 F_PEAK, F_PEAK_T, F_MAX_PEN, F_CUTOFF, F_STRAIN, F_DAMP_W = 6, 7, 8, 9, 10, 11
 F_FNORM, F_KE, F_RESID, F_E_IN, F_MECH = 12, 13, 14, 15, 16
 F_CG_RES = 17  # HHT: the relative residual of a CG that failed
-N_FS = 18
+F_P_DAMP = 18  # HHT: the dashpot power of the last force evaluation (trapezoid books)
+N_FS = 19
 # -- int state (ist) --------------------------------------------------------------------
 I_STEP, I_ROW, I_N_CAND, I_PEAK_STEP, I_N_BROKEN, I_N_LIP = 0, 1, 2, 3, 4, 5
 I_L_ACTIVE, I_L_DIRTY, I_L_PENDING, I_L_SINCE, I_L_NPAIRS, I_L_NCAND = 6, 7, 8, 9, 10, 11
@@ -67,7 +68,7 @@ N_IST = 18
 FS_NAMES = dict(t=F_T, damp=F_DAMP, fric=F_FRIC, frac=F_FRAC, impact=F_IMPACT, work=F_WORK,
                 peak=F_PEAK, peak_t=F_PEAK_T, max_pen=F_MAX_PEN, strain=F_STRAIN,
                 fnorm=F_FNORM, ke=F_KE, resid=F_RESID, energy_in=F_E_IN, mech=F_MECH,
-                cg_res=F_CG_RES)
+                cg_res=F_CG_RES, p_damp_old=F_P_DAMP)
 
 
 @njit(cache=True)
@@ -473,3 +474,144 @@ def end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate, c
             hist[row, col] = 0.0
         ist[I_ROW] = row + 1
     return REACHED
+
+
+class CompiledLoop:
+    """What the compiled loops' Python sides share: the parameters and scalars of a run
+    (``fpar``, ``ipar``, ``fs``, ``ist``) set up from the stepper's model, the break log,
+    the write-back into the model and the scalars for the log, the summary and the stops.
+
+    ``books`` holds the run's energy books as :func:`icelattice.simulate.simulate` keeps
+    them: ``acc`` (dict damp, fric, frac, impact, work; J), ``p_damp_old`` (W, the dashpot
+    power of the last force evaluation), ``e0`` (J), ``energy_floor`` (J), ``x_old``,
+    ``reaction_old``, ``peak_x`` (N, 2), ``hist`` (rows, 24), ``row``, ``x_edge0`` (m),
+    ``applied`` (N, 2), ``n_steps``, ``record_every``. A subclass calls :meth:`_setup`
+    and defines ``advance(stop_step) -> code``."""
+
+    def _setup(self, integ, s, terms, books):
+        m = integ.m
+        sc = m.scene
+        lp = m.lips
+        e = m.elements.shape[0]
+        self.m, self.s, self.integ = m, s, integ
+        self.hist = books["hist"]
+        fpar = np.zeros(N_FPAR)
+        fpar[P_DT] = integ.dt
+        fpar[P_MU_S] = sc.mu_structure
+        fpar[P_DEPTH] = m.contact_depth
+        fpar[P_MARGIN] = m.cand_margin
+        fpar[P_CAND_THR] = (0.5 * m.cand_margin) ** 2
+        fpar[P_LIP_FACTOR] = lp.factor
+        fpar[P_LIP_SKIN] = lp.skin
+        fpar[P_LIP_THR] = (0.5 * lp.skin) ** 2
+        fpar[P_D_FREE] = lp.d_free
+        fpar[P_K_LIP] = lp.k_lip
+        fpar[P_C_LIP] = lp.c_lip
+        fpar[P_MU_ICE] = lp.mu
+        fpar[P_TOL] = sc.energy_tolerance
+        fpar[P_FLOOR] = books["energy_floor"]
+        fpar[P_E0] = books["e0"]
+        fpar[P_X_EDGE0] = books["x_edge0"]
+        if lp.dt != integ.dt:
+            raise ValueError("the crack lips' time step differs from the stepper's")
+        ipar = np.zeros(N_IPAR, dtype=np.int64)
+        ipar[Q_CONTACT] = int(bool(m.contact_enabled))
+        ipar[Q_LIPS] = int(bool(m.lips_enabled))
+        ipar[Q_APPLIED] = int(m.f_applied is not None)
+        ipar[Q_N_STEPS] = books["n_steps"]
+        ipar[Q_REC_EVERY] = books["record_every"]
+        ipar[Q_FULL_EVERY] = lp.full_rebuild_every
+        self.fpar, self.ipar = fpar, ipar
+        acc = books["acc"]
+        fs = np.zeros(N_FS)
+        fs[F_T] = s.t
+        fs[F_DAMP], fs[F_FRIC], fs[F_FRAC] = acc["damp"], acc["fric"], acc["frac"]
+        fs[F_IMPACT], fs[F_WORK] = acc["impact"], acc["work"]
+        fs[F_PEAK], fs[F_PEAK_T], fs[F_MAX_PEN] = 0.0, 0.0, 0.0
+        fs[F_CUTOFF] = lp.cutoff
+        fs[F_STRAIN], fs[F_DAMP_W] = terms.strain_J, terms.damping_W
+        fs[F_P_DAMP] = books.get("p_damp_old", terms.damping_W)
+        ist = np.zeros(N_IST, dtype=np.int64)
+        ist[I_STEP] = 0
+        ist[I_ROW] = books["row"]
+        ist[I_N_CAND] = m.n_cand
+        ist[I_N_BROKEN] = m.n_broken
+        ist[I_N_LIP] = terms.n_lip_contacts
+        ist[I_L_ACTIVE] = int(lp.active)
+        ist[I_L_DIRTY] = int(lp._dirty)
+        ist[I_L_PENDING] = int(lp._pending_full)
+        ist[I_L_SINCE] = lp._steps_since_build
+        ist[I_L_NPAIRS] = lp.n_pairs
+        ist[I_L_NCAND] = lp.n_cand
+        ist[I_L_BUILDS] = lp.n_builds
+        ist[I_L_LOCAL] = lp.n_local_adds
+        ist[I_CG_ITERS] = integ.cg_iterations
+        if lp._new_nodes or lp._both_old_pairs:
+            # lists left by breaks at set-up without lip forces (lips disabled): unused then
+            if m.lips_enabled:
+                raise RuntimeError("crack-lip additions pending at the start of the loop")
+        self.fs, self.ist = fs, ist
+        self.pairs, self.pair_d = lp.pairs, lp.pair_d
+        self.brk_step = np.zeros(e, dtype=np.int64)
+        self.brk_t = np.zeros(e)
+        self.brk_e = np.zeros(e, dtype=np.int64)
+        self.brk_mid = np.zeros((e, 2))
+        self._n_breaks_done = 0
+        self.pushed_idx = np.flatnonzero(m.pushed).astype(np.int64)
+
+    def write_back(self):
+        """The loop's scalars and lip list into the state, the model, its LipContacts,
+        the stepper's iteration count and the model's break list (``Model.breaks``: one
+        entry per step with breaks)."""
+        m, lp, fs, ist = self.m, self.m.lips, self.fs, self.ist
+        self.s.t = float(fs[F_T])
+        m.n_cand = int(ist[I_N_CAND])
+        lp.pairs, lp.pair_d = self.pairs, self.pair_d
+        lp.cutoff = float(fs[F_CUTOFF])
+        lp.active = bool(ist[I_L_ACTIVE])
+        lp._dirty = bool(ist[I_L_DIRTY])
+        lp._pending_full = bool(ist[I_L_PENDING])
+        lp._steps_since_build = int(ist[I_L_SINCE])
+        lp.n_pairs = int(ist[I_L_NPAIRS])
+        lp.n_cand = int(ist[I_L_NCAND])
+        lp.n_builds = int(ist[I_L_BUILDS])
+        lp.n_local_adds = int(ist[I_L_LOCAL])
+        self.integ.cg_iterations = int(ist[I_CG_ITERS])
+        n_done, n_now = self._n_breaks_done, int(ist[I_N_BREAKS])
+        q = n_done
+        while q < n_now:
+            r = q
+            while r < n_now and self.brk_step[r] == self.brk_step[q]:
+                r += 1
+            m.breaks.append((int(self.brk_step[q]), float(self.brk_t[q]),
+                             self.brk_e[q:r].copy(), self.brk_mid[q:r].copy()))
+            q = r
+        self._n_breaks_done = n_now
+
+    # -- the loop's scalars, for the log, the summary and the stops --------------------
+    @property
+    def step(self) -> int:
+        return int(self.ist[I_STEP])
+
+    @property
+    def row(self) -> int:
+        return int(self.ist[I_ROW])
+
+    @property
+    def n_broken(self) -> int:
+        return int(self.ist[I_N_BROKEN])
+
+    @property
+    def iterations(self) -> int:
+        """Solver iterations so far (CG; 0 for the explicit loop), as the thermo table's
+        ``iters`` and the history's ``solver_iterations``."""
+        return int(self.ist[I_CG_ITERS])
+
+    def value(self, name: str) -> float:
+        """A float scalar of the loop: t, fnorm, ke, strain, work, resid, energy_in, mech,
+        peak, peak_t, max_pen, damp, fric, frac, impact, cg_res."""
+        return float(self.fs[FS_NAMES[name]])
+
+    @property
+    def peak_step(self) -> int:
+        return int(self.ist[I_PEAK_STEP])

@@ -1,0 +1,317 @@
+"""The compiled time loop of the HHT integrator (one solve per step, rigid structure).
+
+:func:`run_steps` advances a run by many HHT-alpha steps (the paper's one linear solve per
+step, :class:`~icelattice.integrators.hht.HHT` with ``newton=False``) inside numba and
+returns to Python only when Python must act: a snapshot, a thermo log line, the progress
+bar's tick, the end of the run, a divergence or a CG that did not converge. Inside the
+loop, in the order of :meth:`HHT.step <icelattice.integrators.hht.HHT.step>` and of the
+Python loop of :func:`icelattice.simulate.simulate` (which stays the reference: same
+kernels, same order, so the same bits):
+
+- the constraints of the contact sets, the Newmark predictors, the lagged structure
+  friction, the friction applied over the step (alpha x friction at n);
+- the crack lips at the predictors: the lip-list upkeep
+  (:func:`~icelattice.integrators.loop_parts.maintain_lips`), their forces and their
+  pair blocks in the step's matrix (:func:`icelattice.contact.lips.lip_forces_implicit`),
+  the pushing pairs in the preconditioner's order (:func:`icelattice.linsolve.pair_order`);
+- the right-hand side and the warm start (:func:`~icelattice.integrators.kernels.hht_rhs`),
+  the projected PCG (:func:`icelattice.linsolve.pcg` / :func:`~icelattice.linsolve.pcg_pairs`
+  with the pairs' diagonal share), the Newmark correction, the lip friction the step
+  applied at the new velocities;
+- the exact forces at the new state with the failure rule and the next step's matrix and
+  linearised force (:func:`icelattice.forces.element_forces_assemble`), the break log
+  (:func:`~icelattice.integrators.loop_parts.log_breaks`), the lips at the new state, the
+  broken elements' correction of a_{n+1} and of the linearised force;
+- the energy books (trapezoidal damping, :func:`~icelattice.integrators.kernels.step_books`)
+  and :func:`~icelattice.integrators.loop_parts.end_of_step` (structure contact and
+  candidates, peak, stops, history row with the CG iterations so far).
+
+Nothing is allocated per step; the rare events that allocate are those of the explicit
+loop (a full lip rebuild's cell list, a lip list that outgrows its capacity), plus the
+pair blocks and the pair order resized with the list (as ``LipContacts.forces_implicit``
+and ``HHT._lips_at_predictor`` do). The new arrays are returned.
+
+:class:`HhtLoop` sets the arrays up from the stepper and its model and writes the state
+back after every call.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..constants import FULLY_FIXED
+from ..contact import lips as cl
+from ..contact import structure as cs
+from ..forces import element_forces_assemble, linearised_forces
+from ..linsolve import pair_order, pcg, pcg_pairs, project
+from .kernels import (add_into, axpby, hht_rhs, max_displacement2, newmark_correct,
+                      newmark_predict, step_books)
+from .loop_parts import (CG_FAILED, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC, F_P_DAMP,
+                         F_STRAIN, F_T, F_WORK, I_CG_ITERS, I_L_ACTIVE, I_L_NPAIRS,
+                         I_N_CAND, I_N_LIP, I_N_MAT_PAIRS, I_N_PORDER, I_STEP, P_A_C, P_A_K,
+                         P_ALPHA, P_BETA, P_C_LIP, P_CG_TOL, P_CV, P_CX0, P_CX1, P_DT,
+                         P_GAMMA, P_K_LIP, P_MU_ICE, P_MU_S, Q_APPLIED, Q_CG_MAX, Q_CONTACT,
+                         Q_LIPS, REACHED, CompiledLoop, end_of_step, log_breaks,
+                         maintain_lips)
+
+
+@njit(cache=True)
+def run_steps(stop_step,
+              x, v, a, f, xt, vt, dx_unused, f_old, fl, ffl, b, a_prev, r, z, p, q, dinv,
+              diag_w, pcount, c_x,
+              mass, elements, k, c, l0, dl_lim, alive, break_flags, u, length, diag, off,
+              mat_elements, g,
+              pushed, movable, pushed_idx, edge_buf, sum_stack, sum_vals, ctype, ctype_base,
+              cnorm,
+              segments, normals, cstate, cseg, slip_sign, lam_n, cand, cand_x_ref,
+              cand_old, cand_keep, cand_merged, contact_out,
+              f_fric, f_broken, friction_state, friction_applied, f_applied,
+              is_cand, lcand, lx_ref, contact_len, adj_ptr, adj, pairs, pair_d, pblk, pfr,
+              porder, known, is_new, new_nodes, both_a, both_b, brk_idx,
+              x_old, reaction_old, peak_x, hist, brk_step, brk_t, brk_e, brk_mid,
+              fpar, ipar, fs, ist):
+    """Advance the run from step ``ist[I_STEP]`` to ``stop_step`` (or a stop).
+
+    Arrays as in :class:`~icelattice.model.Model`, :class:`~icelattice.model.State`,
+    :class:`~icelattice.integrators.hht.HHT` (``xt, vt, dx_unused, f_old, fl, ffl, b,
+    a_prev, r, z, p, q`` (N, 2), ``dinv, diag_w`` (N, 3), ``pcount`` (N + 1,)),
+    :class:`~icelattice.assembly.SystemMatrix` (``diag, off, mat_elements``) and
+    :class:`~icelattice.contact.lips.LipContacts`; ``c_x`` (2,) the predictor's
+    coefficients (s, s^2); the scratch buffers of the explicit loop's
+    :func:`~icelattice.integrators.explicit_loop.run_steps`. Returns ``(code, pairs,
+    pair_d, pblk, pfr, porder)``: REACHED, NON_FINITE, RESIDUAL, MECHANICAL or CG_FAILED
+    (the step ``ist[I_STEP]`` stopped in its solve, ``fs[F_CG_RES]`` the relative
+    residual; the state as the solve left it), and the lip arrays (new ones if they grew).
+    """
+    dt = fpar[P_DT]
+    al = fpar[P_ALPHA]
+    beta = fpar[P_BETA]
+    gamma = fpar[P_GAMMA]
+    a_k = fpar[P_A_K]
+    a_c = fpar[P_A_C]
+    c_v = fpar[P_CV]
+    mu_s = fpar[P_MU_S]
+    cg_tol = fpar[P_CG_TOL]
+    cg_max = ipar[Q_CG_MAX]
+    contact_on = ipar[Q_CONTACT] != 0
+    lips_on = ipar[Q_LIPS] != 0
+    has_applied = ipar[Q_APPLIED] != 0
+    n_nodes = x.shape[0]
+    n_pushed = pushed_idx.shape[0]
+    step = ist[I_STEP]
+    while step < stop_step:
+        step += 1
+        ist[I_STEP] = step
+        n_cand = ist[I_N_CAND]
+        # -- HHT.step: constraints of the contact sets (Model.apply_constraints) ----------
+        for i in range(n_nodes):
+            ctype[i] = ctype_base[i]
+        if n_cand:
+            cs.constraint_arrays(cand, n_cand, cstate, cseg, normals, ctype, cnorm)
+            for qq in range(n_pushed):
+                ctype[pushed_idx[qq]] = FULLY_FIXED
+        newmark_predict(x, v, a, dt, beta, gamma, xt, vt, dx_unused)
+        for i in range(n_nodes):
+            f_old[i, 0] = f[i, 0]  # F_n (exact, incl. lips and friction at n)
+            f_old[i, 1] = f[i, 1]
+        # friction applied over the step: alpha x friction at n, + (1 - alpha) x friction
+        # of the n+1 side below
+        axpby(al, friction_state, 0.0, friction_state, friction_applied)
+        # structure friction of the lagged multipliers (Model.friction)
+        f_fric[:, :] = 0.0
+        if n_cand and mu_s > 0.0:
+            cs.friction_forces(cand, n_cand, cstate, cseg, normals, slip_sign, lam_n, mu_s,
+                               f_fric)
+        ffl[:, :] = 0.0
+        # -- crack lips at the predictors, and their pair blocks (HHT._lips_at_predictor)
+        fl[:, :] = 0.0
+        n_lip = 0
+        if lips_on and ist[I_L_ACTIVE]:
+            pairs, pair_d = maintain_lips(xt, 0, 0, elements, alive, is_cand, lcand, lx_ref,
+                                          contact_len, adj_ptr, adj, pairs, pair_d, known,
+                                          is_new, new_nodes, both_a, both_b, fpar, ipar, fs,
+                                          ist)
+            if pblk.shape[0] < pairs.shape[0]:
+                pblk = np.zeros((pairs.shape[0], 3))
+                pfr = np.zeros((pairs.shape[0], 3))
+            cl.lip_forces_implicit(xt, vt, pairs, pair_d, ist[I_L_NPAIRS], fpar[P_K_LIP],
+                                   fpar[P_C_LIP], fpar[P_MU_ICE], mass, dt, a_k, a_c, fl, ffl,
+                                   pblk, pfr)
+            n_lip = ist[I_L_NPAIRS]
+        ist[I_N_MAT_PAIRS] = n_lip
+        if n_lip:
+            if porder.shape[0] < pairs.shape[0]:
+                porder = np.zeros(pairs.shape[0], dtype=np.int64)
+            ist[I_N_PORDER] = pair_order(pairs, pblk, n_lip, pcount, porder)
+        # -- the right-hand side, the warm start, the solve (HHT._solve) ------------------
+        hht_rhs(g, fl, f_fric, f_applied, has_applied, f_old, al, b, a, a_prev)
+        if n_lip:
+            cl.pair_diag(diag, pairs, pblk, n_lip, diag_w)
+            it, res = pcg_pairs(diag_w, off, mat_elements, pairs, pblk, porder,
+                                ist[I_N_PORDER], ctype, cnorm, b, a, cg_tol, cg_max, r, z, p,
+                                q, dinv)
+        else:
+            it, res = pcg(diag, off, mat_elements, ctype, cnorm, b, a, cg_tol, cg_max, r, z,
+                          p, q, dinv)
+        if it < 0:
+            fs[F_CG_RES] = res
+            return CG_FAILED, pairs, pair_d, pblk, pfr, porder
+        ist[I_CG_ITERS] += it
+        newmark_correct(xt, vt, a, dt, beta, gamma, x, v)
+        # the lip friction the step applied on its n+1 side (HHT._lip_friction_applied)
+        ffl[:, :] = 0.0
+        if n_lip:
+            cl.lip_friction_at(v, pairs, pfr, n_lip, ffl)
+        add_into(ffl, f_fric)
+        axpby(1.0 - al, ffl, 1.0, friction_applied, friction_applied)
+        t = fs[F_T] + dt
+        fs[F_T] = t
+        # -- exact forces at the new state, failure rule; the next matrix (total_force) --
+        se, dp, fe, nb = element_forces_assemble(
+            x, v, elements, k, c, l0, dl_lim, alive, f, break_flags, u, length, diag, off,
+            mass, a_k, a_c, False, a, c_x, c_v, g, True)
+        strain = se
+        damping_w = dp
+        has_broken = False
+        n_fresh = 0
+        n_both = 0
+        if nb:
+            n_fresh, n_both = log_breaks(step, t, x, v, elements, k, c, l0, break_flags,
+                                         brk_idx, contact_len, is_cand, new_nodes, both_a,
+                                         both_b, f_broken, brk_step, brk_t, brk_e, brk_mid,
+                                         nb, fpar, fs, ist)
+            has_broken = True
+        friction_state[:, :] = 0.0  # all friction forces at (x, v)
+        if lips_on:
+            pot = 0.0
+            ldp = 0.0
+            nact = 0
+            if ist[I_L_ACTIVE]:
+                pairs, pair_d = maintain_lips(x, n_fresh, n_both, elements, alive, is_cand,
+                                              lcand, lx_ref, contact_len, adj_ptr, adj, pairs,
+                                              pair_d, known, is_new, new_nodes, both_a,
+                                              both_b, fpar, ipar, fs, ist)
+                pot, ldp, lfp, nact = cl.lip_forces(
+                    x, v, pairs, pair_d, ist[I_L_NPAIRS], fpar[P_K_LIP], fpar[P_C_LIP],
+                    fpar[P_MU_ICE], mass, dt, f, friction_state)
+            strain += pot
+            damping_w += ldp
+            ist[I_N_LIP] = nact
+        if n_cand and mu_s > 0.0:
+            add_into(f, f_fric)
+            add_into(friction_state, f_fric)
+        if has_applied:
+            add_into(f, f_applied)
+        fs[F_STRAIN] = strain
+        fs[F_DAMP_W] = damping_w
+        if has_broken:
+            # elements broken at the new state no longer push: their (1 - alpha) share out
+            # of a_{n+1}, and the next step's linearised force redone (it depends on a)
+            for i in range(n_nodes):
+                a[i, 0] -= (1.0 - al) * f_broken[i, 0] / mass[i]
+                a[i, 1] -= (1.0 - al) * f_broken[i, 1] / mass[i]
+            project(a, ctype, cnorm)
+            axpby(c_x[0], v, c_x[1], a, xt)  # predictor increment dx
+            axpby(1.0, v, c_v, a, vt)  # velocity predictor
+            linearised_forces(elements, k, c, l0, alive, u, length, xt, vt, g)
+        # -- energy books of the step (EnergyBooks.on_step, trapezoidal damping) ----------
+        fs[F_DAMP] += 0.5 * (fs[F_P_DAMP] + damping_w) * dt
+        fs[F_FRAC] += fe
+        work, fric = step_books(x, x_old, f, reaction_old, pushed, friction_applied,
+                                f_broken, has_broken, f_applied, has_applied)
+        fs[F_WORK] += work
+        fs[F_FRIC] += fric
+        fs[F_P_DAMP] = damping_w
+        # -- structure contact, peak, stops, history row ---------------------------------
+        moved2 = max_displacement2(x, cand_x_ref) if contact_on else 0.0
+        code = end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate,
+                           cseg, slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep,
+                           cand_merged, contact_out, x_old, peak_x, moved2, strain,
+                           float(ist[I_CG_ITERS]), pushed_idx, edge_buf, sum_stack, sum_vals,
+                           hist, fpar, ipar, fs, ist)
+        if code != REACHED:
+            return code, pairs, pair_d, pblk, pfr, porder
+    return REACHED, pairs, pair_d, pblk, pfr, porder
+
+
+class HhtLoop(CompiledLoop):
+    """The arrays of :func:`run_steps` for one run, set up from the stepper.
+
+    ``integ`` is an :class:`~icelattice.integrators.hht.HHT` with ``newton=False`` over a
+    model with a rigid structure, ``s`` the :class:`~icelattice.model.State` after
+    ``integ.init``, ``terms`` its :class:`~icelattice.model.ForceTerms`, ``books`` as
+    :class:`~icelattice.integrators.loop_parts.CompiledLoop` takes them. The arrays are
+    shared, not copied (the stepper's work arrays included): :meth:`advance` moves the
+    state, the books, the stepper and the model in place.
+    """
+
+    def __init__(self, integ, s, terms, books):
+        if integ.newton or integ.m.mount is not None:
+            raise ValueError("HhtLoop: the one-solve HHT step with a rigid structure only")
+        self._setup(integ, s, terms, books)
+        m, lp, fpar, ipar = self.m, self.m.lips, self.fpar, self.ipar
+        n, e = m.n, m.elements.shape[0]
+        a_k, a_c, _ = integ.matrix_coefficients
+        c_x, c_v = integ.predictor
+        fpar[P_ALPHA], fpar[P_BETA], fpar[P_GAMMA] = integ.alpha, integ.beta, integ.gamma
+        fpar[P_A_K], fpar[P_A_C] = a_k, a_c
+        fpar[P_CX0], fpar[P_CX1], fpar[P_CV] = c_x[0], c_x[1], c_v
+        fpar[P_CG_TOL] = integ.cg_tol
+        ipar[Q_CG_MAX] = integ.cg_max_iter
+        self.c_x = np.ascontiguousarray(c_x, dtype=np.float64)
+        if lp.pblk.shape[0] < lp.pairs.shape[0]:
+            lp.pblk = np.zeros((lp.pairs.shape[0], 3))
+            lp.pfr = np.zeros((lp.pairs.shape[0], 3))
+        self.pblk, self.pfr, self.porder = lp.pblk, lp.pfr, integ.porder
+        mat = m.matrix
+        pushed_idx = self.pushed_idx
+        self._args = (
+            s.x, s.v, s.a, s.f, integ.xt, integ.vt, integ.dx_unused, integ.f_old, integ.fl,
+            integ.ffl, integ.b, integ.a_prev, integ.r, integ.z, integ.p, integ.q, integ.dinv,
+            integ.diag_w, integ.pcount, self.c_x,
+            m.mass, m.elements, m.k, m.c, m.l0, m.dl_lim, m.alive, m.break_flags, m.u,
+            m.length, mat.diag, mat.off, mat.elements, m.g,
+            m.pushed, m.movable, pushed_idx, np.zeros(pushed_idx.size),
+            np.zeros((64, 3), dtype=np.int64), np.zeros(64), m.ctype, m.ctype_base, m.cnorm,
+            m.segments, m.normals, m.cstate, m.cseg, m.slip_sign, m.lam_n, m.cand,
+            m.cand_x_ref, np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
+            np.zeros(n, dtype=np.int64), m.contact_out,
+            m.f_fric, m.f_broken, m.friction_state, integ.friction_applied, books["applied"])
+        self._lip_args = (lp.is_cand, lp.cand, lp.x_ref, lp.contact_len, lp.adj_ptr, lp.adj)
+        self._lip_args2 = (lp.known, lp.is_new, np.zeros(n, dtype=np.int64),
+                           np.zeros(e, dtype=np.int64), np.zeros(e, dtype=np.int64),
+                           np.zeros(e, dtype=np.int64))
+        self._book_args = (books["x_old"], books["reaction_old"], books["peak_x"], self.hist,
+                           self.brk_step, self.brk_t, self.brk_e, self.brk_mid,
+                           fpar, ipar, self.fs, self.ist)
+
+    def advance(self, stop_step: int) -> int:
+        """Run steps until ``stop_step`` is done or the run stopped; returns the code
+        (REACHED, NON_FINITE, RESIDUAL, MECHANICAL, CG_FAILED) and writes the state back."""
+        code, self.pairs, self.pair_d, self.pblk, self.pfr, self.porder = run_steps(
+            stop_step, *self._args, *self._lip_args, self.pairs, self.pair_d, self.pblk,
+            self.pfr, self.porder, *self._lip_args2, *self._book_args)
+        self.write_back()
+        return int(code)
+
+    def write_back(self):
+        """:meth:`CompiledLoop.write_back`, and the stepper's lip pairs in its matrix, the
+        pair blocks and the preconditioner's pair order."""
+        super().write_back()
+        integ, lp = self.integ, self.m.lips
+        lp.pblk, lp.pfr = self.pblk, self.pfr
+        integ.porder = self.porder
+        integ.n_lip = int(self.ist[I_N_MAT_PAIRS])
+        integ.n_porder = int(self.ist[I_N_PORDER])
+
+    def failure_reason(self) -> str:
+        """Why a CG_FAILED step stopped, worded as the Python loop's SimulationDiverged
+        (:func:`icelattice.simulate._integrator_step`)."""
+        s = self.s
+        finite = bool(np.isfinite(s.x).all() and np.isfinite(s.v).all()
+                      and np.isfinite(s.a).all())
+        if not finite:
+            return "non-finite state (NaN or inf)"
+        return (f"the implicit solve failed: CG did not converge in "
+                f"{self.integ.cg_max_iter} iterations (relative residual "
+                f"{self.value('cg_res'):.2e})")

@@ -1,0 +1,163 @@
+"""The compiled HHT time loop (icelattice.integrators.hht_loop, the one-solve step with a
+rigid structure) against the Python loop of ``simulate`` (``compiled=False``, the
+reference), bit for bit (the checks and scene builders of _loop_scenes, shared with
+test_explicit_loop). Both loops call the same kernels in the same order, so nothing has a
+tolerance. Scenes:
+
+- the 12 m x 8 m sheet pushed into a wall at alpha = 0 and alpha = 1/3: breaks in many
+  steps, crack lips at the predictors and in the matrix (pcg_pairs), full and local
+  lip-list updates; also with the lip list starting at 4 pairs (it, the pair blocks and the
+  preconditioner's pair order grow inside numba);
+- an impact across ``loading.gap_m`` > 0 with the sheet moving;
+- structure friction mu = 0.3 on an inclined wall and on an indenter;
+- a block under applied forces (contact and lips off), alpha = 0 and 1/3;
+- many re-entries (a snapshot every few steps) against few;
+- stops: a CG that fails (``solver.cg_max_iter`` = 1), a NaN start, and
+  ``solver.energy_tolerance`` stopping a run at a large step (status, reason, history
+  up to the stop, the same exception text when raised);
+- which runs are compiled: hht, not hht-newton, not a spring-mounted structure.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from icelattice.config import resolve_config
+from icelattice.integrators import hht_loop as hl
+from icelattice.sampling import sample_sheet
+from icelattice.scene import build_scene
+from icelattice.simulate import SimulationDiverged, simulate
+
+from _loop_scenes import (INCLINED, INDENTER, applied_force_scene, assert_same, both,
+                          friction_cfg, impact_cfg, sheet_cfg, small_lip_lists)
+
+SHEET_CFG = sheet_cfg("hht")
+
+
+@pytest.fixture(scope="module")
+def breaking_sheet():
+    return sample_sheet(SHEET_CFG, np.random.default_rng(2008))
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1.0 / 3.0], ids=["alpha0", "alpha1/3"])
+def test_breaking_sheet_with_lips_is_bit_identical(breaking_sheet, alpha):
+    cfg = sheet_cfg("hht", alpha=alpha)
+    ref, new = both(lambda: build_scene(cfg, breaking_sheet, 0.5))
+    assert_same(ref, new)
+    assert ref.status == "ok"
+    # the scene exercises what it is meant to: breaks in many steps, lips in contact (so
+    # in the matrix), list rebuilds, CG iterations counted per step
+    assert ref.breaks["step"].nunique() > 10
+    assert ref.history["n_lip_contacts"].max() > 0
+    assert ref.summary["lip_list_builds"] > 3
+    assert np.all(np.diff(ref.history["solver_iterations"].to_numpy()) >= 0)
+    assert ref.summary["solver_iterations_per_step"] > 0
+
+
+def test_lip_list_outgrowing_its_capacity_is_bit_identical(breaking_sheet, monkeypatch):
+    """Lip list capacity 4 at the start: both loops double it (and the pair blocks) many
+    times, the compiled one inside numba."""
+    caps = small_lip_lists(monkeypatch)
+    ref, new = both(lambda: build_scene(SHEET_CFG, breaking_sheet, 0.5))
+    assert_same(ref, new)
+    assert caps[0].pairs.shape[0] >= 64 and caps[1].pairs.shape[0] == caps[0].pairs.shape[0]
+    assert caps[1].pblk.shape[0] == caps[0].pblk.shape[0] >= caps[0].n_pairs
+    assert caps[1].n_pairs == caps[0].n_pairs and caps[1].n_builds == caps[0].n_builds
+
+
+def test_many_reentries_match_few(breaking_sheet):
+    """A snapshot every ~3 steps: the compiled loop leaves and re-enters ~80 times; the
+    history every 7 steps (rows between re-entries)."""
+    cfg = resolve_config(SHEET_CFG, ["solver.n_snapshots=80", "solver.record_every=7"])
+    ref, new = both(lambda: build_scene(cfg, breaking_sheet, 0.5), n_steps=250)
+    assert_same(ref, new)
+    assert new.snapshots["snapshot"].nunique() > 60
+
+
+def test_impact_across_a_gap_with_the_sheet_moving_is_bit_identical():
+    cfg = impact_cfg("hht")
+    sheet = sample_sheet(cfg, 1)
+    ref, new = both(lambda: build_scene(cfg, sheet, 1.0))
+    assert_same(ref, new)
+    assert ref.history["impact_dissipated_J"].iloc[-1] > 0.0
+    assert ref.history["n_contacts"].max() > 0
+
+
+@pytest.mark.parametrize("structure", [INCLINED, INDENTER], ids=["inclined", "indenter"])
+def test_structure_friction_is_bit_identical(structure):
+    cfg = friction_cfg(structure, "hht")
+    sheet = sample_sheet(cfg, np.random.default_rng(0))
+    ref, new = both(lambda: build_scene(cfg, sheet, 0.5))
+    assert_same(ref, new)
+    h = ref.history
+    assert (h["friction_dissipated_J"].diff().abs() > 0).sum() > 20  # friction acts
+    assert h["n_contacts"].max() > 0 and h["force_tangential_N"].abs().max() > 0.0
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1.0 / 3.0], ids=["alpha0", "alpha1/3"])
+def test_applied_forces_without_contact_or_lips_are_bit_identical(alpha):
+    ref, new = both(lambda: applied_force_scene("hht", alpha))
+    assert_same(ref, new)
+    assert ref.history["external_work_J"].abs().iloc[-1] > 0.0
+
+
+def test_failed_solve_stops_identically(breaking_sheet):
+    """CG limited to 1 iteration: both loops stop in the same step's solve with the
+    status, reason and history up to there; raised, the same SimulationDiverged."""
+    def scene():
+        s = build_scene(SHEET_CFG, breaking_sheet, 0.5)
+        s.cg_max_iter = 1
+        return s
+    ref, new = both(scene, raise_on_divergence=False)
+    assert ref.status == "diverged" and "the implicit solve failed: CG did not" in ref.error
+    assert ref.summary["n_steps"] >= 0
+    assert_same(ref, new)
+    with pytest.raises(SimulationDiverged) as info:
+        simulate(scene(), compiled=True)
+    assert str(info.value) == ref.error
+
+
+def test_nan_start_stops_identically(breaking_sheet):
+    x0 = breaking_sheet.positions_m.copy()
+    x0[len(x0) // 2, 0] = np.nan
+    ref, new = both(lambda: build_scene(SHEET_CFG, breaking_sheet, 0.5), x0=x0,
+                    raise_on_divergence=False)
+    assert ref.status == "diverged" and "non-finite" in ref.error
+    assert_same(ref, new)
+
+
+def test_energy_tolerance_stops_identically(breaking_sheet):
+    """dt = 5 T_crit (test_stability: the energy blow-up is caught there) with
+    solver.energy_tolerance: the run stops on its residual or mechanical energy in the
+    same step of both loops."""
+    def scene():
+        s = build_scene(SHEET_CFG, breaking_sheet, 0.5)
+        s.dt_s = 5.0 * s.t_crit_s
+        return s
+    ref, new = both(scene, raise_on_divergence=False)
+    assert ref.status == "diverged" and "solver.energy_tolerance" in ref.error
+    assert_same(ref, new)
+    with pytest.raises(SimulationDiverged) as info:
+        simulate(scene(), compiled=True)
+    assert str(info.value) == ref.error
+
+
+def test_which_runs_are_compiled(breaking_sheet, monkeypatch):
+    """compiled=None: the compiled loop for hht; the Python loop for hht-newton and with an
+    observer; compiled=True with hht-newton is an error."""
+    calls = []
+    adv = hl.HhtLoop.advance
+    monkeypatch.setattr(hl.HhtLoop, "advance",
+                        lambda self, stop: calls.append(stop) or adv(self, stop))
+    sc = lambda: build_scene(SHEET_CFG, breaking_sheet, 0.5)  # noqa: E731
+    simulate(sc(), n_steps=5)
+    assert calls and calls[-1] == 5
+    calls.clear()
+    simulate(sc(), n_steps=5, observer=lambda *a: None)
+    assert not calls
+    h = sc()
+    h.integrator = "hht-newton"
+    simulate(h, n_steps=2)
+    assert not calls
+    with pytest.raises(ValueError, match="no compiled loop"):
+        simulate(h, n_steps=2, compiled=True)
