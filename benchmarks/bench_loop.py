@@ -1,4 +1,4 @@
-"""The compiled explicit time loop against the plain fused element loop, and what is left.
+"""The compiled explicit and HHT time loops against the plain fused element loop, and what is left.
 
 On the paper's sheet (70 m x 40 m, h = 1 m, seed 1), single core, interleaved, after a
 discarded warm-up round:
@@ -17,7 +17,19 @@ plain loop, and the breakdown of the compiled step by difference: element pass
 structure contact (``compiled no lips`` - ``compiled off``) and crack lips (``compiled on`` -
 ``compiled no lips``). The differences are of minima taken in the same run.
 
-Run:  python benchmarks/bench_loop.py [--repeats 5] [--steps 300]
+HHT (``--hht``, the default; ``--no-hht`` skips it): ``hht compiled on`` / ``hht compiled
+no lips`` / ``hht compiled off`` and ``hht python on``, the same runs with integrator hht
+(the compiled loop of :mod:`icelattice.integrators.hht_loop`, and the Python loop);
+``assemble``: ``forces.element_forces_assemble`` (the exact forces, the failure rule, the
+matrix and the linearised force at the next predictor) repeated inside numba; ``cg
+iteration``: ``linsolve.pcg`` on that matrix (no lips) with tolerance 0 for a fixed number
+of iterations, per iteration. Printed as well: CG iterations per step of each HHT run and
+the breakdown of the compiled HHT step: element pass + assembly (``assemble``), CG
+(iterations per step of ``hht compiled off`` + 1, the set-up's product, x ``cg
+iteration``), the rest of the step and the books (``hht compiled off`` minus both),
+structure contact, crack lips (the lip pairs' extra CG iterations included).
+
+Run:  python benchmarks/bench_loop.py [--repeats 5] [--steps 300] [--no-hht]
 """
 from __future__ import annotations
 
@@ -31,14 +43,35 @@ import _benchutil as bu  # noqa: E402  (sets single-thread env before numpy)
 import numpy as np  # noqa: E402
 
 from bench_kernels import plain_forces, repeat_ours, repeat_plain  # noqa: E402,F401
+from numba import njit  # noqa: E402
+
+from icelattice import forces  # noqa: E402
+from icelattice.assembly import SystemMatrix  # noqa: E402
+from icelattice.linsolve import pcg  # noqa: E402
+
+
+@njit(cache=True)
+def repeat_assemble(n, x, v, elements, k, c, l0, dl_lim, alive, f, bf, u, length, diag, off,
+                    mass, a_k, a_c, a, c_x, c_v, g):
+    """``forces.element_forces_assemble`` n times, as the HHT step calls it."""
+    s = 0.0
+    for _ in range(n):
+        r = forces.element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, bf, u,
+                                           length, diag, off, mass, a_k, a_c, False, a, c_x,
+                                           c_v, g, True)
+        s += r[0]
+    return s
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--hht", action=argparse.BooleanOptionalAction, default=True,
+                    help="also the HHT loops (default on)")
     args = ap.parse_args(argv)
-    bu.header("bench_loop: the compiled explicit loop on the paper's sheet (single core)")
+    bu.header("bench_loop: the compiled explicit and HHT loops on the paper's sheet "
+              "(single core)")
     cfg, sheet = bu.paper_sheet()
     n_steps = args.steps
     scenes = {
@@ -50,6 +83,14 @@ def main(argv=None):
     nolips = bu.scene_for(cfg, sheet, 0.5, integrator="explicit", contact=True)
     nolips.lips_enabled = False
     scenes["compiled no lips"] = (nolips, True)
+    if args.hht:
+        scenes["hht compiled on"] = (bu.scene_for(cfg, sheet, 0.5, integrator="hht"), True)
+        scenes["hht python on"] = (bu.scene_for(cfg, sheet, 0.5, integrator="hht"), False)
+        scenes["hht compiled off"] = (bu.scene_for(cfg, sheet, 0.5, integrator="hht",
+                                                   contact=False), True)
+        hnolips = bu.scene_for(cfg, sheet, 0.5, integrator="hht")
+        hnolips.lips_enabled = False
+        scenes["hht compiled no lips"] = (hnolips, True)
     info = {}
 
     def run(key):
@@ -82,6 +123,41 @@ def main(argv=None):
         return sw.cpu / inner
 
     tasks = {"plain": plain, "elements": elements}
+    if args.hht:
+        hsc = scenes["hht compiled on"][0]
+        dt, al = hsc.dt_s, hsc.alpha
+        beta, gamma = 0.25 * (1.0 + al) ** 2, 0.5 + al
+        a_k, a_c = (1.0 - al) * beta * dt * dt, (1.0 - al) * gamma * dt
+        c_x = np.array([dt, 0.5 * dt * dt * (1.0 - 2.0 * beta)])
+        c_v = dt * (1.0 - gamma)
+        mat = SystemMatrix.for_sheet(n, el)
+        u, length = np.zeros((e, 2)), np.zeros(e)
+        acc, g = 1e-3 * rng.standard_normal((n, 2)), np.zeros((n, 2))
+        mass = sheet.mass_kg
+        cg_iters = 20
+
+        def assemble():
+            with bu.Stopwatch() as sw:
+                repeat_assemble(inner, x, v, el, k, c, l0, dl, alive, f, bf, u, length,
+                                mat.diag, mat.off, mass, a_k, a_c, acc, c_x, c_v, g)
+            return sw.cpu / inner
+
+        ctype, cnorm = np.zeros(n, np.int8), np.zeros((n, 2))
+        rhs = rng.standard_normal((n, 2))
+        work = [np.zeros((n, 2)) for _ in range(5)]
+        dinv = np.zeros((n, 3))
+
+        def cg_iteration():
+            sol = work[0]
+            with bu.Stopwatch() as sw:
+                for _ in range(20):
+                    sol[:] = 0.0
+                    it, _res = pcg(mat.diag, mat.off, mat.elements, ctype, cnorm, rhs, sol, 0.0,
+                                   cg_iters, *work[1:], dinv)
+                    assert it == -1  # tolerance 0: all cg_iters iterations done
+            return sw.cpu / (20 * cg_iters)
+
+        tasks.update({"assemble": assemble, "cg iteration": cg_iteration})
     tasks.update({kk: run(kk) for kk in scenes})
     res = bu.interleave(tasks, args.repeats)
     assert alive.all()
@@ -95,7 +171,8 @@ def main(argv=None):
              bu.spread(res[kk])] for kk in tasks]
     print(bu.table(rows, ["task (cpu us per step)", "min", "median", "min / plain min",
                           "median / plain median", "spread"]))
-    print(f"    python loop / compiled loop (min): {mn['python on'] / mn['compiled on']:.2f}")
+    print(f"    explicit: python loop / compiled loop (min): "
+          f"{mn['python on'] / mn['compiled on']:.2f}")
     parts = [("element pass (failure rule, energies)", mn["elements"]),
              ("Verlet kicks/drift, books, checks, history",
               mn["compiled off"] - mn["elements"]),
@@ -105,6 +182,31 @@ def main(argv=None):
     print("    breakdown of the compiled step (differences of minima):")
     print(bu.table([[lab, 1e6 * val, f"{100 * val / mn['compiled on']:.0f} %"]
                     for lab, val in parts] + [["whole step", 1e6 * mn["compiled on"], "100 %"]],
+                   ["part", "cpu us/step", "share"]))
+    if not args.hht:
+        return
+    its = {kk: info[kk]["solver_iterations_per_step"] for kk in scenes if kk.startswith("hht")}
+    print("\n    HHT: CG iterations per step: "
+          + ", ".join(f"{kk[4:]} {vv:.2f}" for kk, vv in its.items()))
+    print(f"    HHT: python loop / compiled loop (min): "
+          f"{mn['hht python on'] / mn['hht compiled on']:.2f}; whole compiled HHT step / "
+          f"plain (min): {mn['hht compiled on'] / mn['plain']:.2f}, python HHT step / plain: "
+          f"{mn['hht python on'] / mn['plain']:.2f}; HHT compiled / explicit compiled: "
+          f"{mn['hht compiled on'] / mn['compiled on']:.2f}")
+    cg = (its["hht compiled off"] + 1.0) * mn["cg iteration"]
+    hparts = [("element pass + assembly (failure rule, matrix, linearised force)",
+               mn["assemble"]),
+              (f"CG ({its['hht compiled off']:.2f} + 1 products x cg iteration)", cg),
+              ("predictor, rhs, corrections, books, checks, history",
+               mn["hht compiled off"] - mn["assemble"] - cg),
+              ("structure contact (candidates, constraints, multipliers)",
+               mn["hht compiled no lips"] - mn["hht compiled off"]),
+              ("crack lips (predictor + exact, list upkeep, pair blocks, extra CG)",
+               mn["hht compiled on"] - mn["hht compiled no lips"])]
+    print("    breakdown of the compiled HHT step (differences of minima; CG estimated):")
+    print(bu.table([[lab, 1e6 * val, f"{100 * val / mn['hht compiled on']:.0f} %"]
+                    for lab, val in hparts]
+                   + [["whole step", 1e6 * mn["hht compiled on"], "100 %"]],
                    ["part", "cpu us/step", "share"]))
 
 
