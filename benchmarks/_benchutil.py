@@ -251,6 +251,7 @@ PROFILE_POINTS = (
     ("icelattice.integrators.explicit", "Explicit", "step", "integrator step (own)"),
     ("icelattice.integrators.explicit_loop", "ExplicitLoop", "advance",
      "compiled explicit loop (whole steps)"),
+    ("icelattice.integrators.hht_loop", "HhtLoop", "advance", "compiled HHT loop (whole steps)"),
     ("icelattice.integrators.hht", "HHT", "_solve", "PCG solve"),
     ("icelattice.integrators.hht", None, "linearised_forces", "re-linearise after breaks"),
     ("icelattice.model", "Model", "total_force", "element pass + break books"),
