@@ -26,7 +26,11 @@ kernels, same order, so the same bits):
   and :func:`~icelattice.integrators.loop_parts.end_of_step` (structure contact and
   candidates, peak, stops, history row with the CG iterations so far).
 
-Nothing is allocated per step; the rare events that allocate are those of the explicit
+The node-wise work between the kernel calls runs in three fused passes (predictors,
+copies and resets at the start; the Newmark correction; the friction applied) and one
+for the structure friction and applied forces added to the exact forces: each row's
+operations are those of the separate kernels (:mod:`icelattice.integrators.kernels`), so
+the bits are the same. Nothing is allocated per step; the rare events that allocate are those of the explicit
 loop (a full lip rebuild's cell list, a lip list that outgrows its capacity), plus the
 pair blocks and the pair order resized with the list (as ``LipContacts.forces_implicit``
 and ``HHT._lips_at_predictor`` do). The new arrays are returned.
@@ -44,8 +48,7 @@ from ..contact import lips as cl
 from ..contact import structure as cs
 from ..forces import element_forces_assemble, linearised_forces
 from ..linsolve import pair_order, pcg, pcg_pairs, project
-from .kernels import (add_into, axpby, hht_rhs, max_displacement2, newmark_correct,
-                      newmark_predict, step_books)
+from .kernels import axpby, hht_rhs, max_displacement2, step_books
 from .loop_parts import (CG_FAILED, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC, F_P_DAMP,
                          F_STRAIN, F_T, F_WORK, I_CG_ITERS, I_L_ACTIVE, I_L_NPAIRS,
                          I_N_CAND, I_N_LIP, I_N_MAT_PAIRS, I_N_PORDER, I_STEP, P_A_C, P_A_K,
@@ -98,33 +101,44 @@ def run_steps(stop_step,
     has_applied = ipar[Q_APPLIED] != 0
     n_nodes = x.shape[0]
     n_pushed = pushed_idx.shape[0]
+    # the coefficients of kernels.newmark_predict, newmark_correct, axpby (same expressions)
+    c_pred = 0.5 * dt * dt * (1.0 - 2.0 * beta)
+    c_vpred = dt * (1.0 - gamma)
+    c_corr_x = beta * dt * dt
+    c_corr_v = gamma * dt
+    one_m_al = 1.0 - al
     step = ist[I_STEP]
     while step < stop_step:
         step += 1
         ist[I_STEP] = step
         n_cand = ist[I_N_CAND]
-        # -- HHT.step: constraints of the contact sets (Model.apply_constraints) ----------
+        # -- HHT.step's first node-wise work, in one pass (each row's operations as in the
+        # separate kernels): the constraint types reset (Model.apply_constraints), the
+        # Newmark predictors (kernels.newmark_predict), F_n kept (exact, incl. lips and
+        # friction at n), the friction applied over the step's alpha part (axpby: alpha x
+        # friction at n; the (1 - alpha) x friction of the n+1 side follows the solve),
+        # the structure friction (Model.friction) and the lip buffers zeroed
         for i in range(n_nodes):
             ctype[i] = ctype_base[i]
+            for d in range(2):
+                st = dt * v[i, d] + c_pred * a[i, d]
+                xt[i, d] = x[i, d] + st
+                vt[i, d] = v[i, d] + c_vpred * a[i, d]
+                f_old[i, d] = f[i, d]
+                fsd = friction_state[i, d]
+                friction_applied[i, d] = al * fsd + 0.0 * fsd
+                f_fric[i, d] = 0.0
+                ffl[i, d] = 0.0
+                fl[i, d] = 0.0
         if n_cand:
             cs.constraint_arrays(cand, n_cand, cstate, cseg, normals, ctype, cnorm)
             for qq in range(n_pushed):
                 ctype[pushed_idx[qq]] = FULLY_FIXED
-        newmark_predict(x, v, a, dt, beta, gamma, xt, vt, dx_unused)
-        for i in range(n_nodes):
-            f_old[i, 0] = f[i, 0]  # F_n (exact, incl. lips and friction at n)
-            f_old[i, 1] = f[i, 1]
-        # friction applied over the step: alpha x friction at n, + (1 - alpha) x friction
-        # of the n+1 side below
-        axpby(al, friction_state, 0.0, friction_state, friction_applied)
         # structure friction of the lagged multipliers (Model.friction)
-        f_fric[:, :] = 0.0
         if n_cand and mu_s > 0.0:
             cs.friction_forces(cand, n_cand, cstate, cseg, normals, slip_sign, lam_n, mu_s,
                                f_fric)
-        ffl[:, :] = 0.0
         # -- crack lips at the predictors, and their pair blocks (HHT._lips_at_predictor)
-        fl[:, :] = 0.0
         n_lip = 0
         if lips_on and ist[I_L_ACTIVE]:
             pairs, pair_d = maintain_lips(xt, 0, 0, elements, alive, is_cand, lcand, lx_ref,
@@ -157,13 +171,21 @@ def run_steps(stop_step,
             fs[F_CG_RES] = res
             return CG_FAILED, pairs, pair_d, pblk, pfr, porder
         ist[I_CG_ITERS] += it
-        newmark_correct(xt, vt, a, dt, beta, gamma, x, v)
-        # the lip friction the step applied on its n+1 side (HHT._lip_friction_applied)
-        ffl[:, :] = 0.0
+        # the Newmark correction (kernels.newmark_correct); the lip friction the step
+        # applied on its n+1 side (HHT._lip_friction_applied), plus the structure friction,
+        # its (1 - alpha) share into the friction applied (add_into, axpby)
+        for i in range(n_nodes):
+            for d in range(2):
+                x[i, d] = xt[i, d] + c_corr_x * a[i, d]
+                v[i, d] = vt[i, d] + c_corr_v * a[i, d]
+                ffl[i, d] = 0.0
         if n_lip:
             cl.lip_friction_at(v, pairs, pfr, n_lip, ffl)
-        add_into(ffl, f_fric)
-        axpby(1.0 - al, ffl, 1.0, friction_applied, friction_applied)
+        for i in range(n_nodes):
+            for d in range(2):
+                s_f = ffl[i, d] + f_fric[i, d]
+                ffl[i, d] = s_f
+                friction_applied[i, d] = one_m_al * s_f + 1.0 * friction_applied[i, d]
         t = fs[F_T] + dt
         fs[F_T] = t
         # -- exact forces at the new state, failure rule; the next matrix (total_force) --
@@ -197,11 +219,15 @@ def run_steps(stop_step,
             strain += pot
             damping_w += ldp
             ist[I_N_LIP] = nact
-        if n_cand and mu_s > 0.0:
-            add_into(f, f_fric)
-            add_into(friction_state, f_fric)
-        if has_applied:
-            add_into(f, f_applied)
+        fric_on = n_cand != 0 and mu_s > 0.0
+        if fric_on or has_applied:
+            for i in range(n_nodes):
+                for d in range(2):
+                    if fric_on:
+                        f[i, d] += f_fric[i, d]
+                        friction_state[i, d] += f_fric[i, d]
+                    if has_applied:
+                        f[i, d] += f_applied[i, d]
         fs[F_STRAIN] = strain
         fs[F_DAMP_W] = damping_w
         if has_broken:
