@@ -216,6 +216,8 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
         step, rec.row = loop.step, loop.row
         rec.peak_force, rec.peak_time = loop.value("peak"), loop.value("peak_t")
         rec.peak_step, books.max_pen = loop.peak_step, loop.value("max_pen")
+        if mnt is not None:  # the vibration summary's inputs, kept by the loop
+            books.u_max, books.w_max = loop.value("u_max"), loop.value("w_max")
     return _finish(scene, model, integ, s, books, rec, step, status, error, runtime,
                    t_loop - t_setup)
 

@@ -329,10 +329,11 @@ class HHT:
     def compiled_loop(self, s, terms, books):
         """The compiled time loop of this run (:class:`~icelattice.integrators.hht_loop.
         HhtLoop`; ``books`` as :class:`~icelattice.integrators.loop_parts.CompiledLoop`
-        takes them), or None where it does not apply: Newton iterations (``hht-newton``)
-        and a spring-mounted structure keep the Python loop of
-        :func:`icelattice.simulate.simulate`."""
-        if self.newton or self.m.mount is not None:
+        takes them), or None where it does not apply: Newton iterations (``hht-newton``,
+        which refuses a spring-mounted structure) keep the Python loop of
+        :func:`icelattice.simulate.simulate`. A spring-mounted structure runs compiled
+        (:meth:`_solve_spring` inside the loop)."""
+        if self.newton:
             return None
         from .hht_loop import HhtLoop
 

@@ -45,16 +45,18 @@ from numba import njit
 
 from ..constants import FULLY_FIXED
 from ..contact import lips as cl
+from ..contact import mount as cmount
 from ..contact import structure as cs
 from ..forces import element_forces_assemble, linearised_forces
 from ..linsolve import pair_order, pcg, pcg_pairs, project
 from .kernels import axpby, hht_rhs, max_displacement2, step_books
-from .loop_parts import (CG_FAILED, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC, F_P_DAMP,
-                         F_STRAIN, F_T, F_WORK, I_CG_ITERS, I_L_ACTIVE, I_L_NPAIRS,
-                         I_N_CAND, I_N_LIP, I_N_MAT_PAIRS, I_N_PORDER, I_STEP, P_A_C, P_A_K,
-                         P_ALPHA, P_BETA, P_C_LIP, P_CG_TOL, P_CV, P_CX0, P_CX1, P_DT,
-                         P_GAMMA, P_K_LIP, P_MU_ICE, P_MU_S, Q_APPLIED, Q_CG_MAX, Q_CONTACT,
-                         Q_LIPS, REACHED, CompiledLoop, end_of_step, log_breaks,
+from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC,
+                         F_P_DAMP, F_STRAIN, F_T, F_U_REF, F_WORK, I_CG_ITERS, I_L_ACTIVE,
+                         I_L_NPAIRS, I_N_CAND, I_N_LIP, I_N_MAT_PAIRS, I_N_PORDER, I_STEP,
+                         P_A_C, P_A_K, P_ALPHA, P_BETA, P_C_LIP, P_C_S, P_CG_TOL, P_CV,
+                         P_CX0, P_CX1, P_DT, P_GAMMA, P_K_LIP, P_K_S, P_M_S, P_MU_ICE,
+                         P_MU_S, P_POW2, P_S_SS, Q_APPLIED, Q_CG_MAX, Q_CONTACT, Q_LIPS, Q_MOUNT,
+                         REACHED, CompiledLoop, end_of_step, end_of_step_mount, log_breaks,
                          maintain_lips)
 
 
@@ -72,7 +74,7 @@ def run_steps(stop_step,
               is_cand, lcand, lx_ref, contact_len, adj_ptr, adj, pairs, pair_d, pblk, pfr,
               porder, known, is_new, new_nodes, both_a, both_b, brk_idx,
               x_old, reaction_old, peak_x, hist, brk_step, brk_t, brk_e, brk_mid,
-              fpar, ipar, fs, ist):
+              fpar, ipar, fs, ist, mq, mbooks, body_idx, body_c, segments0, xs):
     """Advance the run from step ``ist[I_STEP]`` to ``stop_step`` (or a stop).
 
     Arrays as in :class:`~icelattice.model.Model`, :class:`~icelattice.model.State`,
@@ -81,7 +83,10 @@ def run_steps(stop_step,
     :class:`~icelattice.assembly.SystemMatrix` (``diag, off, mat_elements``) and
     :class:`~icelattice.contact.lips.LipContacts`; ``c_x`` (2,) the predictor's
     coefficients (s, s^2); the scratch buffers of the explicit loop's
-    :func:`~icelattice.integrators.explicit_loop.run_steps`. Returns ``(code, pairs,
+    :func:`~icelattice.integrators.explicit_loop.run_steps`; with ``ipar[Q_MOUNT]`` a
+    spring-mounted structure (:class:`~icelattice.contact.mount.MountState`'s ``q``,
+    ``books``, ``body_idx``, ``body_c``, ``segments0``; ``xs`` (1,) HHT's unknown A, the
+    other arrays ignored otherwise). Returns ``(code, pairs,
     pair_d, pblk, pfr, porder)``: REACHED, NON_FINITE, RESIDUAL, MECHANICAL or CG_FAILED
     (the step ``ist[I_STEP]`` stopped in its solve, ``fs[F_CG_RES]`` the relative
     residual; the state as the solve left it), and the lip arrays (new ones if they grew).
@@ -99,6 +104,10 @@ def run_steps(stop_step,
     contact_on = ipar[Q_CONTACT] != 0
     lips_on = ipar[Q_LIPS] != 0
     has_applied = ipar[Q_APPLIED] != 0
+    mount_on = ipar[Q_MOUNT] != 0
+    k_s = fpar[P_K_S]
+    c_s = fpar[P_C_S]
+    s_ss = fpar[P_S_SS]
     n_nodes = x.shape[0]
     n_pushed = pushed_idx.shape[0]
     # the coefficients of kernels.newmark_predict, newmark_correct, axpby (same expressions)
@@ -159,7 +168,38 @@ def run_steps(stop_step,
             ist[I_N_PORDER] = pair_order(pairs, pblk, n_lip, pcount, porder)
         # -- the right-hand side, the warm start, the solve (HHT._solve) ------------------
         hht_rhs(g, fl, f_fric, f_applied, has_applied, f_old, al, b, a, a_prev)
-        if n_lip:
+        if mount_on:
+            # HHT._solve_spring: the structure's acceleration an unknown of the system;
+            # its predictors and right-hand side with the structure friction's x-sum of the
+            # n+1 side (StructureFriction.x_component) and of the step before (books[1])
+            u_n = mq[0]
+            w_n = mq[1]
+            a_n = mq[2]
+            ut = u_n + dt * w_n + 0.5 * dt * dt * (1.0 - 2.0 * beta) * a_n
+            wt = w_n + dt * (1.0 - gamma) * a_n
+            fx_new = 0.0
+            if n_cand and mu_s != 0.0:
+                fx_new = cmount.friction_x(cand, n_cand, cstate, f_fric)
+            fx_old = mbooks[1]
+            b_s = ((1.0 - al) * (-k_s * ut - c_s * wt - fx_new)
+                   + al * (-k_s * u_n - c_s * w_n - fx_old))
+            xs[0] = 2.0 * a_n - fs[F_A_S_PREV]  # warm start, as the nodes'
+            fs[F_A_S_PREV] = a_n
+            nbody = 0
+            if n_cand:
+                nbody = cmount.body_modes(cand, n_cand, cstate, cseg, normals, body_idx,
+                                          body_c)
+            if n_lip:
+                cl.pair_diag(diag, pairs, pblk, n_lip, diag_w)
+                it, res = cmount.pcg_bordered(diag_w, off, mat_elements, pairs, pblk, porder,
+                                              ist[I_N_PORDER], ctype, cnorm, b, a, cg_tol,
+                                              cg_max, r, z, p, q, dinv, body_idx, body_c,
+                                              nbody, s_ss, b_s, xs)
+            else:  # no pair in the matrix: the pair arrays are not read (0 active)
+                it, res = cmount.pcg_bordered(diag, off, mat_elements, pairs, pblk, porder, 0,
+                                              ctype, cnorm, b, a, cg_tol, cg_max, r, z, p, q,
+                                              dinv, body_idx, body_c, nbody, s_ss, b_s, xs)
+        elif n_lip:
             cl.pair_diag(diag, pairs, pblk, n_lip, diag_w)
             it, res = pcg_pairs(diag_w, off, mat_elements, pairs, pblk, porder,
                                 ist[I_N_PORDER], ctype, cnorm, b, a, cg_tol, cg_max, r, z, p,
@@ -171,6 +211,21 @@ def run_steps(stop_step,
             fs[F_CG_RES] = res
             return CG_FAILED, pairs, pair_d, pblk, pfr, porder
         ist[I_CG_ITERS] += it
+        if mount_on:
+            # the structure's Newmark update and books (HHT._solve_spring), the segments
+            # moved to it (MountState.place)
+            a_new = xs[0]
+            u_new = ut + beta * dt * dt * a_new
+            w_new = wt + gamma * dt * a_new
+            p_new = c_s * w_new * w_new
+            mbooks[0] += 0.5 * (mbooks[3] + p_new) * dt
+            mbooks[2] += (al * fx_old + (1.0 - al) * fx_new) * (u_new - u_n)
+            mbooks[1] = fx_new
+            mbooks[3] = p_new
+            mq[0] = u_new
+            mq[1] = w_new
+            mq[2] = a_new
+            cmount.translate(segments, segments0, mq[0])
         # the Newmark correction (kernels.newmark_correct); the lip friction the step
         # applied on its n+1 side (HHT._lip_friction_applied), plus the structure friction,
         # its (1 - alpha) share into the friction applied (add_into, axpby)
@@ -237,6 +292,9 @@ def run_steps(stop_step,
                 a[i, 0] -= (1.0 - al) * f_broken[i, 0] / mass[i]
                 a[i, 1] -= (1.0 - al) * f_broken[i, 1] / mass[i]
             project(a, ctype, cnorm)
+            if mount_on and n_cand:
+                # the contact nodes keep the structure's acceleration
+                cmount.set_body_components(cand, n_cand, cstate, cseg, normals, mq[2], a)
             axpby(c_x[0], v, c_x[1], a, xt)  # predictor increment dx
             axpby(1.0, v, c_v, a, vt)  # velocity predictor
             linearised_forces(elements, k, c, l0, alive, u, length, xt, vt, g)
@@ -250,11 +308,19 @@ def run_steps(stop_step,
         fs[F_P_DAMP] = damping_w
         # -- structure contact, peak, stops, history row ---------------------------------
         moved2 = max_displacement2(x, cand_x_ref) if contact_on else 0.0
-        code = end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate,
-                           cseg, slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep,
-                           cand_merged, contact_out, x_old, peak_x, moved2, strain,
-                           float(ist[I_CG_ITERS]), pushed_idx, edge_buf, sum_stack, sum_vals,
-                           hist, fpar, ipar, fs, ist)
+        if mount_on:
+            code = end_of_step_mount(step, t, x, v, a, f, mass, movable, segments, normals,
+                                     cstate, cseg, slip_sign, lam_n, cand, cand_x_ref,
+                                     cand_old, cand_keep, cand_merged, contact_out, x_old,
+                                     peak_x, moved2, strain, float(ist[I_CG_ITERS]),
+                                     pushed_idx, edge_buf, sum_stack, sum_vals, hist, mq,
+                                     mbooks, fpar, ipar, fs, ist)
+        else:
+            code = end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate,
+                               cseg, slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep,
+                               cand_merged, contact_out, x_old, peak_x, moved2, strain,
+                               float(ist[I_CG_ITERS]), pushed_idx, edge_buf, sum_stack,
+                               sum_vals, hist, fpar, ipar, fs, ist)
         if code != REACHED:
             return code, pairs, pair_d, pblk, pfr, porder
     return REACHED, pairs, pair_d, pblk, pfr, porder
@@ -272,8 +338,8 @@ class HhtLoop(CompiledLoop):
     """
 
     def __init__(self, integ, s, terms, books):
-        if integ.newton or integ.m.mount is not None:
-            raise ValueError("HhtLoop: the one-solve HHT step with a rigid structure only")
+        if integ.newton:
+            raise ValueError("HhtLoop: the one-solve HHT step only (not hht-newton)")
         self._setup(integ, s, terms, books)
         m, lp, fpar, ipar = self.m, self.m.lips, self.fpar, self.ipar
         n, e = m.n, m.elements.shape[0]
@@ -310,13 +376,26 @@ class HhtLoop(CompiledLoop):
         self._book_args = (books["x_old"], books["reaction_old"], books["peak_x"], self.hist,
                            self.brk_step, self.brk_t, self.brk_e, self.brk_mid,
                            fpar, ipar, self.fs, self.ist)
+        ms = m.mount
+        if ms is None:  # the mount's arrays are not read
+            self._mount_args = (np.zeros(5), np.zeros(4), np.zeros(0, dtype=np.int64),
+                                np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros(1))
+        else:
+            ipar[Q_MOUNT] = 1
+            fpar[P_M_S], fpar[P_K_S] = ms.mass_kg, ms.stiffness_N_m
+            fpar[P_C_S], fpar[P_S_SS] = ms.damping_N_s_m, integ.s_ss
+            fpar[P_POW2] = 2.0
+            self.fs[F_U_REF] = ms.u_ref
+            self.fs[F_A_S_PREV] = integ.a_s_prev
+            self._mount_args = (ms.q, ms.books, ms.body_idx, ms.body_c, ms.segments0,
+                                integ.xs)
 
     def advance(self, stop_step: int) -> int:
         """Run steps until ``stop_step`` is done or the run stopped; returns the code
         (REACHED, NON_FINITE, RESIDUAL, MECHANICAL, CG_FAILED) and writes the state back."""
         code, self.pairs, self.pair_d, self.pblk, self.pfr, self.porder = run_steps(
             stop_step, *self._args, *self._lip_args, self.pairs, self.pair_d, self.pblk,
-            self.pfr, self.porder, *self._lip_args2, *self._book_args)
+            self.pfr, self.porder, *self._lip_args2, *self._book_args, *self._mount_args)
         self.write_back()
         return int(code)
 
@@ -329,6 +408,10 @@ class HhtLoop(CompiledLoop):
         integ.porder = self.porder
         integ.n_lip = int(self.ist[I_N_MAT_PAIRS])
         integ.n_porder = int(self.ist[I_N_PORDER])
+        ms = self.m.mount
+        if ms is not None:
+            ms.u_ref = float(self.fs[F_U_REF])
+            integ.a_s_prev = float(self.fs[F_A_S_PREV])
 
     def failure_reason(self) -> str:
         """Why a CG_FAILED step stopped, worded as the Python loop's SimulationDiverged

@@ -1,4 +1,4 @@
-"""The pieces of a step shared by the compiled time loops (rigid structure).
+"""The pieces of a step shared by the compiled time loops.
 
 :mod:`icelattice.integrators.explicit_loop` (velocity Verlet) and
 :mod:`icelattice.integrators.hht_loop` (HHT-alpha, one solve per step) step a run inside
@@ -13,7 +13,10 @@ bits):
   topology; the list may grow, the only allocation besides a rebuild's cell list);
 - :func:`end_of_step`: the structure's candidate refresh and contact update
   (:mod:`icelattice.contact.structure`), the impact and stick books, the peak, the NaN,
-  energy-residual and mechanical-energy stops and the history row.
+  energy-residual and mechanical-energy stops and the history row
+  (:func:`step_tail`); :func:`end_of_step_mount` the same with a spring-mounted
+  structure (:mod:`icelattice.contact.mount`: the relative candidate refresh, the contact
+  update against the moving structure, its energies and history columns).
 
 The loops keep their scalars in two small arrays, ``fs`` (float64) and ``ist`` (int64),
 and their parameters in ``fpar`` (float64) and ``ipar`` (int64), indexed by the constants
@@ -27,6 +30,7 @@ from numba import njit
 
 from ..constants import FREE
 from ..contact import lips as cl
+from ..contact import mount as cmount
 from ..contact import structure as cs
 from ..forces import broken_element_forces
 from .kernels import kinetic_energy
@@ -46,18 +50,30 @@ P_TOL, P_FLOOR, P_E0, P_X_EDGE0 = 13, 14, 15, 16
 # (dt, dt^2 (1 - 2 beta)/2) and dt (1 - gamma), the CG tolerance
 P_ALPHA, P_BETA, P_GAMMA, P_A_K, P_A_C, P_CX0, P_CX1, P_CV, P_CG_TOL = (
     17, 18, 19, 20, 21, 22, 23, 24, 25)
-N_FPAR = 26
+# a spring-mounted structure (HHT): M (kg), K (N/m), C (N s/m), its diagonal of the step's
+# system M + (1 - alpha)(beta dt^2 K + gamma dt C) (kg)
+P_M_S, P_K_S, P_C_S, P_S_SS = 26, 27, 28, 29
+# 2.0, read at run time as the exponent of the structure's energies u ** 2, w ** 2: the
+# Python books' ``** 2`` is libm's pow, which differs from u * u in the last bit for about
+# 1 value in 1,000; a constant exponent is folded into u * u by LLVM
+P_POW2 = 30
+N_FPAR = 31
 # -- int parameters (ipar) --------------------------------------------------------------
 Q_CONTACT, Q_LIPS, Q_APPLIED, Q_N_STEPS, Q_REC_EVERY, Q_FULL_EVERY = 0, 1, 2, 3, 4, 5
 Q_CG_MAX = 6  # HHT: CG's iteration limit
-N_IPAR = 7
+Q_MOUNT = 7  # 1: a spring-mounted structure (HHT loop)
+N_IPAR = 8
 # -- float state (fs) -------------------------------------------------------------------
 F_T, F_DAMP, F_FRIC, F_FRAC, F_IMPACT, F_WORK = 0, 1, 2, 3, 4, 5
 F_PEAK, F_PEAK_T, F_MAX_PEN, F_CUTOFF, F_STRAIN, F_DAMP_W = 6, 7, 8, 9, 10, 11
 F_FNORM, F_KE, F_RESID, F_E_IN, F_MECH = 12, 13, 14, 15, 16
 F_CG_RES = 17  # HHT: the relative residual of a CG that failed
 F_P_DAMP = 18  # HHT: the dashpot power of the last force evaluation (trapezoid books)
-N_FS = 19
+# a spring-mounted structure: u at the last candidate refresh (m, MountState.u_ref), the
+# structure's acceleration of the step before (m/s^2, HHT.a_s_prev: the warm start), the
+# largest |u| (m) and |w| (m/s) so far (EnergyBooks.u_max, w_max)
+F_U_REF, F_A_S_PREV, F_U_MAX, F_W_MAX = 19, 20, 21, 22
+N_FS = 23
 # -- int state (ist) --------------------------------------------------------------------
 I_STEP, I_ROW, I_N_CAND, I_PEAK_STEP, I_N_BROKEN, I_N_LIP = 0, 1, 2, 3, 4, 5
 I_L_ACTIVE, I_L_DIRTY, I_L_PENDING, I_L_SINCE, I_L_NPAIRS, I_L_NCAND = 6, 7, 8, 9, 10, 11
@@ -68,7 +84,7 @@ N_IST = 18
 FS_NAMES = dict(t=F_T, damp=F_DAMP, fric=F_FRIC, frac=F_FRAC, impact=F_IMPACT, work=F_WORK,
                 peak=F_PEAK, peak_t=F_PEAK_T, max_pen=F_MAX_PEN, strain=F_STRAIN,
                 fnorm=F_FNORM, ke=F_KE, resid=F_RESID, energy_in=F_E_IN, mech=F_MECH,
-                cg_res=F_CG_RES, p_damp_old=F_P_DAMP)
+                cg_res=F_CG_RES, p_damp_old=F_P_DAMP, u_max=F_U_MAX, w_max=F_W_MAX)
 
 
 @njit(cache=True)
@@ -156,8 +172,9 @@ def numpy_sum(a, n, stack, vals):
 @njit(cache=True)
 def refresh_candidates(x, movable, segments, normals, margin, cand, ist, cand_x_ref,
                         cstate, old, keep, merged):
-    """:meth:`icelattice.model.Model.refresh_candidates` (rigid structure), called when a
-    node moved margin/2 (the caller's check, as ``kernels.max_displacement2``): re-select
+    """:meth:`icelattice.model.Model.refresh_candidates`, called when a node moved margin/2
+    (the caller's check, as ``kernels.max_displacement2``; relative to a spring-mounted
+    structure: :func:`end_of_step_mount`): re-select
     the nodes near the structure; nodes in contact stay candidates (their sorted union, as
     ``np.union1d``)."""
     n_old = ist[I_N_CAND]
@@ -386,8 +403,6 @@ def end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate, c
     and, when due, the history row (``Recorder.record``, rigid structure; ``strain`` the
     strain energy (J) of the step's force evaluation, ``iters`` the solver iterations so
     far). Returns REACHED (go on), NON_FINITE, RESIDUAL or MECHANICAL."""
-    n_nodes = x.shape[0]
-    n_pushed = pushed_idx.shape[0]
     # -- structure contact: candidates, multipliers, active sets ------------------------
     if ipar[Q_CONTACT] == 0:
         ist[I_N_CAND] = 0
@@ -400,6 +415,56 @@ def end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate, c
     else:
         cs.update_contacts(x, v, a, f, mass, cand, n_cand, cstate, cseg, slip_sign, lam_n,
                            segments, normals, fpar[P_MU_S], fpar[P_DEPTH], contact_out)
+    return step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters,
+                     pushed_idx, edge_buf, sum_stack, sum_vals, hist, fpar, ipar, fs, ist,
+                     False, contact_out, contact_out)
+
+
+@njit(cache=True)
+def end_of_step_mount(step, t, x, v, a, f, mass, movable, segments, normals, cstate, cseg,
+                      slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep, cand_merged,
+                      contact_out, x_old, peak_x, moved2, strain, iters, pushed_idx, edge_buf,
+                      sum_stack, sum_vals, hist, mq, mbooks, fpar, ipar, fs, ist):
+    """:func:`end_of_step` with a spring-mounted structure (``segments`` at its position,
+    ``mq`` = MountState.q, ``mbooks`` = MountState.books, updated in place): the candidate
+    refresh of the relative motion (``ConstraintSet.refresh_candidates``: nodes and
+    structure together moved less than margin/2 since the last one, ``fs[F_U_REF]`` the
+    structure's u then), the contact update against the moving structure
+    (:func:`icelattice.contact.mount.update_contacts_moving`: catches and stick transitions
+    change its velocity and acceleration), then the books, stops and history row with the
+    structure's energies and columns (``EnergyBooks.check``/``row``)."""
+    if ipar[Q_CONTACT] == 0:
+        ist[I_N_CAND] = 0
+    else:
+        room = 0.5 * fpar[P_MARGIN] - abs(mq[0] - fs[F_U_REF])
+        if not (room > 0.0 and moved2 < room * room):
+            fs[F_U_REF] = mq[0]
+            refresh_candidates(x, movable, segments, normals, fpar[P_MARGIN], cand, ist,
+                               cand_x_ref, cstate, cand_old, cand_keep, cand_merged)
+    n_cand = ist[I_N_CAND]
+    if not n_cand:
+        contact_out[:] = 0.0
+    else:
+        cmount.update_contacts_moving(x, v, a, f, mass, cand, n_cand, cstate, cseg, slip_sign,
+                                      lam_n, segments, normals, fpar[P_MU_S], fpar[P_DEPTH],
+                                      fpar[P_M_S], mq, contact_out)
+    return step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters,
+                     pushed_idx, edge_buf, sum_stack, sum_vals, hist, fpar, ipar, fs, ist,
+                     True, mq, mbooks)
+
+
+@njit(cache=True)
+def step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters, pushed_idx,
+              edge_buf, sum_stack, sum_vals, hist, fpar, ipar, fs, ist, mount_on, mq, mbooks):
+    """What follows the contact update (:func:`end_of_step`, :func:`end_of_step_mount`):
+    the impact and stick books, the peak, the kinetic energy, the stops and the history
+    row. ``mount_on``: the structure's energies (:func:`icelattice.contact.mount.energies`
+    of ``mq``, ``mbooks`` with M = fpar[P_M_S], K = fpar[P_K_S]) in the stops and the row,
+    its columns in the row (u, w, kinetic, spring, damping), its friction correction in the
+    friction column, the largest |u|, |w| kept; without a mount ``mq``/``mbooks`` are not
+    read (any float64 arrays)."""
+    n_nodes = x.shape[0]
+    n_pushed = pushed_idx.shape[0]
     fnorm = contact_out[0]
     ftan = contact_out[1]
     pen = contact_out[2]
@@ -427,6 +492,12 @@ def end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate, c
     fs[F_FNORM] = fnorm
     mech = ke_now + strain
     dissipated = fs[F_DAMP] + fs[F_FRIC] + fs[F_FRAC] + fs[F_IMPACT]
+    if mount_on:
+        e_s, d_s = cmount.energies(mq, mbooks, fpar[P_M_S], fpar[P_K_S])
+        mech += e_s
+        dissipated += d_s
+        fs[F_U_MAX] = max(fs[F_U_MAX], abs(mq[0]))
+        fs[F_W_MAX] = max(fs[F_W_MAX], abs(mq[1]))
     e0 = fpar[P_E0]
     tol = fpar[P_TOL]
     floor = fpar[P_FLOOR]
@@ -441,7 +512,7 @@ def end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate, c
         return RESIDUAL
     if mech > (1.0 + tol) * energy_in + floor:
         return MECHANICAL
-    # -- a history row (simulate's record(), rigid structure) -------------------------
+    # -- a history row (simulate's record()) -------------------------------------------
     if step % ipar[Q_REC_EVERY] == 0 or step == ipar[Q_N_STEPS]:
         row = ist[I_ROW]
         edge = 0.0
@@ -462,16 +533,33 @@ def end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate, c
         hist[row, 9] = ke_now
         hist[row, 10] = strain
         hist[row, 11] = fs[F_DAMP]
-        hist[row, 12] = fs[F_FRIC] + 0.0
+        if mount_on:
+            hist[row, 12] = fs[F_FRIC] + mbooks[2]
+        else:
+            hist[row, 12] = fs[F_FRIC] + 0.0
         hist[row, 13] = fs[F_FRAC]
         hist[row, 14] = fs[F_IMPACT]
         hist[row, 15] = fs[F_WORK]
         hist[row, 16] = e0
-        hist[row, 17] = (ke_now + strain + fs[F_DAMP] + fs[F_FRIC] + fs[F_FRAC]
-                         + fs[F_IMPACT]) - (e0 + fs[F_WORK])
-        hist[row, 18] = iters
-        for col in range(19, hist.shape[1]):
-            hist[row, col] = 0.0
+        if mount_on:
+            # EnergyBooks.row: MountState.kinetic_J, spring_J, the dashpot's book
+            sk = 0.5 * fpar[P_M_S] * mq[1] ** fpar[P_POW2]
+            ss = 0.5 * fpar[P_K_S] * mq[0] ** fpar[P_POW2]
+            sd = mbooks[0]
+            hist[row, 17] = (ke_now + strain + fs[F_DAMP] + fs[F_FRIC] + mbooks[2]
+                             + fs[F_FRAC] + fs[F_IMPACT] + sk + ss + sd) - (e0 + fs[F_WORK])
+            hist[row, 18] = iters
+            hist[row, 19] = mq[0]
+            hist[row, 20] = mq[1]
+            hist[row, 21] = sk
+            hist[row, 22] = ss
+            hist[row, 23] = sd
+        else:
+            hist[row, 17] = (ke_now + strain + fs[F_DAMP] + fs[F_FRIC] + fs[F_FRAC]
+                             + fs[F_IMPACT]) - (e0 + fs[F_WORK])
+            hist[row, 18] = iters
+            for col in range(19, hist.shape[1]):
+                hist[row, col] = 0.0
         ist[I_ROW] = row + 1
     return REACHED
 
