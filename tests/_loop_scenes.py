@@ -62,6 +62,19 @@ def impact_cfg(integrator, alpha=0.0):
                    "n_snapshots": 3}})
 
 
+SOFT_MOUNT = (2.0e4, 5.0e6, 0.05)  # kg, N/m, damping ratio: f_n = 2.5 Hz, moves ~0.1 m
+
+
+def on_spring(cfg, mount=SOFT_MOUNT):
+    """``cfg`` with its structure on a spring mount (``structure.mount: spring``; ``mount``
+    = (mass_kg, stiffness_N_m, damping_ratio)): the soft mount moves the structure by about
+    0.1 m under the 12 m x 8 m sheet at 0.5 m/s."""
+    m, k, z = mount
+    return resolve_config(cfg, ["structure.mount=spring", f"structure.mass_kg={m!r}",
+                                f"structure.stiffness_N_m={k!r}",
+                                f"structure.damping_ratio={z!r}"])
+
+
 INCLINED = ["structure.kind=inclined", "structure.angle_deg=20", "structure.center_y_m=0"]
 INDENTER = ["structure.kind=indenter", "structure.width_m=3"]
 

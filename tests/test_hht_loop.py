@@ -15,7 +15,13 @@ tolerance. Scenes:
 - stops: a CG that fails (``solver.cg_max_iter`` = 1), a NaN start, and
   ``solver.energy_tolerance`` stopping a run at a large step (status, reason, history
   up to the stop, the same exception text when raised);
-- which runs are compiled: hht, not hht-newton, not a spring-mounted structure.
+- which runs are compiled: hht (a spring-mounted structure too), not hht-newton;
+- a spring-mounted structure (``structure.mount: spring``, the bordered solve with the
+  structure's acceleration an unknown, the contact against the moving structure): the
+  breaking sheet on a soft mount at alpha = 0 and 1/3 (also re-entering often), the impact
+  across a gap with mu = 0.3, an inclined wall with mu = 0.3 (friction with an x-component
+  on the structure), a mount started displaced and moving (``simulate(mount0=...)``), a CG
+  that fails and the energy-tolerance stop.
 """
 from __future__ import annotations
 
@@ -29,7 +35,7 @@ from icelattice.scene import build_scene
 from icelattice.simulate import SimulationDiverged, simulate
 
 from _loop_scenes import (INCLINED, INDENTER, applied_force_scene, assert_same, both,
-                          friction_cfg, impact_cfg, sheet_cfg, small_lip_lists)
+                          friction_cfg, impact_cfg, on_spring, sheet_cfg, small_lip_lists)
 
 SHEET_CFG = sheet_cfg("hht")
 
@@ -161,3 +167,134 @@ def test_which_runs_are_compiled(breaking_sheet, monkeypatch):
     assert not calls
     with pytest.raises(ValueError, match="no compiled loop"):
         simulate(h, n_steps=2, compiled=True)
+
+
+# -- a spring-mounted structure ---------------------------------------------------------------
+def _structure_moves(res, u_min):
+    """The run exercised the mount: the structure moved at least ``u_min`` (m) and rang
+    (its dashpot dissipated), with nodes in contact; the summary saw it."""
+    h = res.history
+    assert h["structure_displacement_m"].abs().max() > u_min
+    assert h["structure_damping_dissipated_J"].iloc[-1] > 0.0
+    assert h["n_contacts"].max() > 0
+    assert res.summary["structure_displacement_max_m"] > u_min
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1.0 / 3.0], ids=["alpha0", "alpha1/3"])
+def test_breaking_sheet_on_a_soft_mount_is_bit_identical(breaking_sheet, alpha):
+    cfg = on_spring(sheet_cfg("hht", alpha=alpha))
+    ref, new = both(lambda: build_scene(cfg, breaking_sheet, 0.5))
+    assert_same(ref, new)
+    assert ref.status == "ok"
+    _structure_moves(ref, 0.05)
+    assert ref.breaks["step"].nunique() > 10
+    assert ref.history["n_lip_contacts"].max() > 0  # lip pairs in the bordered solve
+
+
+def test_soft_mount_structure_energies_round_as_the_books():
+    """A sheet (seed 3, 0.4 s, the default alpha) where the Python books' ``u ** 2`` (libm's pow) and u * u
+    differ in the last bit of the structure's spring energy (row 132): the compiled row
+    rounds as the books do."""
+    cfg = on_spring(resolve_config({"sheet": {"length_m": 12.0, "width_m": 8.0},
+                                    "loading": {"end_time_s": 0.4},
+                                    "solver": {"record_every": 1, "n_snapshots": 0,
+                                               "integrator": "hht"}}))  # default alpha
+    sheet = sample_sheet(cfg, 3)
+    ref, new = both(lambda: build_scene(cfg, sheet, 0.5))
+    assert_same(ref, new)
+    _structure_moves(ref, 0.05)
+
+
+def test_soft_mount_many_reentries_match_few(breaking_sheet):
+    """The mount's scalars that live in the loop between calls (the candidates' reference
+    u, the structure's last acceleration for the warm start) survive ~80 re-entries."""
+    cfg = resolve_config(on_spring(SHEET_CFG), ["solver.n_snapshots=80",
+                                                "solver.record_every=7"])
+    ref, new = both(lambda: build_scene(cfg, breaking_sheet, 0.5), n_steps=300)
+    assert_same(ref, new)
+    assert new.snapshots["snapshot"].nunique() > 60
+
+
+def test_impact_on_a_mount_across_a_gap_is_bit_identical():
+    """The moving sheet strikes the mounted structure across a gap, mu = 0.3: catches are
+    impulses with the structure and the nodes already in contact, sticking and slipping."""
+    cfg = on_spring(impact_cfg("hht"), (5.0e3, 2.0e6, 0.02))
+    sheet = sample_sheet(cfg, 1)
+    ref, new = both(lambda: build_scene(cfg, sheet, 1.0))
+    assert_same(ref, new)
+    assert ref.status == "ok"
+    assert ref.history["impact_dissipated_J"].iloc[-1] > 0.0
+    _structure_moves(ref, 0.01)
+
+
+def test_inclined_wall_on_a_mount_with_friction_is_bit_identical():
+    """mu = 0.3 on an inclined wall: the structure friction has an x-component, which
+    loads the structure (its x-sum in the structure's right-hand side and books)."""
+    cfg = on_spring(friction_cfg(INCLINED, "hht"))
+    sheet = sample_sheet(cfg, np.random.default_rng(0))
+    ref, new = both(lambda: build_scene(cfg, sheet, 0.5))
+    assert_same(ref, new)
+    h = ref.history
+    assert (h["friction_dissipated_J"].diff().abs() > 0).sum() > 20
+    assert h["force_tangential_N"].abs().max() > 0.0
+    _structure_moves(ref, 0.01)
+
+
+def test_mount_started_displaced_and_moving_is_bit_identical(breaking_sheet):
+    """``simulate(mount0=(u0, w0))``: the structure starts 2 cm off and moving towards the
+    ice at 0.3 m/s, so it strikes the face early (and _mount_init's A_0 is not zero)."""
+    cfg = on_spring(SHEET_CFG)
+    ref, new = both(lambda: build_scene(cfg, breaking_sheet, 0.5), n_steps=400,
+                    mount0=(0.02, -0.3))
+    assert_same(ref, new)
+    h = ref.history
+    assert h["structure_displacement_m"].iloc[0] == 0.02
+    assert h["structure_velocity_m_s"].iloc[0] == -0.3
+    assert h["structure_kinetic_J"].iloc[0] > 0.0 and h["structure_spring_J"].iloc[0] > 0.0
+    _structure_moves(ref, 0.02)
+
+
+def test_failed_bordered_solve_stops_identically(breaking_sheet):
+    """CG limited to 1 iteration with the mount: both loops stop in the same step's
+    bordered solve; raised, the same SimulationDiverged."""
+    cfg = on_spring(SHEET_CFG)
+
+    def scene():
+        s = build_scene(cfg, breaking_sheet, 0.5)
+        s.cg_max_iter = 1
+        return s
+    ref, new = both(scene, raise_on_divergence=False)
+    assert ref.status == "diverged" and "the implicit solve failed: CG did not" in ref.error
+    assert_same(ref, new)
+    with pytest.raises(SimulationDiverged) as info:
+        simulate(scene(), compiled=True)
+    assert str(info.value) == ref.error
+
+
+def test_mount_energy_tolerance_stop_is_identical(breaking_sheet):
+    """dt = 5 T_crit with the mount: the stop (the structure's energies in the residual
+    and the mechanical energy) falls in the same step of both loops."""
+    cfg = on_spring(SHEET_CFG)
+
+    def scene():
+        s = build_scene(cfg, breaking_sheet, 0.5)
+        s.dt_s = 5.0 * s.t_crit_s
+        return s
+    ref, new = both(scene, raise_on_divergence=False)
+    assert ref.status == "diverged" and "solver.energy_tolerance" in ref.error
+    assert_same(ref, new)
+
+
+def test_spring_mount_runs_compiled(breaking_sheet, monkeypatch):
+    """compiled=None with a spring mount: the compiled loop (hht-newton with a mount is
+    refused at set-up, test_spring_mount)."""
+    calls = []
+    adv = hl.HhtLoop.advance
+    monkeypatch.setattr(hl.HhtLoop, "advance",
+                        lambda self, stop: calls.append(stop) or adv(self, stop))
+    simulate(build_scene(on_spring(SHEET_CFG), breaking_sheet, 0.5), n_steps=5)
+    assert calls and calls[-1] == 5
+    h = build_scene(on_spring(SHEET_CFG), breaking_sheet, 0.5)
+    h.integrator = "hht-newton"
+    with pytest.raises(ValueError, match="hht-newton"):
+        simulate(h, n_steps=2)
