@@ -7,6 +7,11 @@ central-difference explicit time stepping. SI units throughout.
 """
 from importlib.metadata import PackageNotFoundError, version as _version
 
+from . import _cache_location
+
+# before any kernel module imports numba: the cache folder of these kernel sources
+_cache_location.configure()
+
 try:
     __version__ = _version("icelattice")
 except PackageNotFoundError:  # running from a source tree without install

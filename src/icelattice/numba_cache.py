@@ -1,8 +1,9 @@
 """numba's on-disk cache: what a process loaded and what it compiled, and a warm-up.
 
 Every kernel is ``@njit(cache=True)``: the first process that calls a kernel
-with a given signature compiles it and writes the machine code next to the
-source (``__pycache__``); later processes load it. A study job that compiles
+with a given signature compiles it and writes the machine code to the cache
+folder of the current kernel sources (:mod:`icelattice._cache_location`); later
+processes load it. A study job that compiles
 instead of loading spends seconds of a job lasting tens of seconds, so the
 workflow warms the cache once (``icelattice warm-cache``, rule ``warm_cache``)
 before the jobs that run realisations, and every ``run-batch`` job reports
