@@ -251,6 +251,7 @@ PROFILE_POINTS = (
     ("icelattice.integrators.explicit", "Explicit", "step", "integrator step (own)"),
     ("icelattice.integrators.explicit_loop", "ExplicitLoop", "advance",
      "compiled explicit loop (whole steps)"),
+    ("icelattice.integrators.hht_loop", "HhtLoop", "advance", "compiled HHT loop (whole steps)"),
     ("icelattice.integrators.hht", "HHT", "_solve", "PCG solve"),
     ("icelattice.forcefield", "Bonds", "linearise", "re-linearise after breaks"),
     ("icelattice.forcefield", "Bonds", "forces", "element pass + break books"),
