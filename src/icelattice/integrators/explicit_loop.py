@@ -465,6 +465,8 @@ def run_steps(stop_step,
             # x_{n+1} still act in it
             mi = mass[i]
             ct = ctype[i]
+            n0 = cnorm[i, 0]
+            n1 = cnorm[i, 1]
             vh0 = vh[i, 0]
             vh1 = vh[i, 1]
             if has_broken:
@@ -472,12 +474,12 @@ def run_steps(stop_step,
                 fb1 = f_broken[i, 1]
                 g0 = f0 + fb0
                 g1 = f1 + fb1
-                a0, a1 = constrained_accel(g0, g1, mi, ct, cnorm, i)
+                a0, a1 = constrained_accel(g0, g1, mi, ct, n0, n1)
                 v[i, 0] = 1.0 * vh0 + half_dt * a0
                 v[i, 1] = 1.0 * vh1 + half_dt * a1
                 f0 = g0 - fb0
                 f1 = g1 - fb1
-            a0, a1 = constrained_accel(f0, f1, mi, ct, cnorm, i)
+            a0, a1 = constrained_accel(f0, f1, mi, ct, n0, n1)
             a[i, 0] = a0
             a[i, 1] = a1
             f[i, 0] = f0

@@ -68,17 +68,22 @@ def masked_dot(f, d, mask):
 
 
 @njit(inline="always")
-def constrained_accel(f0, f1, m, t, cnorm, i):
-    """Node i's acceleration (f0, f1) / m (m/s^2) with its constrained components removed
-    (``t`` its constraint code, ``cnorm`` (N, 2) the normals); returns (a0, a1)."""
+def constrained_accel(f0, f1, m, t, n0, n1):
+    """A node's acceleration (f0, f1) / m (m/s^2) with its constrained components removed
+    (``t`` its constraint code, (n0, n1) its constraint normal, read for NORMAL_FIXED
+    only); returns (a0, a1).
+
+    Scalars only: an inlined body that takes an array argument pays reference-count
+    updates per call (the closing half-kick over the nodes cost 4x more with ``cnorm``
+    passed in)."""
     a0 = f0 / m
     a1 = f1 / m
     if t == FULLY_FIXED:
         return 0.0, 0.0
     if t == NORMAL_FIXED:
-        d = a0 * cnorm[i, 0] + a1 * cnorm[i, 1]
-        a0 -= d * cnorm[i, 0]
-        a1 -= d * cnorm[i, 1]
+        d = a0 * n0 + a1 * n1
+        a0 -= d * n0
+        a1 -= d * n1
     return a0, a1
 
 
@@ -86,7 +91,8 @@ def constrained_accel(f0, f1, m, t, cnorm, i):
 def explicit_accel(f, mass, ctype, cnorm, a):
     """a = f / m with the constrained components removed (lumped mass)."""
     for i in range(f.shape[0]):
-        a[i, 0], a[i, 1] = constrained_accel(f[i, 0], f[i, 1], mass[i], ctype[i], cnorm, i)
+        a[i, 0], a[i, 1] = constrained_accel(f[i, 0], f[i, 1], mass[i], ctype[i], cnorm[i, 0],
+                                             cnorm[i, 1])
 
 
 @njit(cache=True)
