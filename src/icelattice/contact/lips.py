@@ -34,7 +34,9 @@ from numba.typed import Dict
 
 @njit(cache=True)
 def node_element_adjacency(n_nodes, elements):
-    """CSR adjacency node -> incident elements: (ptr (N+1,), elems (2E,))."""
+    """CSR adjacency node -> incident elements: (ptr (N+1,), adj (2E, 2) int32), row p of
+    node i's range ``ptr[i]:ptr[i+1]`` holding (element, the element's other node): the
+    neighbour next to the element, so that a scan reads one contiguous array."""
     deg = np.zeros(n_nodes + 1, dtype=np.int64)
     for e in range(elements.shape[0]):
         deg[elements[e, 0] + 1] += 1
@@ -42,11 +44,12 @@ def node_element_adjacency(n_nodes, elements):
     for i in range(n_nodes):
         deg[i + 1] += deg[i]
     fill = deg[:-1].copy()
-    out = np.empty(2 * elements.shape[0], dtype=np.int32)
+    out = np.empty((2 * elements.shape[0], 2), dtype=np.int32)
     for e in range(elements.shape[0]):
         for s in range(2):
             i = elements[e, s]
-            out[fill[i]] = e
+            out[fill[i], 0] = e
+            out[fill[i], 1] = elements[e, 1 - s]
             fill[i] += 1
     return deg, out
 
@@ -55,9 +58,8 @@ def node_element_adjacency(n_nodes, elements):
 def _joining_element(i, j, adj_ptr, adj, elements):
     """The element joining nodes i and j, or -1."""
     for p in range(adj_ptr[i], adj_ptr[i + 1]):
-        e = adj[p]
-        if elements[e, 0] == j or elements[e, 1] == j:
-            return e
+        if adj[p, 1] == j:
+            return adj[p, 0]
     return -1
 
 
@@ -97,8 +99,7 @@ def add_local_pairs(x, new_nodes, is_new, is_cand, skin, d_free, contact_len, ad
     for q in range(new_nodes.shape[0]):
         i = new_nodes[q]
         for p1 in range(adj_ptr[i], adj_ptr[i + 1]):
-            e1 = adj[p1]
-            k = elements[e1, 0] if elements[e1, 1] == i else elements[e1, 1]
+            k = adj[p1, 1]
             for hop in range(2):
                 if hop == 0:
                     lo, hi = 0, 1
@@ -108,8 +109,7 @@ def add_local_pairs(x, new_nodes, is_new, is_cand, skin, d_free, contact_len, ad
                     if hop == 0:
                         j = k
                     else:
-                        e2 = adj[p2]
-                        j = elements[e2, 0] if elements[e2, 1] == k else elements[e2, 1]
+                        j = adj[p2, 1]
                     if j == i or not is_cand[j]:
                         continue
                     if is_new[j] and j < i:
