@@ -210,7 +210,12 @@ def run_steps(stop_step,
                 v[i, 1] = 1.0 * vh1 + half_dt * a1
                 f0 = g0 - fb0
                 f1 = g1 - fb1
-            a0, a1 = constrained_accel(f0, f1, mi, ct, n0, n1)
+                if fb0 != 0.0 or fb1 != 0.0:
+                    a0, a1 = constrained_accel(f0, f1, mi, ct, n0, n1)
+                # else (all nodes but those of the broken elements) f0 = g0 and f1 = g1,
+                # the same acceleration: not computed twice
+            else:
+                a0, a1 = constrained_accel(f0, f1, mi, ct, n0, n1)
             a[i, 0] = a0
             a[i, 1] = a1
             f[i, 0] = f0
