@@ -28,6 +28,7 @@ import pytest
 
 from icelattice import simulate as simulate_module
 from icelattice.config import resolve_config
+from icelattice.contact.lips import LipContacts
 from icelattice.integrators import explicit_loop as el
 from icelattice.integrators.explicit import Explicit, stable_time_step
 from icelattice.sampling import sample_sheet
@@ -49,10 +50,29 @@ def test_breaking_sheet_with_lips_is_bit_identical(breaking_sheet):
     ref, new = both(lambda: build_scene(SHEET_CFG, breaking_sheet, 0.5))
     assert_same(ref, new)
     # the scene exercises what it is meant to: breaks in many steps, lips in contact,
-    # list rebuilds
+    # list rebuilds (the first build and those of the displacement check) and local
+    # additions in between
     assert ref.breaks["step"].nunique() > 10
     assert ref.history["n_lip_contacts"].max() > 0
-    assert ref.summary["lip_list_builds"] > 3
+    assert ref.summary["lip_list_builds"] >= 2
+
+
+def test_periodic_lip_rebuilds_are_bit_identical(breaking_sheet, monkeypatch):
+    """``LipContacts.full_rebuild_every`` > 0 (a full rebuild within 3 steps of local
+    additions, not needed for a complete list): both loops rebuild at the same steps."""
+    init = LipContacts.__init__
+    made = []
+
+    def periodic(self, *a, **k):
+        init(self, *a, **k)
+        self.full_rebuild_every = 3
+        made.append(self)
+
+    monkeypatch.setattr(LipContacts, "__init__", periodic)
+    ref, new = both(lambda: build_scene(SHEET_CFG, breaking_sheet, 0.5))
+    assert_same(ref, new)
+    assert ref.summary["lip_list_builds"] > 10
+    assert made[0].n_builds == made[1].n_builds and made[0].n_local_adds == made[1].n_local_adds
 
 
 def test_lip_list_outgrowing_its_capacity_is_bit_identical(breaking_sheet, monkeypatch):

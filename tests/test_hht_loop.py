@@ -49,7 +49,7 @@ def test_breaking_sheet_with_lips_is_bit_identical(breaking_sheet, alpha):
     # in the matrix), list rebuilds, CG iterations counted per step
     assert ref.breaks["step"].nunique() > 10
     assert ref.history["n_lip_contacts"].max() > 0
-    assert ref.summary["lip_list_builds"] > 3
+    assert ref.summary["lip_list_builds"] >= 2  # the first build and the displacement check's
     assert np.all(np.diff(ref.history["solver_iterations"].to_numpy()) >= 0)
     assert ref.summary["solver_iterations_per_step"] > 0
 

@@ -37,3 +37,26 @@ def test_joining_element_is_the_element_of_the_pair_or_minus_one():
     for i, j in pairs:
         assert _joining_element(i, j, ptr, adj, el) == joined.get((i, j), -1)
         assert _joining_element(j, i, ptr, adj, el) == joined.get((i, j), -1)
+
+
+def test_candidates_sorted_by_reference_x_and_inserted_in_order():
+    """``sort_candidates`` orders by reference x, stably (ties by the given order);
+    ``insert_candidates`` keeps that order (a new node after its equal keys)."""
+    from icelattice.contact.lips import insert_candidates, sort_candidates
+
+    rng = np.random.default_rng(5)
+    n = 60
+    x_ref = np.zeros((n, 2))
+    x_ref[:, 0] = rng.integers(0, 12, n) * 0.5  # many ties
+    cand = np.zeros(n, dtype=np.int64)
+    cand[:40] = np.arange(40)
+    sort_candidates(cand, 40, x_ref)
+    assert cand[:40].tolist() == sorted(range(40), key=lambda i: (x_ref[i, 0], i))
+    new = np.arange(40, 60, dtype=np.int64)
+    m = insert_candidates(cand, 40, x_ref, new)
+    assert m == 60 and sorted(cand.tolist()) == list(range(60))
+    keys = [(x_ref[i, 0]) for i in cand]
+    assert keys == sorted(keys)
+    for v in set(keys):  # within equal keys: the first 40 in order, then the new ones
+        same = [i for i in cand if x_ref[i, 0] == v]
+        assert same == sorted(same)

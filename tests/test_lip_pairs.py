@@ -12,8 +12,9 @@ A listed pair is one the force kernel looks at; what must hold:
 after a full rebuild the list *equals* the brute-force list (candidate pairs not joined by
 an intact element within their contact distance + skin); between rebuilds (every candidate
 moved less than skin/2, the Verlet condition) every pair actually in contact is listed.
-After a local (topological) addition, every new pair in contact within two lattice hops of
-a new candidate is listed.
+After a local addition, every new pair in contact within two lattice hops of a new candidate
+is listed, and (``test_local_addition_lists_every_contact_across_the_sheet``) every pair in
+contact, however far apart in the lattice.
 
 Names used: ``model.Model`` (to build ``Model.lips``, a ``contact.lips.LipContacts``) and its
 attributes ``is_cand``, ``pairs``, ``pair_d``, ``n_pairs``, ``n_builds``, ``n_local_adds``,
@@ -259,3 +260,53 @@ def test_a_break_puts_no_energy_into_a_lip(f):
     # nodes are about h apart or more, and f h < h, or first sight lowered the distance)
     assert pot == 0.0 and nact == 0
     np.testing.assert_array_equal(f_, 0.0)
+
+
+def test_local_addition_lists_every_contact_across_the_sheet():
+    """A local addition (no rebuild) lists every pair in contact of a new candidate, also
+    with a candidate many lattice hops away (a lip across moved fragments): the list stays
+    complete between the rebuilds the displacement check asks for (none here)."""
+    sh, model, lips = make()
+    rng = np.random.default_rng(3)
+    el = sh.elements
+    bf = BruteForce(el, lips.d_free, lips.skin)
+    x = sh.positions_m.copy()
+    first = rng.choice(sh.n_elements, size=sh.n_elements // 10, replace=False)
+    break_elements(sh, model, lips, x, first)
+    call_forces(lips, model, x)
+    assert lips.n_builds == 1
+    old = lips.is_cand.copy()
+    intact = np.flatnonzero(model.alive)
+    x2 = x + rng.uniform(-1, 1, x.shape) * 0.1 * lips.skin  # old candidates < skin/2 away
+    second = rng.choice(intact, size=len(intact) // 10, replace=False)
+    new = np.unique(el[second])
+    new = new[~old[new]]
+    assert new.size > 5
+    hops2 = two_hop_neighbourhood(el, sh.n_nodes)
+    old_idx = np.flatnonzero(old)
+    moved = []
+    for i in new[:5]:  # put a new node next to an old candidate far away in the lattice
+        far = [j for j in old_idx if j not in hops2[i] and j != i]
+        j = far[rng.integers(len(far))]
+        x2[i] = x2[j] + 0.5 * lips.d_free * np.array([np.cos(i), np.sin(i)])
+        moved.append((min(i, j), max(i, j)))
+    break_elements(sh, model, lips, x2, second)
+    n_local = lips.n_local_adds
+    call_forces(lips, model, x2)
+    assert lips.n_builds == 1 and lips.n_local_adds == n_local + 1
+    want = bf.pairs(x2, lips.is_cand, model.alive, lips.contact_len, lips.cutoff)
+    # a first sight at overlap starts at zero force: close each far pair by 0.2 skin (the
+    # new node moves 0.2 skin < skin/2 from its reference: no rebuild)
+    for a, b in moved:
+        i, j = (a, b) if a in new else (b, a)
+        u = (x2[j] - x2[i]) / np.hypot(*(x2[j] - x2[i]))
+        x2[i] += 0.2 * lips.skin * u
+    call_forces(lips, model, x2)
+    assert lips.n_builds == 1
+    got = listed(lips)
+    want = bf.pairs(x2, lips.is_cand, model.alive, lips.contact_len, lips.cutoff)
+    contacts = in_contact(x2, want)
+    assert set(moved) <= contacts  # the far pairs are in contact ...
+    assert contacts <= set(got)  # ... and listed, with every other contact
+    for k in contacts:
+        assert got[k] == pytest.approx(want[k], rel=1e-15, abs=0.0), k

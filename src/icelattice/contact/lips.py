@@ -21,9 +21,11 @@ Model only what the scene requires: the search is not run before the first
 break, and then only over *lip candidates* — nodes that lost an element, and
 the sheet's free boundary — using a cell list and a Verlet pair list with a
 skin, rebuilt when a candidate moved more than half the skin. A new break adds
-its nodes' pairs at once through the lattice topology (two hops), and a full
-rebuild, which also finds lips across moved fragments, follows within
-``full_rebuild_every`` steps. Friction terms are skipped when ``mu_ice = 0``.
+its nodes' pairs at once (:func:`add_local_pairs`: against every listed candidate's
+reference position, so lips across moved fragments too), so the displacement check
+alone decides when the list must be rebuilt (``full_rebuild_every`` > 0 adds a periodic
+rebuild after local additions; not needed for correctness, off by default). Friction
+terms are skipped when ``mu_ice = 0``.
 """
 from __future__ import annotations
 
@@ -83,62 +85,124 @@ def _contact_distance(i, j, r, e, d_free, contact_len, n_nodes, known):
 
 
 @njit(cache=True)
-def add_local_pairs(x, new_nodes, is_new, is_cand, skin, d_free, contact_len, adj_ptr, adj,
-                    elements, alive, pairs, pair_d, n_pairs, known):
-    """Append the pairs of newly made candidates found through the lattice topology.
+def sort_candidates(cand, n_cand, x_ref):
+    """Order ``cand[:n_cand]`` by the reference x coordinate (stable: ties in the given
+    order), for :func:`add_local_pairs`' window search. After a full rebuild (which needs
+    them ascending by node)."""
+    keys = np.empty(n_cand)
+    for q in range(n_cand):
+        keys[q] = x_ref[cand[q], 0]
+    order = np.argsort(keys, kind="mergesort")
+    tmp = cand[:n_cand].copy()
+    for q in range(n_cand):
+        cand[q] = tmp[order[q]]
 
-    For each new candidate i, the candidates j within two lattice hops
-    (neighbours and their neighbours, through intact or broken elements) that
-    are not bonded to i and lie within their contact distance + skin; a pair of
-    two new candidates is added once (from its smaller node). Returns the new
-    pair count, or -1 if ``pairs`` is full. Pairs farther apart in the lattice
-    (across moved fragments) come with the next full rebuild.
-    """
-    n = x.shape[0]
-    start = n_pairs  # a new candidate has no listed pair yet: dedupe against this call only
+
+@njit(cache=True)
+def _lower_bound(cand, n_cand, x_ref, xv):
+    """First position q of ``cand[:n_cand]`` (sorted by x_ref x) with x_ref x >= xv."""
+    lo = 0
+    hi = n_cand
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if x_ref[cand[mid], 0] < xv:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
+def insert_candidates(cand, n_cand, x_ref, new_nodes):
+    """Insert ``new_nodes`` (their ``x_ref`` rows set) into ``cand[:n_cand]`` kept sorted
+    by the reference x coordinate (each after the equal keys); returns the new count."""
     for q in range(new_nodes.shape[0]):
         i = new_nodes[q]
-        for p1 in range(adj_ptr[i], adj_ptr[i + 1]):
-            k = adj[p1, 1]
-            for hop in range(2):
-                if hop == 0:
-                    lo, hi = 0, 1
-                else:
-                    lo, hi = adj_ptr[k], adj_ptr[k + 1]
-                for p2 in range(lo, hi):
-                    if hop == 0:
-                        j = k
-                    else:
-                        j = adj[p2, 1]
-                    if j == i or not is_cand[j]:
-                        continue
-                    if is_new[j] and j < i:
-                        continue  # added from j
-                    a = min(i, j)
-                    b = max(i, j)
-                    e = _joining_element(a, b, adj_ptr, adj, elements)
-                    if e >= 0 and alive[e] != 0:
-                        continue
-                    dx = x[b, 0] - x[a, 0]
-                    dy = x[b, 1] - x[a, 1]
-                    r = np.sqrt(dx * dx + dy * dy)
-                    d = _contact_distance(a, b, r, e, d_free, contact_len, n, known)
-                    if r >= d + skin:
-                        continue
-                    # skip duplicates from two paths (1 and 2 hops) to the same j
-                    dup = False
-                    for t in range(start, n_pairs):
-                        if pairs[t, 0] == a and pairs[t, 1] == b:
-                            dup = True
-                            break
-                    if dup:
-                        continue
-                    if n_pairs >= pairs.shape[0]:
-                        return -1
-                    pairs[n_pairs, 0] = a
-                    pairs[n_pairs, 1] = b
-                    pair_d[n_pairs] = d
-                    n_pairs += 1
+        xv = x_ref[i, 0]
+        pos = _lower_bound(cand, n_cand, x_ref, xv)
+        while pos < n_cand and x_ref[cand[pos], 0] == xv:
+            pos += 1
+        for r in range(n_cand, pos, -1):
+            cand[r] = cand[r - 1]
+        cand[pos] = i
+        n_cand += 1
+    return n_cand
+
+
+@njit(cache=True)
+def _local_pair(i, j, ref2, x, cutoff, skin, d_free, contact_len, adj_ptr, adj, elements,
+                alive, pairs, pair_d, n_pairs, n, known):
+    """Pair (i, j) of :func:`add_local_pairs` at squared reference distance ``ref2``: listed
+    if not joined by an intact element and ``ref2 < (d + skin)^2``; returns the pair
+    count, or -1 if ``pairs`` is full."""
+    if ref2 >= cutoff * cutoff:
+        return n_pairs
+    a = min(i, j)
+    b = max(i, j)
+    e = _joining_element(a, b, adj_ptr, adj, elements)
+    if e >= 0 and alive[e] != 0:
+        return n_pairs
+    ex = x[b, 0] - x[a, 0]
+    ey = x[b, 1] - x[a, 1]
+    d = _contact_distance(a, b, np.sqrt(ex * ex + ey * ey), e, d_free, contact_len, n, known)
+    if ref2 >= (d + skin) * (d + skin):
+        return n_pairs
+    if n_pairs >= pairs.shape[0]:
+        return -1
+    pairs[n_pairs, 0] = a
+    pairs[n_pairs, 1] = b
+    pair_d[n_pairs] = d
+    return n_pairs + 1
+
+
+@njit(cache=True)
+def add_local_pairs(x, new_nodes, cand, n_cand, x_ref, cutoff, skin, d_free, contact_len,
+                    adj_ptr, adj, elements, alive, pairs, pair_d, n_pairs, known):
+    """Append the pairs of newly made candidates ``new_nodes`` (ascending, unique, none of
+    them in ``cand[:n_cand]``, the listed candidates, sorted by reference x: see
+    :func:`sort_candidates`, :func:`insert_candidates`).
+
+    The Verlet rule of :func:`build_pairs` with each node at its reference position
+    (``x_ref`` (N, 2), taken at the last full rebuild or when the node became a candidate;
+    a new node's is its current position): a pair not joined by an intact element is
+    listed when its reference positions are closer than its contact distance + skin.
+    Until the next rebuild every candidate stays within skin/2 of its reference (the
+    displacement check), so every pair that comes into contact is listed, across moved
+    fragments too: a full rebuild is needed only when the displacement check asks for one.
+    Order: for each new node, its pairs with the candidates within ``cutoff`` in x of it
+    (a binary search), in ``cand`` order, then with the later new nodes. The contact
+    distance is looked up (first sight: at the current distance,
+    :func:`_contact_distance`) for pairs within ``cutoff`` (>= every contact distance +
+    skin). Returns the new pair count, or -1 if ``pairs`` is full.
+    """
+    n = x.shape[0]
+    n_new = new_nodes.shape[0]
+    for q in range(n_new):
+        i = new_nodes[q]
+        xi = x[i, 0]
+        yi = x[i, 1]
+        r = _lower_bound(cand, n_cand, x_ref, xi - cutoff)
+        while r < n_cand + n_new:
+            if r < n_cand:
+                j = cand[r]
+                dx = x_ref[j, 0] - xi
+                if dx >= cutoff:
+                    r = n_cand + q + 1  # on to the later new nodes
+                    continue
+                dy = x_ref[j, 1] - yi
+            else:
+                if r - n_cand <= q:
+                    r = n_cand + q + 1  # pairs of two new nodes: from the first one
+                    continue
+                j = new_nodes[r - n_cand]
+                dx = x[j, 0] - xi
+                dy = x[j, 1] - yi
+            r += 1
+            n_pairs = _local_pair(i, j, dx * dx + dy * dy, x, cutoff, skin, d_free,
+                                  contact_len, adj_ptr, adj, elements, alive, pairs, pair_d,
+                                  n_pairs, n, known)
+            if n_pairs < 0:
+                return -1
     return n_pairs
 
 
@@ -486,9 +550,9 @@ class LipContacts:
         self._both_old_pairs: list[np.ndarray] = []
         self._steps_since_build = 0
         self._pending_full = False
-        #: after local additions, a full rebuild (which also finds lips across moved
-        #: fragments) follows within this many steps
-        self.full_rebuild_every = 20
+        #: > 0: after local additions, a full rebuild follows within this many steps (not
+        #: needed for a complete list: local additions search every candidate; 0: never)
+        self.full_rebuild_every = 0
         # contact distance of every pair ever listed, so it survives rebuilds
         self.known = Dict.empty(key_type=types.int64, value_type=types.float64)
 
@@ -538,9 +602,9 @@ class LipContacts:
                     self.adj_ptr, self.adj, self.elements, alive, self.pairs, self.pair_d,
                     self.pairs.shape[0], self.known)
         none = np.zeros(0, dtype=np.int64)
-        add_local_pairs(x, none, self.is_new, self.is_cand, self.skin, self.d_free,
-                        self.contact_len, self.adj_ptr, self.adj, self.elements, alive,
-                        self.pairs, self.pair_d, 0, self.known)
+        add_local_pairs(x, none, self.cand, 0, self.x_ref, self.cutoff, self.skin,
+                        self.d_free, self.contact_len, self.adj_ptr, self.adj, self.elements,
+                        alive, self.pairs, self.pair_d, 0, self.known)
         lip_forces(x, x, self.pairs, self.pair_d, 0, self.k_lip, self.c_lip, self.mu,
                    self.mass, self.dt, np.zeros_like(x), np.zeros_like(x))
         lip_forces_implicit(x, x, self.pairs, self.pair_d, 0, self.k_lip, self.c_lip, self.mu,
@@ -550,6 +614,8 @@ class LipContacts:
         pair_apply(self.pairs, self.pblk, 0, x, np.zeros_like(x))
         pair_diag(np.zeros((x.shape[0], 3)), self.pairs, self.pblk, 0, np.zeros((x.shape[0], 3)))
         max_displacement2(x, self.x_ref, self.cand, 0)
+        sort_candidates(self.cand, 0, self.x_ref)
+        insert_candidates(self.cand, 0, self.x_ref, none)
 
     def _grow(self):
         self.pairs = np.concatenate([self.pairs, np.empty_like(self.pairs)])
@@ -568,6 +634,7 @@ class LipContacts:
             self._grow()
         self.n_pairs = n
         self.x_ref[:] = x
+        sort_candidates(self.cand, self.n_cand, self.x_ref)
         self.n_builds += 1
         self._dirty = False
         self._new_nodes.clear()
@@ -575,8 +642,10 @@ class LipContacts:
         self._steps_since_build = 0
 
     def _add_local(self, x, alive):
-        """New candidates since the last build: their pairs through the lattice topology
-        (and the lips of broken elements whose nodes both were candidates already)."""
+        """New candidates since the last build: their pairs with every candidate
+        (:func:`add_local_pairs`), and the lips of broken elements whose nodes both were
+        candidates already (listed by the same rule: reference positions closer than the
+        contact distance + skin)."""
         for el in self._both_old_pairs:
             for a, b in el:
                 a, b = (a, b) if a < b else (b, a)
@@ -584,7 +653,8 @@ class LipContacts:
                 e = _joining_element(a, b, self.adj_ptr, self.adj, self.elements)
                 d = _contact_distance(a, b, r, e, self.d_free, self.contact_len, x.shape[0],
                                       self.known)
-                if r < d + self.skin:
+                r_ref = float(np.hypot(*(self.x_ref[b] - self.x_ref[a])))
+                if r_ref < d + self.skin:
                     if self.n_pairs >= self.pairs.shape[0]:
                         self._grow()
                     self.pairs[self.n_pairs] = (a, b)
@@ -594,20 +664,18 @@ class LipContacts:
         if self._new_nodes:
             new = np.unique(np.concatenate(self._new_nodes))
             self._new_nodes.clear()
-            self.is_new[new] = True
             while True:
-                n = add_local_pairs(x, new, self.is_new, self.is_cand, self.skin, self.d_free,
-                                    self.contact_len, self.adj_ptr, self.adj, self.elements,
-                                    alive, self.pairs, self.pair_d, self.n_pairs, self.known)
+                n = add_local_pairs(x, new, self.cand, self.n_cand, self.x_ref, self.cutoff,
+                                    self.skin, self.d_free, self.contact_len, self.adj_ptr,
+                                    self.adj, self.elements, alive, self.pairs, self.pair_d,
+                                    self.n_pairs, self.known)
                 if n >= 0:
                     break
                 self._grow()
-            self.is_new[new] = False
             self.n_pairs = n
             # the new candidates join the displacement check from their current position
-            self.cand[self.n_cand: self.n_cand + new.size] = new
-            self.n_cand += new.size
             self.x_ref[new] = x[new]
+            self.n_cand = insert_candidates(self.cand, self.n_cand, self.x_ref, new)
             self._pending_full = True
         self.n_local_adds += 1
 
@@ -615,7 +683,8 @@ class LipContacts:
         """Keep the pair list valid at x (rebuilds, local additions)."""
         self._steps_since_build += 1
         if self._dirty or max_displacement2(x, self.x_ref, self.cand, self.n_cand) > (0.5 * self.skin) ** 2 \
-                or (self._pending_full and self._steps_since_build >= self.full_rebuild_every):
+                or (self._pending_full and self.full_rebuild_every > 0
+                    and self._steps_since_build >= self.full_rebuild_every):
             self._pending_full = False
             self._rebuild(x, alive)
         elif self._new_nodes or self._both_old_pairs:

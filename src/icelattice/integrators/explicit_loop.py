@@ -11,7 +11,7 @@ reference: same operations, same order, so the same bits):
 - the element forces with the failure rule (:func:`icelattice.forces.element_forces`),
   the break log, the broken elements' closing force;
 - the crack lips: candidate updates of new breaks, the Verlet-list maintenance (full
-  rebuilds, local additions through the lattice topology) and the lip forces, with the
+  rebuilds, local additions of new candidates) and the lip forces, with the
   kernels of :mod:`icelattice.contact.lips`;
 - the energy books (:func:`~icelattice.integrators.kernels.step_books`, damping,
   fracture, impact, friction), the structure's candidate refresh and contact update

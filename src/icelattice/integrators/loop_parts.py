@@ -9,8 +9,8 @@ bits):
 - :func:`log_breaks`: the break log of a force evaluation, the crack-lip candidates of
   the new breaks (``LipContacts.add_broken``) and the broken elements' closing force;
 - :func:`maintain_lips`: the crack-lip Verlet list kept valid at a state
-  (``LipContacts._maintain``: full rebuilds, local additions through the lattice
-  topology; the list may grow, the only allocation besides a rebuild's cell list);
+  (``LipContacts._maintain``: full rebuilds, local additions of new candidates; the list
+  may grow, the only allocation besides a rebuild's cell list and sort);
 - :func:`end_of_step`: the structure's candidate refresh and contact update
   (:mod:`icelattice.contact.structure`), the impact and stick books, the peak, the NaN,
   energy-residual and mechanical-energy stops and the history row.
@@ -295,15 +295,18 @@ def maintain_lips(x, n_fresh, n_both, elements, alive, is_cand, lcand, lx_ref, c
                   adj_ptr, adj, pairs, pair_d, known, is_new, new_nodes, both_a, both_b,
                   fpar, ipar, fs, ist):
     """``LipContacts._maintain`` at positions x (the list is active): a full rebuild when
-    the list is dirty, a candidate moved half the skin or a full rebuild is due after
-    local additions; else the local additions of the breaks :func:`log_breaks` returned
+    the list is dirty, a candidate moved half the skin or (``full_rebuild_every`` > 0) a
+    full rebuild is due after local additions; else the local additions of the breaks
+    :func:`log_breaks` returned
     (``n_fresh`` nodes in ``new_nodes``, ``n_both`` lips in ``both_a``/``both_b``).
-    Returns the lip list ``(pairs, pair_d)`` (new arrays if it grew)."""
+    Returns the lip list ``(pairs, pair_d)`` (new arrays if it grew). ``is_new`` is not
+    used (the local additions no longer walk the lattice; kept for the callers)."""
     n_nodes = x.shape[0]
     ist[I_L_SINCE] += 1
     if (ist[I_L_DIRTY] != 0
             or cl.max_displacement2(x, lx_ref, lcand, ist[I_L_NCAND]) > fpar[P_LIP_THR]
-            or (ist[I_L_PENDING] != 0 and ist[I_L_SINCE] >= ipar[Q_FULL_EVERY])):
+            or (ist[I_L_PENDING] != 0 and ipar[Q_FULL_EVERY] > 0
+                and ist[I_L_SINCE] >= ipar[Q_FULL_EVERY])):
         ist[I_L_PENDING] = 0
         nc_l = 0
         for i in range(n_nodes):
@@ -323,6 +326,7 @@ def maintain_lips(x, n_fresh, n_both, elements, alive, is_cand, lcand, lx_ref, c
         for i in range(n_nodes):
             lx_ref[i, 0] = x[i, 0]
             lx_ref[i, 1] = x[i, 1]
+        cl.sort_candidates(lcand, nc_l, lx_ref)
         ist[I_L_BUILDS] += 1
         ist[I_L_DIRTY] = 0
         ist[I_L_SINCE] = 0
@@ -339,7 +343,8 @@ def maintain_lips(x, n_fresh, n_both, elements, alive, is_cand, lcand, lx_ref, c
             e = cl._joining_element(aa, bb, adj_ptr, adj, elements)
             d = cl._contact_distance(aa, bb, r, e, fpar[P_D_FREE], contact_len,
                                      n_nodes, known)
-            if r < d + skin:
+            r_ref = np.hypot(lx_ref[bb, 0] - lx_ref[aa, 0], lx_ref[bb, 1] - lx_ref[aa, 1])
+            if r_ref < d + skin:
                 if npairs >= pairs.shape[0]:
                     pairs, pair_d = grow(pairs, pair_d)
                 pairs[npairs, 0] = aa
@@ -348,25 +353,20 @@ def maintain_lips(x, n_fresh, n_both, elements, alive, is_cand, lcand, lx_ref, c
                 npairs += 1
         if n_fresh > 0:
             new = new_nodes[:n_fresh]
-            for q in range(n_fresh):
-                is_new[new[q]] = True
+            nc_l = ist[I_L_NCAND]
             while True:
-                nn = cl.add_local_pairs(x, new, is_new, is_cand, skin,
+                nn = cl.add_local_pairs(x, new, lcand, nc_l, lx_ref, fs[F_CUTOFF], skin,
                                         fpar[P_D_FREE], contact_len, adj_ptr, adj,
-                                        elements, alive, pairs, pair_d, npairs,
-                                        known)
+                                        elements, alive, pairs, pair_d, npairs, known)
                 if nn >= 0:
                     break
                 pairs, pair_d = grow(pairs, pair_d)
             npairs = nn
-            nc_l = ist[I_L_NCAND]
             for q in range(n_fresh):
                 i = new[q]
-                is_new[i] = False
-                lcand[nc_l + q] = i
                 lx_ref[i, 0] = x[i, 0]
                 lx_ref[i, 1] = x[i, 1]
-            ist[I_L_NCAND] = nc_l + n_fresh
+            ist[I_L_NCAND] = cl.insert_candidates(lcand, nc_l, lx_ref, new)
             ist[I_L_PENDING] = 1
         ist[I_L_NPAIRS] = npairs
         ist[I_L_LOCAL] += 1
