@@ -60,7 +60,8 @@ def system():
     scene = build_scene(cfg, sheet, 0.5)
     hht_mod.HHT._solve = spy
     try:
-        res = simulate(scene, progress=False)
+        # the Python loop (the compiled one, the same bits, does not call HHT._solve)
+        res = simulate(scene, progress=False, compiled=False)
     finally:
         hht_mod.HHT._solve = orig
     assert res.status == "ok" and cap, "no solve with enough pushing lip pairs"
