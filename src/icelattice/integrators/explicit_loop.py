@@ -11,7 +11,7 @@ reference: same operations, same order, so the same bits):
 - the element forces with the failure rule (:func:`icelattice.forces.element_forces`),
   the break log, the broken elements' closing force;
 - the crack lips: candidate updates of new breaks, the Verlet-list maintenance (full
-  rebuilds, local additions through the lattice topology) and the lip forces, with the
+  rebuilds, local additions of new candidates) and the lip forces, with the
   kernels of :mod:`icelattice.contact.lips`;
 - the energy books (:func:`~icelattice.integrators.kernels.step_books`, damping,
   fracture, impact, friction), the structure's candidate refresh and contact update
@@ -196,6 +196,8 @@ def run_steps(stop_step,
             # x_{n+1} still act in it
             mi = mass[i]
             ct = ctype[i]
+            n0 = cnorm[i, 0]
+            n1 = cnorm[i, 1]
             vh0 = vh[i, 0]
             vh1 = vh[i, 1]
             if has_broken:
@@ -203,12 +205,17 @@ def run_steps(stop_step,
                 fb1 = f_broken[i, 1]
                 g0 = f0 + fb0
                 g1 = f1 + fb1
-                a0, a1 = constrained_accel(g0, g1, mi, ct, cnorm, i)
+                a0, a1 = constrained_accel(g0, g1, mi, ct, n0, n1)
                 v[i, 0] = 1.0 * vh0 + half_dt * a0
                 v[i, 1] = 1.0 * vh1 + half_dt * a1
                 f0 = g0 - fb0
                 f1 = g1 - fb1
-            a0, a1 = constrained_accel(f0, f1, mi, ct, cnorm, i)
+                if fb0 != 0.0 or fb1 != 0.0:
+                    a0, a1 = constrained_accel(f0, f1, mi, ct, n0, n1)
+                # else (all nodes but those of the broken elements) f0 = g0 and f1 = g1,
+                # the same acceleration: not computed twice
+            else:
+                a0, a1 = constrained_accel(f0, f1, mi, ct, n0, n1)
             a[i, 0] = a0
             a[i, 1] = a1
             f[i, 0] = f0
