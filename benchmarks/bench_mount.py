@@ -11,13 +11,17 @@ warm-up round (numba cache):
   path not taken);
 - ``new spring``: this checkout with ``structure.mount: spring`` (``--mass``, ``--stiffness``,
   ``--damping``; default a 1e6 kg structure on 4e8 N/m, 3.2 Hz, zeta 0.02, so that it
-  moves: ~1 mm at the paper's ~1 MN).
+  moves: ~1 mm at the paper's ~1 MN);
+- ``new spring python`` (with ``--python-loop``): the same spring-mounted run through the
+  Python loop (``simulate(compiled=False)``, the reference the compiled loops match bit
+  for bit), for the compiled loop's gain on a mounted structure.
 
 Reported per variant and integrator: the stepping loop's thread-CPU time per step
 (``_benchutil.run_simulation``), min and median over the repetitions, solver iterations per
 step, broken elements, the energy residual, the structure's largest displacement; and the
 ratios new rigid / old rigid and new spring / new rigid (min / min, in the same run).
-Targets (issue 11): new rigid / old rigid within noise, spring / rigid <= 1.2.
+Targets (issue 11): new rigid / old rigid within noise, spring / rigid <= 1.2. With
+``--python-loop`` also new spring python / new spring (the compiled loop's speed-up).
 
 Run:  python benchmarks/bench_mount.py --old-src DIR [--repeats 3] [--end-time 0.5]
 """
@@ -51,7 +55,7 @@ if {spring!r}:
 cfg = resolve_config(cfg)
 sheet = sample_sheet(cfg, 1)
 scene = build_scene(cfg, sheet, {v!r})
-res, cpu = bu.run_simulation(scene)
+res, cpu = bu.run_simulation(scene{kw})
 s = res.summary
 print(json.dumps(dict(cpu_per_step=cpu / max(s["n_steps"], 1), steps=s["n_steps"],
                       iters=s["solver_iterations_per_step"], broken=s["n_broken"],
@@ -60,9 +64,10 @@ print(json.dumps(dict(cpu_per_step=cpu / max(s["n_steps"], 1), steps=s["n_steps"
 """
 
 
-def child(src, integ, a, spring):
+def child(src, integ, a, spring, python_loop=False):
     code = CHILD.format(src=str(src), here=str(HERE), integ=integ, v=a.velocity, end=a.end_time,
-                        spring=spring, mass=a.mass, k=a.stiffness, zeta=a.damping)
+                        spring=spring, mass=a.mass, k=a.stiffness, zeta=a.damping,
+                        kw=", compiled=False" if python_loop else "")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     return json.loads(out.strip().splitlines()[-1])
@@ -79,15 +84,20 @@ def main(argv=None):
     ap.add_argument("--mass", type=float, default=1.0e6)
     ap.add_argument("--stiffness", type=float, default=4.0e8)
     ap.add_argument("--damping", type=float, default=0.02)
+    ap.add_argument("--python-loop", action="store_true",
+                    help="also the spring-mounted run through the Python loop")
     a = ap.parse_args(argv)
     bu.header(f"bench_mount: paper scene, v = {a.velocity} m/s, {a.end_time} s, seed 1; "
               f"old = {a.old_src}, new = {a.new_src}; spring M = {a.mass:g} kg, "
               f"K = {a.stiffness:g} N/m, zeta = {a.damping:g}")
     old, new = a.old_src.resolve(), a.new_src.resolve()
-    variants = {"old rigid": (old, False), "new rigid": (new, False), "new spring": (new, True)}
+    variants = {"old rigid": (old, False, False), "new rigid": (new, False, False),
+                "new spring": (new, True, False)}
+    if a.python_loop:
+        variants["new spring python"] = (new, True, True)
     integs = a.integrators.split(",")
-    tasks = {f"{name} {i}": (lambda s=src, i=i, sp=sp: child(s, i, a, sp))
-             for i in integs for name, (src, sp) in variants.items()}
+    tasks = {f"{name} {i}": (lambda s=src, i=i, sp=sp, py=py: child(s, i, a, sp, py))
+             for i in integs for name, (src, sp, py) in variants.items()}
     runs = bu.interleave(tasks, a.repeats)
     rows = []
     for i in integs:
@@ -103,6 +113,10 @@ def main(argv=None):
                      "", "", "", "", "", "", ""])
         rows.append([i, "new spring / new rigid", best["new spring"] / best["new rigid"],
                      "", "", "", "", "", "", ""])
+        if a.python_loop:
+            rows.append([i, "new spring python / new spring",
+                         best["new spring python"] / best["new spring"],
+                         "", "", "", "", "", "", ""])
     print(bu.table(rows, ["integrator", "variant", "cpu us/step (min)", "median", "steps",
                           "iters/step", "broken", "resid/work", "u_max m", "status"]))
 
