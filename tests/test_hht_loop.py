@@ -192,9 +192,9 @@ def test_breaking_sheet_on_a_soft_mount_is_bit_identical(breaking_sheet, alpha):
 
 
 def test_soft_mount_structure_energies_round_as_the_books():
-    """A sheet (seed 3, 0.4 s, the default alpha) where the Python books' ``u ** 2`` (libm's pow) and u * u
-    differ in the last bit of the structure's spring energy (row 132): the compiled row
-    rounds as the books do."""
+    """A sheet (seed 3, 0.4 s, the default alpha: hash9d's spring scene) over which the
+    Python books' ``u ** 2`` (libm's pow) and u * u differ in the last bit of the
+    structure's energies in some rows: the compiled rows round as the books do."""
     cfg = on_spring(resolve_config({"sheet": {"length_m": 12.0, "width_m": 8.0},
                                     "loading": {"end_time_s": 0.4},
                                     "solver": {"record_every": 1, "n_snapshots": 0,

@@ -132,14 +132,14 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     at every step's contact state. It must not change the state. ``mount0 = (u0, w0)``
     (m, m/s) is the initial state of a spring-mounted structure (default at rest).
 
-    ``compiled``: a run with a rigid structure and no ``observer`` steps in a compiled
-    loop, with the integrators ``explicit`` (:mod:`icelattice.integrators.explicit_loop`)
-    and ``hht`` (:mod:`icelattice.integrators.hht_loop`; Python is entered only for
-    snapshots, log lines, the progress bar and the end), which gives the same bits as
-    the Python loop here; ``hht-newton`` and a spring-mounted structure run the Python
-    loop. None (default): the compiled loop where it applies; False: the Python loop
-    always (the reference); True: the compiled loop, or a ValueError where it does not
-    apply.
+    ``compiled``: a run with no ``observer`` steps in a compiled loop, with the
+    integrators ``explicit`` (rigid structure, :mod:`icelattice.integrators.explicit_loop`)
+    and ``hht`` (rigid or spring-mounted, :mod:`icelattice.integrators.hht_loop`; Python
+    is entered only for snapshots, log lines, the progress bar and the end), which gives
+    the same bits as the Python loop here; ``hht-newton`` and the explicit integrator with
+    a spring-mounted structure run the Python loop. None (default): the compiled loop
+    where it applies; False: the Python loop always (the reference); True: the compiled
+    loop, or a ValueError where it does not apply.
 
     The loop: the integrator's step, the structure contact, then the observers: the
     energy books (:class:`icelattice.books.EnergyBooks`, which also stop a diverging
@@ -182,7 +182,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     try:
         if loop is not None:
             _run_compiled(loop, n_steps, rec, scene)
-        else:  # the Python loop (the reference): hht-newton, the spring mount, observers
+        else:  # the Python loop (the reference): hht-newton, explicit's mount, observers
             for step in range(1, n_steps + 1):
                 terms = _integrator_step(integ, s, step, terms, dt)
                 books.on_step(s, terms)

@@ -1,4 +1,5 @@
-"""The compiled time loop of the HHT integrator (one solve per step, rigid structure).
+"""The compiled time loop of the HHT integrator (one solve per step; rigid or spring-mounted
+structure).
 
 :func:`run_steps` advances a run by many HHT-alpha steps (the paper's one linear solve per
 step, :class:`~icelattice.integrators.hht.HHT` with ``newton=False``) inside numba and
@@ -25,6 +26,18 @@ kernels, same order, so the same bits):
 - the energy books (trapezoidal damping, :func:`~icelattice.integrators.kernels.step_books`)
   and :func:`~icelattice.integrators.loop_parts.end_of_step` (structure contact and
   candidates, peak, stops, history row with the CG iterations so far).
+
+A spring-mounted structure (:mod:`icelattice.contact.mount`, ``ipar[Q_MOUNT]``) adds, in
+the order of ``HHT._solve_spring`` and the Python loop: the structure's predictors and
+right-hand side (with the x-sum of the structure friction of both sides of the step), the
+contact nodes' modes (:func:`~icelattice.contact.mount.body_modes`) and the bordered CG
+with the structure's acceleration an unknown (:func:`~icelattice.contact.mount.pcg_bordered`,
+called) in place of the PCG, the structure's Newmark update, books and segments
+(:func:`~icelattice.contact.mount.translate`), the contact nodes' components of the broken
+elements' correction (:func:`~icelattice.contact.mount.set_body_components`) and
+:func:`~icelattice.integrators.loop_parts.end_of_step_mount` (the candidate refresh
+relative to the structure, the contact update against it, its energies and columns).
+``HHT._mount_init`` (the structure's A_0) stays at set-up, in Python.
 
 The node-wise work between the kernel calls runs in three fused passes (predictors,
 copies and resets at the start; the Newmark correction; the friction applied) and one
@@ -329,9 +342,10 @@ def run_steps(stop_step,
 class HhtLoop(CompiledLoop):
     """The arrays of :func:`run_steps` for one run, set up from the stepper.
 
-    ``integ`` is an :class:`~icelattice.integrators.hht.HHT` with ``newton=False`` over a
-    model with a rigid structure, ``s`` the :class:`~icelattice.model.State` after
-    ``integ.init``, ``terms`` its :class:`~icelattice.model.ForceTerms`, ``books`` as
+    ``integ`` is an :class:`~icelattice.integrators.hht.HHT` with ``newton=False`` (rigid
+    or spring-mounted structure: the MountState's arrays are shared too), ``s`` the
+    :class:`~icelattice.model.State` after ``integ.init``, ``terms`` its
+    :class:`~icelattice.model.ForceTerms`, ``books`` as
     :class:`~icelattice.integrators.loop_parts.CompiledLoop` takes them. The arrays are
     shared, not copied (the stepper's work arrays included): :meth:`advance` moves the
     state, the books, the stepper and the model in place.
