@@ -29,7 +29,10 @@ from .assembly import matvec, sub_coupling
 
 @njit(inline="always")
 def project_row(y, i, ctype, cnorm):
-    """Zero the constrained components of row i of y (N, 2) in place."""
+    """Zero the constrained components of row i of y (N, 2) in place: for a few rows
+    (:mod:`icelattice.contact.mount`); a pass over all rows is :func:`project`, the same
+    operations written out (a loop over this inlined call keeps numba's reference counting
+    of the arrays inside the loop: 73 us against 2.3 us on the paper's sheet)."""
     t = ctype[i]
     if t == UNCONSTRAINED:
         return
@@ -44,9 +47,19 @@ def project_row(y, i, ctype, cnorm):
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def project(y, ctype, cnorm):
-    """Zero the constrained components of y (N, 2) in place."""
+    """Zero the constrained components of y (N, 2) in place (:func:`project_row` on every
+    row, written out)."""
     for i in range(y.shape[0]):
-        project_row(y, i, ctype, cnorm)
+        t = ctype[i]
+        if t == UNCONSTRAINED:
+            continue
+        if t == FULLY_FIXED:
+            y[i, 0] = 0.0
+            y[i, 1] = 0.0
+        else:
+            d = y[i, 0] * cnorm[i, 0] + y[i, 1] * cnorm[i, 1]
+            y[i, 0] -= d * cnorm[i, 0]
+            y[i, 1] -= d * cnorm[i, 1]
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
