@@ -1,11 +1,14 @@
 """linsolve.project (the constraint projection of CG, written out over the rows) against
-its one-row form project_row and against the projector's definition."""
+its one-row form project_row and against the projector's definition; CG's fused passes
+(linsolve.project_dot, assembly.matvec_update) against the separate passes they replace,
+bit for bit, and the product against the scipy matrix."""
 import numpy as np
 from numba import njit
 
 from icelattice._numba import FASTMATH
 from icelattice.constants import FULLY_FIXED, NORMAL_FIXED, UNCONSTRAINED
-from icelattice.linsolve import project, project_row
+from icelattice.assembly import SystemMatrix, matvec, matvec_update
+from icelattice.linsolve import project, project_dot, project_row
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)  # as linsolve compiles project
@@ -48,3 +51,49 @@ def test_project_is_the_projector():
     again = out.copy()
     project(again, ctype, cnorm)  # idempotent up to the same round-off
     np.testing.assert_allclose(again, out, rtol=0, atol=8 * np.finfo(float).eps * 4)
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def _dot(p, q):
+    """p . q over the rows in order, as pcg_pairs summed it before project_dot."""
+    s = 0.0
+    for i in range(p.shape[0]):
+        s += p[i, 0] * q[i, 0] + p[i, 1] * q[i, 1]
+    return s
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def _update(z, beta, p):
+    """p = z + beta p, as pcg_pairs updated it before matvec_update."""
+    for i in range(p.shape[0]):
+        p[i, 0] = z[i, 0] + beta * p[i, 0]
+        p[i, 1] = z[i, 1] + beta * p[i, 1]
+
+
+def test_project_dot_is_project_then_dot():
+    q, ctype, cnorm = _case()
+    p = np.random.default_rng(4).standard_normal(q.shape)
+    a, b = q.copy(), q.copy()
+    pq = project_dot(a, p, ctype, cnorm)
+    project(b, ctype, cnorm)
+    assert np.array_equal(a, b) and pq == _dot(p, b)
+
+
+def test_matvec_update_is_update_then_matvec():
+    rng = np.random.default_rng(5)
+    n, e = 60, 150
+    el = np.sort(rng.choice(n, (3 * e, 2)), axis=1)
+    el = np.unique(el[el[:, 0] != el[:, 1]], axis=0)[:e].astype(np.int32)
+    mat = SystemMatrix.for_sheet(n, el)
+    mat.off[:] = rng.uniform(0.0, 1.0, mat.off.shape)
+    mat.diag[:] = rng.uniform(5.0, 6.0, mat.diag.shape)
+    z, p0 = rng.standard_normal((n, 2)), rng.standard_normal((n, 2))
+    beta = 0.37
+    p1, y1 = p0.copy(), np.zeros((n, 2))
+    matvec_update(mat.diag, mat.off, mat.elements, z, beta, p1, y1)
+    p2, y2 = p0.copy(), np.zeros((n, 2))
+    _update(z, beta, p2)
+    matvec(mat.diag, mat.off, mat.elements, p2, y2)
+    assert np.array_equal(p1, p2) and np.array_equal(y1, y2)
+    # and it is A p: a row sums ~8 terms, |y| <~ 10 here; 1e-13 is ~50 ulp of 10
+    np.testing.assert_allclose(y1.ravel(), mat.to_scipy() @ p1.ravel(), rtol=0, atol=1e-13)

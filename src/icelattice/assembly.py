@@ -88,3 +88,19 @@ def matvec(diag, off, elements, x, y):
         y[i, 1] = diag[i, 1] * x[i, 0] + diag[i, 2] * x[i, 1]
     for e in range(elements.shape[0]):
         sub_coupling(elements[e, 0], elements[e, 1], off[e, 0], off[e, 1], off[e, 2], x, y)
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def matvec_update(diag, off, elements, z, beta, p, y):
+    """CG's direction update fused with the product: ``p = z + beta p``, then ``y = A p``;
+    z, p, y : (N, 2). Row by row the operations of the update loop and of :func:`matvec`
+    (the node pass takes the new p_i; the element pass is matvec's), so the same bits."""
+    for i in range(p.shape[0]):
+        p0 = z[i, 0] + beta * p[i, 0]
+        p1 = z[i, 1] + beta * p[i, 1]
+        p[i, 0] = p0
+        p[i, 1] = p1
+        y[i, 0] = diag[i, 0] * p0 + diag[i, 1] * p1
+        y[i, 1] = diag[i, 1] * p0 + diag[i, 2] * p1
+    for e in range(elements.shape[0]):
+        sub_coupling(elements[e, 0], elements[e, 1], off[e, 0], off[e, 1], off[e, 2], p, y)

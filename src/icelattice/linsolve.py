@@ -24,7 +24,7 @@ from numba import njit
 
 from ._numba import FASTMATH
 from .constants import FULLY_FIXED, UNCONSTRAINED
-from .assembly import matvec, sub_coupling
+from .assembly import matvec, matvec_update, sub_coupling
 
 
 @njit(inline="always")
@@ -60,6 +60,24 @@ def project(y, ctype, cnorm):
             d = y[i, 0] * cnorm[i, 0] + y[i, 1] * cnorm[i, 1]
             y[i, 0] -= d * cnorm[i, 0]
             y[i, 1] -= d * cnorm[i, 1]
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def project_dot(q, p, ctype, cnorm):
+    """:func:`project` on q, fused with the dot product ``p . q`` of the projected q (rows in
+    order, as the separate passes take them); returns ``p . q``."""
+    pq = 0.0
+    for i in range(q.shape[0]):
+        t = ctype[i]
+        if t == FULLY_FIXED:
+            q[i, 0] = 0.0
+            q[i, 1] = 0.0
+        elif t != UNCONSTRAINED:
+            d = q[i, 0] * cnorm[i, 0] + q[i, 1] * cnorm[i, 1]
+            q[i, 0] -= d * cnorm[i, 0]
+            q[i, 1] -= d * cnorm[i, 1]
+        pq += p[i, 0] * q[i, 0] + p[i, 1] * q[i, 1]
+    return pq
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
@@ -291,13 +309,14 @@ def pcg_pairs(diag, off, elements, pairs, pblk, order, n_act, ctype, cnorm, b, x
     for i in range(n):
         p[i, 0] = z[i, 0]
         p[i, 1] = z[i, 1]
+    beta = 0.0
     for it in range(1, max_iter + 1):
-        matvec(diag, off, elements, p, q)
+        if it == 1:
+            matvec(diag, off, elements, p, q)
+        else:  # p = z + beta p (the previous iteration's beta), then q = A p
+            matvec_update(diag, off, elements, z, beta, p, q)
         _pair_matvec(pairs, pblk, order, n_act, p, q)
-        project(q, ctype, cnorm)
-        pq = 0.0
-        for i in range(n):
-            pq += p[i, 0] * q[i, 0] + p[i, 1] * q[i, 1]
+        pq = project_dot(q, p, ctype, cnorm)
         if not pq > 0.0:
             return -1, np.sqrt(rnorm2 / bnorm2)
         alpha = rz / pq
@@ -307,7 +326,4 @@ def pcg_pairs(diag, off, elements, pairs, pblk, order, n_act, ctype, cnorm, b, x
         rz_new += _pair_sweeps(dinv, pairs, pblk, order, n_act, r, z)
         beta = rz_new / rz
         rz = rz_new
-        for i in range(n):
-            p[i, 0] = z[i, 0] + beta * p[i, 0]
-            p[i, 1] = z[i, 1] + beta * p[i, 1]
     return -1, np.sqrt(rnorm2 / bnorm2)
