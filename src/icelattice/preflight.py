@@ -40,17 +40,17 @@ from typing import Mapping
 from .config import ConfigError
 
 #: CPU time per time step = fixed cost + ns per node x nodes x (nodes / N_REF_NODES)^(p - 1).
-#: Node cost: benchmarks/README.md, re-measurement of 2026-12-13 08:18 (commit
-#: b5d1377), full ``icelattice run --velocity 0.1 --seed 1`` on the paper sheet
-#: (3,321 nodes, 26,065 steps): HHT runtime_s 15.8 s = 606 us/step, explicit
-#: 4.82 s = 185 us/step; minus the fixed cost, per node: HHT 172 ns, explicit 47 ns.
-#: Fixed cost per step (dispatch, books, contact bookkeeping): measured for this
-#: module on 36- and 300-node sheets (thread CPU time, min of 3, 2026-12-16): HHT 43 and
-#: 100 us/step, explicit 34 and 63 us/step -> intercepts 35 and 30 us. hht-newton has no
-#: benchmark figure: taken as 2 x HHT (two to three solves per step at the default
-#: newton_tol; the trade-off study's wall times put it at 1.5-3 x HHT).
-NS_PER_NODE_STEP = {"hht": 172.0, "explicit": 47.0, "hht-newton": 344.0}
-US_PER_STEP = {"hht": 35.0, "explicit": 30.0, "hht-newton": 70.0}
+#: Measured with the compiled time loops by ``benchmarks/bench_preflight.py --repeats 3``
+#: (2026-12-16 18:02, quiet machine, thread CPU time, min of 3 interleaved; commit b9c4bb1's
+#: code): the paper run at 0.1 m/s on the paper sheet (3,321 nodes, 26,065 steps) HHT
+#: 534.0 us/step, explicit 116.0 us/step; the fixed cost from 36- and ~300-node sheets
+#: (HHT 8.4 and 54.0 us/step, explicit 2.9 and 12.9) -> intercepts 2.2 and 1.6 us; per node
+#: HHT 160 ns, explicit 34.5 ns. (Before the compiled loops: HHT 606 us/step = 35 us + 172
+#: ns/node, explicit 185 us/step = 30 us + 47 ns/node.) hht-newton: 3 x HHT, the ratio of
+#: ``bench_compare.py --integrators hht,hht-newton`` on the paper scene (537.7 and 1,607.2
+#: us/step, benchmarks/README.md "Issue 9 target 2 for HHT").
+NS_PER_NODE_STEP = {"hht": 160.0, "explicit": 34.5, "hht-newton": 480.0}
+US_PER_STEP = {"hht": 2.2, "explicit": 1.6, "hht-newton": 6.6}
 #: Node count of the calibration run above.
 N_REF_NODES = 3321
 #: Exponent of time/step ~ N^p (benchmarks/README.md, bench_scaling, cpu, all sizes).
