@@ -63,6 +63,18 @@ def test_the_fingerprint_follows_kernel_modules_only(tmp_path):
     assert cl.fingerprint(pkg) != fp
 
 
+def test_modules_a_kernel_module_imports_count_and_comments_do_not(tmp_path):
+    pkg = _package(tmp_path, 1.0)
+    (pkg / "codes.py").write_text("FIXED = 2  # a global numba freezes into the kernel\n")
+    (pkg / "c.py").write_text("from numba import njit\nfrom .codes import (\n    FIXED,\n)\n\n"
+                              "@njit(cache=True)\ndef fixed():\n    return FIXED\n")
+    (pkg / "cli.py").write_text("def main():\n    from .b import caller  # runs in Python\n")
+    assert [p.name for p in cl.kernel_sources(pkg)] == ["a.py", "b.py", "c.py", "codes.py"]
+    fp = cl.fingerprint(pkg)
+    (pkg / "codes.py").write_text("FIXED = 3\n")
+    assert cl.fingerprint(pkg) != fp
+
+
 def test_child_processes_arrive_at_the_same_folder(tmp_path):
     pkg = _package(tmp_path, 1.0)
     parent = {"NUMBA_CACHE_DIR": str(tmp_path / "base")}

@@ -7,15 +7,16 @@ compiled time loops call the force, contact and solver kernels of six modules) c
 their machine code in its cache entry: after an edit of, say, ``forces.py`` alone, numba
 would load the old loop, with the old forces, without a word (numba 0.58-0.60; the test
 ``tests/test_numba_cache.py`` shows it on a two-module package). So the cache is keyed by
-the sources of every module of the package that uses numba: :func:`configure` points
+the sources of every module of the package that defines kernels, and of the package modules
+those import (:func:`kernel_sources`): :func:`configure` points
 ``NUMBA_CACHE_DIR`` at ``<base>/<fingerprint>`` before numba is imported, ``base`` being
 the user's ``NUMBA_CACHE_DIR`` if set, else ``__pycache__/numba`` next to the package (as
 numba's own default, beside the sources), else ``~/.cache/icelattice/numba`` where the
 package folder is read-only. Processes started from this one (Snakemake jobs, tests'
 subprocesses) inherit the setting and arrive at the same folder.
 
-Editing a module without numba code (the command line, the workflow helpers, plots) keeps
-the cache. Editing a kernel module recompiles every kernel once, in the first process that
+Editing a module that no kernel module imports (the command line, the workflow helpers,
+plots, the pre-flight) keeps the cache. Editing a kernel module recompiles every kernel once, in the first process that
 calls it. Folders of other fingerprints are removed after a day unused, keeping the last
 four.
 """
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import shutil
 import sys
 import time
@@ -38,23 +40,57 @@ KEEP_OTHERS = 4
 MAX_AGE_S = 86400.0
 
 
-def kernel_sources(package_dir: Path) -> list[Path]:
-    """The package's modules that use numba (their text mentions ``numba``), sorted."""
-    out = []
-    for p in sorted(package_dir.rglob("*.py")):
-        if "__pycache__" in p.parts:
-            continue
-        try:
-            if b"numba" in p.read_bytes():
-                out.append(p)
-        except OSError:
-            continue
+#: A module that defines kernels.
+_KERNEL = re.compile(rb"^\s*@(?:numba\.)?(?:njit|jit|vectorize|guvectorize)\b", re.M)
+#: A module-level relative import: ``from .x.y import a, b`` (dots, module, names).
+_IMPORT = re.compile(rb"^from (\.+)([\w.]*) import \(?([\w, ]*)", re.M)
+
+
+def _package_imports(path: Path, text: bytes) -> set[Path]:
+    """The package's module files that the module at ``path`` imports at module level."""
+    out = set()
+    for dots, module, names in _IMPORT.findall(text):
+        base = path.parent
+        for _ in range(len(dots) - 1):
+            base = base.parent
+        target = base.joinpath(*module.decode().split(".")) if module else base
+        cands = [target.with_suffix(".py"), target / "__init__.py"]
+        # "from . import x" / "from .pkg import x": x may be a module
+        cands += [target / f"{n.split()[0]}.py" for n in names.decode().split(",") if n.strip()]
+        out.update(c for c in cands if c.is_file())
     return out
+
+
+def kernel_sources(package_dir: Path) -> list[Path]:
+    """The package's modules whose code can end up in a compiled kernel, sorted: those that
+    define kernels (``@njit`` ...) and the package modules they import at module level,
+    transitively (numba inlines the kernels a kernel calls and freezes the globals it reads,
+    such as the constraint codes of ``constants`` or the ``FASTMATH`` flags, into its
+    machine code). Imports inside functions are not followed: those modules' code runs in
+    Python."""
+    package_dir = package_dir.resolve()
+    texts = {}
+    for p in package_dir.rglob("*.py"):
+        if "__pycache__" not in p.parts:
+            try:
+                texts[p] = p.read_bytes()
+            except OSError:
+                continue
+    todo = [p for p, t in texts.items() if _KERNEL.search(t)]
+    seen = set(todo)
+    while todo:
+        p = todo.pop()
+        for q in _package_imports(p, texts[p]):
+            if q not in seen and q in texts:
+                seen.add(q)
+                todo.append(q)
+    return sorted(seen)
 
 
 def fingerprint(package_dir: Path) -> str:
     """16 hex digits of the SHA-256 over the relative paths and contents of
     :func:`kernel_sources`."""
+    package_dir = package_dir.resolve()
     h = hashlib.sha256()
     for p in kernel_sources(package_dir):
         h.update(p.relative_to(package_dir).as_posix().encode())
