@@ -6,9 +6,10 @@ keeps the initial energy ``e0`` (J) and checks after every step that the run is
 finite and creates no more energy than ``solver.energy_tolerance`` of the energy put
 in (:func:`residual_reason`, :func:`mechanical_reason` word the stop). The
 arithmetic is that of the loop it came from, term by term in the same order, so a
-run gives the same bits; the compiled explicit loop
-(:mod:`icelattice.integrators.explicit_loop`) keeps the same books inside numba and
-is seeded from :meth:`EnergyBooks.compiled_books`.
+run gives the same bits; the compiled loops
+(:mod:`icelattice.integrators.explicit_loop`, :mod:`icelattice.integrators.hht_loop`,
+their shared books in :mod:`icelattice.integrators.loop_parts`) keep the same books
+inside numba and are seeded from :meth:`EnergyBooks.compiled_books`.
 """
 from __future__ import annotations
 
@@ -87,7 +88,7 @@ class EnergyBooks:
         self.u_max, self.w_max = 0.0, 0.0  # max |u| (m), |w| (m/s) of a mounted structure
 
     def compiled_books(self):
-        """The books' state as the compiled explicit loop takes it (it copies the
+        """The books' state as the compiled loops take it (they copy the
         accumulators and updates ``x_old``/``reaction_old`` in place)."""
         return dict(acc=dict(damp=self.damp, fric=self.fric, frac=self.frac,
                              impact=self.impact, work=self.work),

@@ -6,8 +6,8 @@ steps, columns :data:`HISTORY_COLUMNS`), the snapshots ``(step, t, x)`` (x (N, 2
 at ``solver.n_snapshots`` evenly spaced steps plus the configuration at the peak
 force, and the LAMMPS-style log (a header, a thermo line every ``n_steps // 20``
 steps). The Python loop calls :meth:`Recorder.on_peak` and :meth:`Recorder.on_step`
-after each step; the compiled explicit loop writes history rows and the peak itself
-and shares :meth:`Recorder.snapshot_due`, :meth:`Recorder.thermo_due` and
+after each step; the compiled loops (explicit, HHT) write history rows and the peak
+themselves and share :meth:`Recorder.snapshot_due`, :meth:`Recorder.thermo_due` and
 :func:`thermo_line`.
 """
 from __future__ import annotations
