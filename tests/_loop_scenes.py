@@ -12,6 +12,8 @@ import pandas as pd
 
 from icelattice.config import resolve_config
 from icelattice.contact.lips import LipContacts
+from icelattice.sampling import sample_sheet
+from icelattice.scene import build_scene
 from icelattice.simulate import simulate
 
 from test_contact import block_scene
@@ -86,6 +88,28 @@ def friction_cfg(structure, integrator):
                                "loading.end_time_s=0.4", "contact.mu_structure=0.3",
                                f"solver.integrator={integrator}", "solver.record_every=1",
                                "solver.n_snapshots=2", *structure])
+
+
+def check_impact(integrator):
+    """The impact across a gap (:func:`impact_cfg`) through both loops: same bits, and the
+    impact and the contact happen."""
+    cfg = impact_cfg(integrator)
+    sheet = sample_sheet(cfg, 1)
+    ref, new = both(lambda: build_scene(cfg, sheet, 1.0))
+    assert_same(ref, new)
+    assert ref.history["impact_dissipated_J"].iloc[-1] > 0.0
+    assert ref.history["n_contacts"].max() > 0
+
+
+def check_structure_friction(structure, integrator):
+    """:func:`friction_cfg` through both loops: same bits, and friction acts."""
+    cfg = friction_cfg(structure, integrator)
+    sheet = sample_sheet(cfg, np.random.default_rng(0))
+    ref, new = both(lambda: build_scene(cfg, sheet, 0.5))
+    assert_same(ref, new)
+    h = ref.history
+    assert (h["friction_dissipated_J"].diff().abs() > 0).sum() > 20  # friction acts
+    assert h["n_contacts"].max() > 0 and h["force_tangential_N"].abs().max() > 0.0
 
 
 def applied_force_scene(integrator, alpha=0.0):

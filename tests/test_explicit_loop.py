@@ -36,7 +36,8 @@ from icelattice.scene import build_scene
 from icelattice.simulate import simulate
 
 from _loop_scenes import (INCLINED, INDENTER, applied_force_scene, assert_same, both,
-                          friction_cfg, impact_cfg, sheet_cfg, small_lip_lists)
+                          check_impact, check_structure_friction,
+                          sheet_cfg, small_lip_lists)
 
 SHEET_CFG = sheet_cfg("explicit")
 
@@ -94,26 +95,13 @@ def test_many_reentries_match_one_call(breaking_sheet):
     assert new.snapshots["snapshot"].nunique() > 60
 
 
-IMPACT_CFG = impact_cfg("explicit")
-
-
 def test_impact_across_a_gap_with_the_sheet_moving_is_bit_identical():
-    sheet = sample_sheet(IMPACT_CFG, 1)
-    ref, new = both(lambda: build_scene(IMPACT_CFG, sheet, 1.0))
-    assert_same(ref, new)
-    assert ref.history["impact_dissipated_J"].iloc[-1] > 0.0
-    assert ref.history["n_contacts"].max() > 0
+    check_impact("explicit")
 
 
 @pytest.mark.parametrize("structure", [INCLINED, INDENTER], ids=["inclined", "indenter"])
 def test_structure_friction_is_bit_identical(structure):
-    cfg = friction_cfg(structure, "explicit")
-    sheet = sample_sheet(cfg, np.random.default_rng(0))
-    ref, new = both(lambda: build_scene(cfg, sheet, 0.5))
-    assert_same(ref, new)
-    h = ref.history
-    assert (h["friction_dissipated_J"].diff().abs() > 0).sum() > 20  # friction acts
-    assert h["n_contacts"].max() > 0 and h["force_tangential_N"].abs().max() > 0.0
+    check_structure_friction(structure, "explicit")
 
 
 def test_applied_forces_without_contact_or_lips_are_bit_identical():

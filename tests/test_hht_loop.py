@@ -35,6 +35,7 @@ from icelattice.scene import build_scene
 from icelattice.simulate import SimulationDiverged, simulate
 
 from _loop_scenes import (INCLINED, INDENTER, applied_force_scene, assert_same, both,
+                          check_impact, check_structure_friction,
                           friction_cfg, impact_cfg, on_spring, sheet_cfg, small_lip_lists)
 
 SHEET_CFG = sheet_cfg("hht")
@@ -81,23 +82,12 @@ def test_many_reentries_match_few(breaking_sheet):
 
 
 def test_impact_across_a_gap_with_the_sheet_moving_is_bit_identical():
-    cfg = impact_cfg("hht")
-    sheet = sample_sheet(cfg, 1)
-    ref, new = both(lambda: build_scene(cfg, sheet, 1.0))
-    assert_same(ref, new)
-    assert ref.history["impact_dissipated_J"].iloc[-1] > 0.0
-    assert ref.history["n_contacts"].max() > 0
+    check_impact("hht")
 
 
 @pytest.mark.parametrize("structure", [INCLINED, INDENTER], ids=["inclined", "indenter"])
 def test_structure_friction_is_bit_identical(structure):
-    cfg = friction_cfg(structure, "hht")
-    sheet = sample_sheet(cfg, np.random.default_rng(0))
-    ref, new = both(lambda: build_scene(cfg, sheet, 0.5))
-    assert_same(ref, new)
-    h = ref.history
-    assert (h["friction_dissipated_J"].diff().abs() > 0).sum() > 20  # friction acts
-    assert h["n_contacts"].max() > 0 and h["force_tangential_N"].abs().max() > 0.0
+    check_structure_friction(structure, "hht")
 
 
 @pytest.mark.parametrize("alpha", [0.0, 1.0 / 3.0], ids=["alpha0", "alpha1/3"])
