@@ -224,6 +224,22 @@ def candidate_accel(f, mass, cand, n_cand, state, seg, normals, a):
 
 
 @njit(cache=True)
+def body_accel_after_contact(f, mass, cand, n_cand, state, seg, normals, f_fric, mu, m_s, k_s,
+                             c_s, qs, a):
+    """Explicit scheme after a contact update that changed the contact sets
+    (``Explicit.after_contact``): the candidates' ``a = f/m`` with their new constraints
+    (:func:`candidate_accel`), then A and the contact nodes' constrained components of the
+    new body (:func:`body_accel`), loaded by the x-sum of the structure friction ``f_fric``
+    (N, 2) over the now slipping candidates (:func:`friction_x`; 0 without candidates or
+    with ``mu`` = 0, as ``StructureFriction.x_component``). Returns A (m/s^2)."""
+    candidate_accel(f, mass, cand, n_cand, state, seg, normals, a)
+    fx = 0.0
+    if n_cand and mu != 0.0:
+        fx = friction_x(cand, n_cand, state, f_fric)
+    return body_accel(f, mass, cand, n_cand, state, seg, normals, fx, m_s, k_s, c_s, qs, a)
+
+
+@njit(cache=True)
 def set_body_components(cand, n_cand, state, seg, normals, value, y):
     """Constrained components of the contact nodes' rows of y (N, 2) := value c_i (y is a
     velocity or an acceleration of the structure along x: stick (value, 0), slip

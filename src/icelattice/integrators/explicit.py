@@ -224,10 +224,8 @@ class Explicit:
     def compiled_loop(self, s, terms, books):
         """The compiled time loop of this run
         (:class:`~icelattice.integrators.explicit_loop.ExplicitLoop`, see there for
-        ``books``), or None where it does not apply (a spring-mounted structure: the
-        Python loop of :func:`icelattice.simulate.simulate` runs it)."""
-        if self.cons.mount is not None:
-            return None
+        ``books``), rigid or spring-mounted structure (:meth:`_step_spring` and
+        :meth:`after_contact` inside the loop)."""
         from .explicit_loop import ExplicitLoop
 
         return ExplicitLoop(self, s, terms, books)

@@ -49,20 +49,23 @@ from numba import njit
 
 from ..constants import FULLY_FIXED
 from ..contact import lips as cl
+from ..contact import mount as cmount
 from ..contact import structure as cs
 from ..forces import element_forces
-from .kernels import constrained_accel
+from .kernels import (add_into, axpby, constrained_accel, explicit_accel, max_displacement2,
+                      step_books)
 
 from .loop_parts import (  # noqa: F401  (the codes and the state layout, shared)
     CG_FAILED, F_CUTOFF, F_DAMP, F_DAMP_W, F_E_IN, F_FNORM, F_FRAC, F_FRIC, F_IMPACT, F_KE,
     F_MAX_PEN, F_MECH, F_PEAK, F_PEAK_T, F_RESID, F_STRAIN, F_T, F_WORK, FS_NAMES,
     I_L_ACTIVE, I_L_BUILDS, I_L_DIRTY, I_L_LOCAL, I_L_NCAND, I_L_NPAIRS, I_L_PENDING,
     I_L_SINCE, I_N_BREAKS, I_N_BROKEN, I_N_CAND, I_N_LIP, I_PEAK_STEP, I_ROW, I_STEP,
-    MECHANICAL, N_FPAR, N_FS, N_IPAR, N_IST, NON_FINITE, P_C_LIP, P_CAND_THR, P_D_FREE,
-    P_DEPTH, P_DT, P_E0, P_FLOOR, P_HALF_DT, P_K_LIP, P_LIP_FACTOR, P_LIP_SKIN, P_LIP_THR,
-    P_MARGIN, P_MU_ICE, P_MU_S, P_TOL, P_X_EDGE0, Q_APPLIED, Q_CONTACT, Q_FULL_EVERY,
-    Q_LIPS, Q_N_STEPS, Q_REC_EVERY, REACHED, RESIDUAL, end_of_step, log_breaks,
-    CompiledLoop, maintain_lips, numpy_sum)
+    MECHANICAL, N_FPAR, N_FS, N_IPAR, N_IST, NON_FINITE, P_C_LIP, P_C_S, P_CAND_THR,
+    P_D_FREE, P_DEPTH, P_DT, P_E0, P_FLOOR, P_HALF_DT, P_K_LIP, P_K_S, P_LIP_FACTOR,
+    P_LIP_SKIN, P_LIP_THR, P_M_S, P_MARGIN, P_MU_ICE, P_MU_S, P_TOL, P_X_EDGE0, Q_APPLIED,
+    Q_CONTACT, Q_FULL_EVERY, Q_LIPS, Q_MOUNT, Q_N_STEPS, Q_REC_EVERY, REACHED, RESIDUAL,
+    end_of_step, log_breaks, CompiledLoop, maintain_lips, mount_contacts, numpy_sum,
+    step_tail)
 
 
 @njit(cache=True)
@@ -77,7 +80,7 @@ def run_steps(stop_step,
               is_cand, lcand, lx_ref, contact_len, adj_ptr, adj, pairs, pair_d, known, is_new,
               new_nodes, both_a, both_b, brk_idx,
               x_old, reaction_old, peak_x, hist, brk_step, brk_t, brk_e, brk_mid,
-              fpar, ipar, fs, ist):
+              fpar, ipar, fs, ist, mq, mbooks, segments0):
     """Advance the run from step ``ist[I_STEP]`` to ``stop_step`` (or a divergence).
 
     Arrays as in :class:`~icelattice.model.Model`, :class:`~icelattice.model.State` and
@@ -86,8 +89,10 @@ def run_steps(stop_step,
     ``both_b``, ``brk_idx`` (E,) int64, ``edge_buf`` (n_pushed,), ``sum_stack``,
     ``sum_vals`` (see :func:`numpy_sum`); the history ``hist``
     (rows, 24) and the break log ``brk_*`` (E rows) filled from ``ist[I_ROW]``,
-    ``ist[I_N_BREAKS]`` on. Returns ``(code, pairs, pair_d)``: one of the codes above,
-    and the lip list (new arrays if it grew).
+    ``ist[I_N_BREAKS]`` on; with ``ipar[Q_MOUNT]`` a spring-mounted structure
+    (:class:`~icelattice.contact.mount.MountState`'s ``q``, ``books``, ``segments0``; not
+    read otherwise). Returns ``(code, pairs, pair_d)``: one of the codes above, and the lip
+    list (new arrays if it grew).
     """
     dt = fpar[P_DT]
     half_dt = fpar[P_HALF_DT]
@@ -95,6 +100,9 @@ def run_steps(stop_step,
     contact_on = ipar[Q_CONTACT] != 0
     lips_on = ipar[Q_LIPS] != 0
     has_applied = ipar[Q_APPLIED] != 0
+    mount_on = ipar[Q_MOUNT] != 0
+    # with a mount, close_step_mount does the closing pass over the nodes instead
+    n_fused = 0 if mount_on else x.shape[0]
     n_steps = ipar[Q_N_STEPS]
     rec_every = ipar[Q_REC_EVERY]
     n_nodes = x.shape[0]
@@ -126,6 +134,8 @@ def run_steps(stop_step,
             cs.constraint_arrays(cand, n_cand, cstate, cseg, normals, ctype, cnorm)
             for q in range(n_pushed):
                 ctype[pushed_idx[q]] = FULLY_FIXED
+        if mount_on:  # the structure's drift, its segments moved (Explicit._step_spring)
+            cmount.verlet_drift(mq, dt, segments, segments0)
         t = fs[F_T] + dt
         fs[F_T] = t
         # structure friction of x_n (lagged multipliers)
@@ -171,7 +181,7 @@ def run_steps(stop_step,
         work = 0.0
         fric = 0.0
         moved2 = 0.0
-        for i in range(n_nodes):
+        for i in range(n_fused):
             f0 = f[i, 0]
             f1 = f[i, 1]
             s0 = friction_state[i, 0]
@@ -249,20 +259,114 @@ def run_steps(stop_step,
                 d2 = dx * dx + dy * dy
                 if d2 > moved2:
                     moved2 = d2
+        if mount_on:
+            work, fric = close_step_mount(x, vh, v, a, f, mass, ctype, cnorm, cand, n_cand,
+                                          cstate, cseg, normals, f_fric, f_broken, has_broken,
+                                          friction_state, friction_applied, f_applied,
+                                          has_applied, x_old, reaction_old, pushed, mq, mbooks,
+                                          fpar)
+            moved2 = max_displacement2(x, cand_x_ref) if contact_on else 0.0
         # -- energy books of the step ---------------------------------------------------
         fs[F_DAMP] += damping_w * dt
         fs[F_FRAC] += fe
         fs[F_WORK] += work
         fs[F_FRIC] += fric
         # -- structure contact, peak, stops, history row ---------------------------------
-        code = end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate,
-                           cseg, slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep,
-                           cand_merged, contact_out, x_old, peak_x, moved2, strain, 0.0,
-                           pushed_idx, edge_buf, sum_stack, sum_vals, hist, fpar, ipar, fs,
-                           ist)
+        if mount_on:
+            code = end_of_step_mount_explicit(
+                step, t, x, v, a, f, mass, movable, segments, normals, cstate, cseg,
+                slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep, cand_merged,
+                contact_out, x_old, peak_x, moved2, strain, f_fric, pushed_idx, edge_buf,
+                sum_stack, sum_vals, hist, mq, mbooks, fpar, ipar, fs, ist)
+        else:
+            code = end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate,
+                               cseg, slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep,
+                               cand_merged, contact_out, x_old, peak_x, moved2, strain, 0.0,
+                               pushed_idx, edge_buf, sum_stack, sum_vals, hist, fpar, ipar,
+                               fs, ist)
         if code != REACHED:
             return code, pairs, pair_d
     return REACHED, pairs, pair_d
+
+
+@njit(cache=True)
+def close_step_mount(x, vh, v, a, f, mass, ctype, cnorm, cand, n_cand, cstate, cseg, normals,
+                     f_fric, f_broken, has_broken, friction_state, friction_applied, f_applied,
+                     has_applied, x_old, reaction_old, pushed, mq, mbooks, fpar):
+    """The explicit step with a spring-mounted structure after the element and lip forces
+    at (x_{n+1}, v_{n+1/2}), as :meth:`Explicit._step_spring
+    <icelattice.integrators.explicit.Explicit._step_spring>` and ``EnergyBooks.on_step``
+    do it (the same kernels in the same order): the rest of the force (the lagged structure
+    friction ``f_fric``, the applied forces), the friction applied over the step, the
+    accelerations of the structure and its contact nodes as one body
+    (:func:`icelattice.contact.mount.body_accel`, loaded by the friction's x-sum), the
+    closing half-kick and the structure's (:func:`~icelattice.contact.mount.verlet_close`:
+    w, its dashpot and friction books). Elements that broke at x_{n+1} act in the kick; the
+    accelerations are then redone without them. ``n_cand`` the candidates of the step's
+    constraints; ``mq``, ``mbooks`` MountState.q, books; M, K, C in ``fpar``. Returns the
+    step's (work J, friction J) of :func:`~icelattice.integrators.kernels.step_books`
+    (``x_old``, ``reaction_old`` updated)."""
+    dt = fpar[P_DT]
+    mu_s = fpar[P_MU_S]
+    m_s = fpar[P_M_S]
+    k_s = fpar[P_K_S]
+    c_s = fpar[P_C_S]
+    # ForceField.forces' last parts: StructureFriction.forces, AppliedForces.forces
+    fric_on = n_cand != 0 and mu_s > 0.0
+    if fric_on or has_applied:
+        for i in range(x.shape[0]):
+            for d in range(2):
+                if fric_on:
+                    f[i, d] += f_fric[i, d]
+                    friction_state[i, d] += f_fric[i, d]
+                if has_applied:
+                    f[i, d] += f_applied[i, d]
+    axpby(0.5, friction_applied, 0.5, friction_state, friction_applied)
+    # StructureFriction.x_component
+    fx = 0.0
+    if n_cand and mu_s != 0.0:
+        fx = cmount.friction_x(cand, n_cand, cstate, f_fric)
+    if has_broken:
+        add_into(f, f_broken)
+    explicit_accel(f, mass, ctype, cnorm, a)
+    cmount.body_accel(f, mass, cand, n_cand, cstate, cseg, normals, fx, m_s, k_s, c_s, mq, a)
+    axpby(1.0, vh, fpar[P_HALF_DT], a, v)
+    cmount.verlet_close(mq, mbooks, c_s, dt, fx)
+    if has_broken:
+        for i in range(x.shape[0]):
+            f[i, 0] -= f_broken[i, 0]
+            f[i, 1] -= f_broken[i, 1]
+        explicit_accel(f, mass, ctype, cnorm, a)
+        cmount.body_accel(f, mass, cand, n_cand, cstate, cseg, normals, fx, m_s, k_s, c_s,
+                          mq, a)
+    return step_books(x, x_old, f, reaction_old, pushed, friction_applied, f_broken,
+                      has_broken, f_applied, has_applied)
+
+
+@njit(cache=True)
+def end_of_step_mount_explicit(step, t, x, v, a, f, mass, movable, segments, normals, cstate,
+                               cseg, slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep,
+                               cand_merged, contact_out, x_old, peak_x, moved2, strain, f_fric,
+                               pushed_idx, edge_buf, sum_stack, sum_vals, hist, mq, mbooks,
+                               fpar, ipar, fs, ist):
+    """The end of an explicit step with a spring-mounted structure: the candidate refresh
+    and the contact update against the moving structure
+    (:func:`~icelattice.integrators.loop_parts.mount_contacts`, as in the HHT loop's
+    ``end_of_step_mount``); if the contact sets changed, the candidates' accelerations and
+    the body's A of the new sets (``Explicit.after_contact``:
+    :func:`icelattice.contact.mount.body_accel_after_contact`); then the books, the stops
+    and the history row with the structure's energies and columns
+    (:func:`~icelattice.integrators.loop_parts.step_tail`, no solver iterations).
+    Returns REACHED, NON_FINITE, RESIDUAL or MECHANICAL."""
+    changes = mount_contacts(x, v, a, f, mass, movable, segments, normals, cstate, cseg,
+                             slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep,
+                             cand_merged, contact_out, moved2, mq, fpar, ipar, fs, ist)
+    if changes:
+        cmount.body_accel_after_contact(f, mass, cand, ist[I_N_CAND], cstate, cseg, normals,
+                                        f_fric, fpar[P_MU_S], fpar[P_M_S], fpar[P_K_S],
+                                        fpar[P_C_S], mq, a)
+    return step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, 0.0, pushed_idx,
+                     edge_buf, sum_stack, sum_vals, hist, fpar, ipar, fs, ist, True, mq, mbooks)
 
 
 class ExplicitLoop(CompiledLoop):
@@ -301,12 +405,13 @@ class ExplicitLoop(CompiledLoop):
         self._book_args = (books["x_old"], books["reaction_old"], books["peak_x"], self.hist,
                            self.brk_step, self.brk_t, self.brk_e, self.brk_mid,
                            self.fpar, self.ipar, self.fs, self.ist)
+        self._mount_args = self._setup_mount()
 
     def advance(self, stop_step: int) -> int:
         """Run steps until ``stop_step`` is done or the run diverged; returns the code
         (REACHED, NON_FINITE, RESIDUAL, MECHANICAL) and writes the state back."""
         code, self.pairs, self.pair_d = run_steps(
             stop_step, *self._args, *self._lip_args, self.pairs, self.pair_d,
-            *self._lip_args2, *self._book_args)
+            *self._lip_args2, *self._book_args, *self._mount_args)
         self.write_back()
         return int(code)

@@ -50,8 +50,8 @@ P_TOL, P_FLOOR, P_E0, P_X_EDGE0 = 13, 14, 15, 16
 # (dt, dt^2 (1 - 2 beta)/2) and dt (1 - gamma), the CG tolerance
 P_ALPHA, P_BETA, P_GAMMA, P_A_K, P_A_C, P_CX0, P_CX1, P_CV, P_CG_TOL = (
     17, 18, 19, 20, 21, 22, 23, 24, 25)
-# a spring-mounted structure (HHT): M (kg), K (N/m), C (N s/m), its diagonal of the step's
-# system M + (1 - alpha)(beta dt^2 K + gamma dt C) (kg)
+# a spring-mounted structure (both loops): M (kg), K (N/m), C (N s/m); HHT: its diagonal of
+# the step's system M + (1 - alpha)(beta dt^2 K + gamma dt C) (kg)
 P_M_S, P_K_S, P_C_S, P_S_SS = 26, 27, 28, 29
 # 2.0, read at run time as the exponent of the structure's energies u ** 2, w ** 2: the
 # Python books' ``** 2`` is libm's pow, which differs from u * u in the last bit for about
@@ -61,7 +61,7 @@ N_FPAR = 31
 # -- int parameters (ipar) --------------------------------------------------------------
 Q_CONTACT, Q_LIPS, Q_APPLIED, Q_N_STEPS, Q_REC_EVERY, Q_FULL_EVERY = 0, 1, 2, 3, 4, 5
 Q_CG_MAX = 6  # HHT: CG's iteration limit
-Q_MOUNT = 7  # 1: a spring-mounted structure (HHT loop)
+Q_MOUNT = 7  # 1: a spring-mounted structure
 N_IPAR = 8
 # -- float state (fs) -------------------------------------------------------------------
 F_T, F_DAMP, F_FRIC, F_FRAC, F_IMPACT, F_WORK = 0, 1, 2, 3, 4, 5
@@ -433,6 +433,24 @@ def end_of_step_mount(step, t, x, v, a, f, mass, movable, segments, normals, cst
     (:func:`icelattice.contact.mount.update_contacts_moving`: catches and stick transitions
     change its velocity and acceleration), then the books, stops and history row with the
     structure's energies and columns (``EnergyBooks.check``/``row``)."""
+    mount_contacts(x, v, a, f, mass, movable, segments, normals, cstate, cseg, slip_sign,
+                   lam_n, cand, cand_x_ref, cand_old, cand_keep, cand_merged, contact_out,
+                   moved2, mq, fpar, ipar, fs, ist)
+    return step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters,
+                     pushed_idx, edge_buf, sum_stack, sum_vals, hist, fpar, ipar, fs, ist,
+                     True, mq, mbooks)
+
+
+@njit(cache=True)
+def mount_contacts(x, v, a, f, mass, movable, segments, normals, cstate, cseg, slip_sign,
+                   lam_n, cand, cand_x_ref, cand_old, cand_keep, cand_merged, contact_out,
+                   moved2, mq, fpar, ipar, fs, ist):
+    """The structure contact of :func:`end_of_step_mount` (a spring-mounted structure,
+    ``mq`` = MountState.q): the candidate refresh of the relative motion
+    (``ConstraintSet.refresh_candidates``) and the contact update against the moving
+    structure (``ConstraintSet.update``), ``contact_out`` filled. Returns the number of
+    contact-state changes (``ConstraintSet.mount_changes``; 0 without candidates), which
+    the explicit loop's after-contact step reads."""
     if ipar[Q_CONTACT] == 0:
         ist[I_N_CAND] = 0
     else:
@@ -444,13 +462,10 @@ def end_of_step_mount(step, t, x, v, a, f, mass, movable, segments, normals, cst
     n_cand = ist[I_N_CAND]
     if not n_cand:
         contact_out[:] = 0.0
-    else:
-        cmount.update_contacts_moving(x, v, a, f, mass, cand, n_cand, cstate, cseg, slip_sign,
-                                      lam_n, segments, normals, fpar[P_MU_S], fpar[P_DEPTH],
-                                      fpar[P_M_S], mq, contact_out)
-    return step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters,
-                     pushed_idx, edge_buf, sum_stack, sum_vals, hist, fpar, ipar, fs, ist,
-                     True, mq, mbooks)
+        return 0
+    return cmount.update_contacts_moving(x, v, a, f, mass, cand, n_cand, cstate, cseg,
+                                         slip_sign, lam_n, segments, normals, fpar[P_MU_S],
+                                         fpar[P_DEPTH], fpar[P_M_S], mq, contact_out)
 
 
 @njit(cache=True)
@@ -647,13 +662,31 @@ class CompiledLoop:
         self._n_breaks_done = 0
         self.pushed_idx = np.flatnonzero(m.pushed).astype(np.int64)
 
+    def _setup_mount(self):
+        """A spring-mounted structure's parameters and scalars (``fpar[P_M_S]``,
+        ``[P_K_S]``, ``[P_C_S]``, ``[P_POW2]``, ``ipar[Q_MOUNT]``, ``fs[F_U_REF]``) from the
+        model's :class:`~icelattice.contact.mount.MountState`, and the arrays a loop takes,
+        ``(q, books, segments0)``, shared; with a rigid structure placeholder arrays of the
+        same types, which the loops do not read."""
+        ms = self.m.mount
+        if ms is None:
+            return np.zeros(5), np.zeros(4), np.zeros((0, 2, 2))
+        fpar = self.fpar
+        self.ipar[Q_MOUNT] = 1
+        fpar[P_M_S], fpar[P_K_S], fpar[P_C_S] = ms.mass_kg, ms.stiffness_N_m, ms.damping_N_s_m
+        fpar[P_POW2] = 2.0
+        self.fs[F_U_REF] = ms.u_ref
+        return ms.q, ms.books, ms.segments0
+
     def write_back(self):
         """The loop's scalars and lip list into the state, the model, its LipContacts,
-        the stepper's iteration count and the model's break list (``Model.breaks``: one
-        entry per step with breaks)."""
+        a spring-mounted structure's candidate reference u, the stepper's iteration count
+        and the model's break list (``Model.breaks``: one entry per step with breaks)."""
         m, lp, fs, ist = self.m, self.m.lips, self.fs, self.ist
         self.s.t = float(fs[F_T])
         m.n_cand = int(ist[I_N_CAND])
+        if m.mount is not None:
+            m.mount.u_ref = float(fs[F_U_REF])
         lp.pairs, lp.pair_d = self.pairs, self.pair_d
         lp.cutoff = float(fs[F_CUTOFF])
         lp.active = bool(ist[I_L_ACTIVE])
