@@ -14,7 +14,8 @@ warm-up round (numba cache):
   moves: ~1 mm at the paper's ~1 MN);
 - ``new spring python`` (with ``--python-loop``): the same spring-mounted run through the
   Python loop (``simulate(compiled=False)``, the reference the compiled loops match bit
-  for bit), for the compiled loop's gain on a mounted structure.
+  for bit), for the compiled loop's gain on a mounted structure (both integrators: the
+  compiled explicit and HHT loops run a spring mount).
 
 Reported per variant and integrator: the stepping loop's thread-CPU time per step
 (``_benchutil.run_simulation``), min and median over the repetitions, solver iterations per
@@ -24,6 +25,7 @@ Targets (issue 11): new rigid / old rigid within noise, spring / rigid <= 1.2. W
 ``--python-loop`` also new spring python / new spring (the compiled loop's speed-up).
 
 Run:  python benchmarks/bench_mount.py --old-src DIR [--repeats 3] [--end-time 0.5]
+      [--integrators explicit,hht] [--python-loop]
 """
 from __future__ import annotations
 

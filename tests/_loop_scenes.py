@@ -77,6 +77,94 @@ def on_spring(cfg, mount=SOFT_MOUNT):
                                 f"structure.damping_ratio={z!r}"])
 
 
+def structure_moves(res, u_min):
+    """The run exercised the mount: the structure moved at least ``u_min`` (m) and rang
+    (its dashpot dissipated), with nodes in contact; the summary saw it."""
+    h = res.history
+    assert h["structure_displacement_m"].abs().max() > u_min
+    assert h["structure_damping_dissipated_J"].iloc[-1] > 0.0
+    assert h["n_contacts"].max() > 0
+    assert res.summary["structure_displacement_max_m"] > u_min
+
+
+def check_soft_mount_sheet(sheet, integrator, alpha=0.0):
+    """The breaking sheet (:func:`sheet_cfg`) on the soft mount through both loops: same
+    bits; the structure moves, elements break in many steps, lip pairs are in contact."""
+    cfg = on_spring(sheet_cfg(integrator, alpha=alpha))
+    ref, new = both(lambda: build_scene(cfg, sheet, 0.5))
+    assert_same(ref, new)
+    assert ref.status == "ok"
+    structure_moves(ref, 0.05)
+    assert ref.breaks["step"].nunique() > 10
+    assert ref.history["n_lip_contacts"].max() > 0
+
+
+def check_soft_mount_rounding(integrator):
+    """A sheet (seed 3, 0.4 s, the default alpha: hash9d's spring scene) over which the
+    Python books' ``u ** 2`` (libm's pow) and u * u differ in the last bit of the
+    structure's energies in some rows: the compiled rows round as the books do."""
+    cfg = on_spring(resolve_config({"sheet": {"length_m": 12.0, "width_m": 8.0},
+                                    "loading": {"end_time_s": 0.4},
+                                    "solver": {"record_every": 1, "n_snapshots": 0,
+                                               "integrator": integrator}}))
+    sheet = sample_sheet(cfg, 3)
+    ref, new = both(lambda: build_scene(cfg, sheet, 0.5))
+    assert_same(ref, new)
+    structure_moves(ref, 0.05)
+
+
+def check_soft_mount_reentries(sheet, integrator):
+    """The mount's scalars that live in the loop between calls (the candidates' reference
+    u; HHT: the structure's last acceleration for the warm start) survive ~80 re-entries:
+    a snapshot every ~3 steps, the history every 7 steps."""
+    cfg = resolve_config(on_spring(sheet_cfg(integrator)), ["solver.n_snapshots=80",
+                                                            "solver.record_every=7"])
+    ref, new = both(lambda: build_scene(cfg, sheet, 0.5), n_steps=300)
+    assert_same(ref, new)
+    assert new.snapshots["snapshot"].nunique() > 60
+
+
+def check_mount_impact(integrator):
+    """The moving sheet strikes the mounted structure across a gap (:func:`impact_cfg`),
+    mu = 0.3: catches are impulses with the structure and the nodes already in contact,
+    sticking and slipping. Same bits; the impact happens and the structure moves."""
+    cfg = on_spring(impact_cfg(integrator), (5.0e3, 2.0e6, 0.02))
+    sheet = sample_sheet(cfg, 1)
+    ref, new = both(lambda: build_scene(cfg, sheet, 1.0))
+    assert_same(ref, new)
+    assert ref.status == "ok"
+    assert ref.history["impact_dissipated_J"].iloc[-1] > 0.0
+    structure_moves(ref, 0.01)
+
+
+def check_mount_friction(integrator):
+    """mu = 0.3 on an inclined wall on the soft mount (:func:`friction_cfg`): the structure
+    friction has an x-component, which loads the structure (its x-sum in the structure's
+    equation and books). Same bits; friction acts and the structure moves."""
+    cfg = on_spring(friction_cfg(INCLINED, integrator))
+    sheet = sample_sheet(cfg, np.random.default_rng(0))
+    ref, new = both(lambda: build_scene(cfg, sheet, 0.5))
+    assert_same(ref, new)
+    h = ref.history
+    assert (h["friction_dissipated_J"].diff().abs() > 0).sum() > 20
+    assert h["force_tangential_N"].abs().max() > 0.0
+    structure_moves(ref, 0.01)
+
+
+def check_mount_started_moving(sheet, integrator):
+    """``simulate(mount0=(u0, w0))``: the structure starts 2 cm off and moving towards the
+    ice at 0.3 m/s, so it strikes the face early (and the integrator's initial A is not
+    zero). Same bits; the first row has the initial state."""
+    cfg = on_spring(sheet_cfg(integrator))
+    ref, new = both(lambda: build_scene(cfg, sheet, 0.5), n_steps=400, mount0=(0.02, -0.3))
+    assert_same(ref, new)
+    h = ref.history
+    assert h["structure_displacement_m"].iloc[0] == 0.02
+    assert h["structure_velocity_m_s"].iloc[0] == -0.3
+    assert h["structure_kinetic_J"].iloc[0] > 0.0 and h["structure_spring_J"].iloc[0] > 0.0
+    structure_moves(ref, 0.02)
+
+
 INCLINED = ["structure.kind=inclined", "structure.angle_deg=20", "structure.center_y_m=0"]
 INDENTER = ["structure.kind=indenter", "structure.width_m=3"]
 

@@ -14,7 +14,14 @@ must the log (its thermo table; the closing line has the runtime). Scenes:
   slipping nodes, catches, releases);
 - a block under applied forces (``scene.applied_force_N``), contact and lips off;
 - many re-entries (a snapshot every few steps) against a single call;
-- a run driven beyond the explicit limit: status, reason, history to the failure.
+- a run driven beyond the explicit limit: status, reason, history to the failure;
+- a spring-mounted structure (``structure.mount: spring``: velocity Verlet of the
+  structure and its contact nodes as one body, the contact against the moving structure,
+  the after-contact accelerations of changed sets), the checks of the HHT loop's tests:
+  the breaking sheet on a soft mount (also re-entering often), the impact across a gap
+  with mu = 0.3, an inclined wall with mu = 0.3 (friction with an x-component on the
+  structure), a mount started displaced and moving (``simulate(mount0=...)``), and the
+  energy-tolerance stop on the mount.
 
 And the pieces: ``numpy_sum`` gives ``np.sum``'s bits (the edge displacement is a numpy
 mean in the Python loop); which runs are compiled (``compiled=None``).
@@ -36,8 +43,10 @@ from icelattice.scene import build_scene
 from icelattice.simulate import simulate
 
 from _loop_scenes import (INCLINED, INDENTER, applied_force_scene, assert_same, both,
-                          check_impact, check_structure_friction,
-                          sheet_cfg, small_lip_lists)
+                          check_impact, check_mount_friction, check_mount_impact,
+                          check_mount_started_moving, check_soft_mount_reentries,
+                          check_soft_mount_rounding, check_soft_mount_sheet,
+                          check_structure_friction, on_spring, sheet_cfg, small_lip_lists)
 
 SHEET_CFG = sheet_cfg("explicit")
 
@@ -110,18 +119,24 @@ def test_applied_forces_without_contact_or_lips_are_bit_identical():
     assert ref.history["external_work_J"].abs().iloc[-1] > 0.0
 
 
-def test_diverging_run_stops_identically(breaking_sheet, monkeypatch):
-    """Beyond the explicit limit (bypassed): both loops stop at the same step with the same
-    status, reason and history up to the failure."""
-    limit = stable_time_step(breaking_sheet.positions_m, breaking_sheet.mass_kg,
-                             breaking_sheet.elements, breaking_sheet.k_N_m,
-                             breaking_sheet.c_N_s_m)
+def _beyond_the_limit(sheet, cfg, monkeypatch):
+    """A scene factory for ``cfg`` on ``sheet`` at twice the lattice's explicit limit, the
+    stepper's check bypassed (a spring mount's own, far larger limit still holds)."""
+    limit = stable_time_step(sheet.positions_m, sheet.mass_kg, sheet.elements, sheet.k_N_m,
+                             sheet.c_N_s_m)
     monkeypatch.setattr(simulate_module, "Explicit", functools.partial(Explicit, dt_limit=np.inf))
 
     def scene():
-        s = build_scene(SHEET_CFG, breaking_sheet, 0.5)
+        s = build_scene(cfg, sheet, 0.5)
         s.dt_s = 2.0 * limit
         return s
+    return scene
+
+
+def test_diverging_run_stops_identically(breaking_sheet, monkeypatch):
+    """Beyond the explicit limit (bypassed): both loops stop at the same step with the same
+    status, reason and history up to the failure."""
+    scene = _beyond_the_limit(breaking_sheet, SHEET_CFG, monkeypatch)
     ref, new = both(scene, raise_on_divergence=False)
     assert ref.status == "diverged" and "diverged at step" in ref.error
     assert_same(ref, new)
@@ -203,3 +218,65 @@ def test_progress_bar_ticks_do_not_change_the_run(breaking_sheet, monkeypatch):
     new = simulate(build_scene(SHEET_CFG, breaking_sheet, 0.5), compiled=True, progress=True)
     assert_same(ref, new)
     assert sum(ticks) == ref.summary["n_steps"] and len(ticks) > 1
+
+
+# -- a spring-mounted structure (the checks of _loop_scenes, shared with test_hht_loop) ------
+def test_breaking_sheet_on_a_soft_mount_is_bit_identical(breaking_sheet):
+    check_soft_mount_sheet(breaking_sheet, "explicit")
+
+
+def test_soft_mount_structure_energies_round_as_the_books():
+    check_soft_mount_rounding("explicit")
+
+
+def test_soft_mount_many_reentries_match_one_call(breaking_sheet):
+    check_soft_mount_reentries(breaking_sheet, "explicit")
+
+
+def test_impact_on_a_mount_across_a_gap_is_bit_identical():
+    check_mount_impact("explicit")
+
+
+def test_inclined_wall_on_a_mount_with_friction_is_bit_identical():
+    check_mount_friction("explicit")
+
+
+def test_mount_started_displaced_and_moving_is_bit_identical(breaking_sheet):
+    check_mount_started_moving(breaking_sheet, "explicit")
+
+
+def test_energy_tolerance_stop_on_a_mount_is_identical(breaking_sheet):
+    """The mount started moving (``mount0``, about 1.9 kJ in the structure) with
+    ``solver.energy_tolerance`` = 5e-4: the residual of the first contacts' steps stops the
+    run (its energy put in, e0, has the structure's energies) in the same step of both
+    loops, with nodes in contact on the moving structure; raised, the same
+    SimulationDiverged."""
+    def scene():
+        s = build_scene(on_spring(SHEET_CFG), breaking_sheet, 0.5)
+        s.energy_tolerance = 5e-4
+        return s
+    ref, new = both(scene, raise_on_divergence=False, mount0=(0.02, -0.3))
+    assert ref.status == "diverged" and "solver.energy_tolerance" in ref.error
+    h = ref.history
+    assert ref.summary["n_steps"] > 20 and h["n_contacts"].max() > 0
+    assert h["structure_displacement_m"].iloc[-1] < 0.015  # it moved towards the ice
+    assert_same(ref, new)
+    with pytest.raises(simulate_module.SimulationDiverged) as info:
+        simulate(scene(), compiled=True, mount0=(0.02, -0.3))
+    assert str(info.value) == ref.error
+
+
+def test_spring_mount_runs_compiled(breaking_sheet, monkeypatch):
+    """compiled=None with a spring mount: the compiled loop (the Python loop only with an
+    observer)."""
+    calls = []
+    adv = el.ExplicitLoop.advance
+    monkeypatch.setattr(el.ExplicitLoop, "advance",
+                        lambda self, stop: calls.append(stop) or adv(self, stop))
+    sc = lambda: build_scene(on_spring(SHEET_CFG), breaking_sheet, 0.5)  # noqa: E731
+    res = simulate(sc(), n_steps=5)
+    assert calls and calls[-1] == 5
+    assert res.summary["n_steps"] == 5
+    calls.clear()
+    simulate(sc(), n_steps=5, observer=lambda *a: None)
+    assert not calls

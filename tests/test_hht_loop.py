@@ -35,8 +35,10 @@ from icelattice.scene import build_scene
 from icelattice.simulate import SimulationDiverged, simulate
 
 from _loop_scenes import (INCLINED, INDENTER, applied_force_scene, assert_same, both,
-                          check_impact, check_structure_friction,
-                          friction_cfg, impact_cfg, on_spring, sheet_cfg, small_lip_lists)
+                          check_impact, check_mount_friction, check_mount_impact,
+                          check_mount_started_moving, check_soft_mount_reentries,
+                          check_soft_mount_rounding, check_soft_mount_sheet,
+                          check_structure_friction, on_spring, sheet_cfg, small_lip_lists)
 
 SHEET_CFG = sheet_cfg("hht")
 
@@ -159,89 +161,30 @@ def test_which_runs_are_compiled(breaking_sheet, monkeypatch):
         simulate(h, n_steps=2, compiled=True)
 
 
-# -- a spring-mounted structure ---------------------------------------------------------------
-def _structure_moves(res, u_min):
-    """The run exercised the mount: the structure moved at least ``u_min`` (m) and rang
-    (its dashpot dissipated), with nodes in contact; the summary saw it."""
-    h = res.history
-    assert h["structure_displacement_m"].abs().max() > u_min
-    assert h["structure_damping_dissipated_J"].iloc[-1] > 0.0
-    assert h["n_contacts"].max() > 0
-    assert res.summary["structure_displacement_max_m"] > u_min
-
-
+# -- a spring-mounted structure (the checks of _loop_scenes, shared with test_explicit_loop)
 @pytest.mark.parametrize("alpha", [0.0, 1.0 / 3.0], ids=["alpha0", "alpha1/3"])
 def test_breaking_sheet_on_a_soft_mount_is_bit_identical(breaking_sheet, alpha):
-    cfg = on_spring(sheet_cfg("hht", alpha=alpha))
-    ref, new = both(lambda: build_scene(cfg, breaking_sheet, 0.5))
-    assert_same(ref, new)
-    assert ref.status == "ok"
-    _structure_moves(ref, 0.05)
-    assert ref.breaks["step"].nunique() > 10
-    assert ref.history["n_lip_contacts"].max() > 0  # lip pairs in the bordered solve
+    check_soft_mount_sheet(breaking_sheet, "hht", alpha)  # lip pairs in the bordered solve
 
 
 def test_soft_mount_structure_energies_round_as_the_books():
-    """A sheet (seed 3, 0.4 s, the default alpha: hash9d's spring scene) over which the
-    Python books' ``u ** 2`` (libm's pow) and u * u differ in the last bit of the
-    structure's energies in some rows: the compiled rows round as the books do."""
-    cfg = on_spring(resolve_config({"sheet": {"length_m": 12.0, "width_m": 8.0},
-                                    "loading": {"end_time_s": 0.4},
-                                    "solver": {"record_every": 1, "n_snapshots": 0,
-                                               "integrator": "hht"}}))  # default alpha
-    sheet = sample_sheet(cfg, 3)
-    ref, new = both(lambda: build_scene(cfg, sheet, 0.5))
-    assert_same(ref, new)
-    _structure_moves(ref, 0.05)
+    check_soft_mount_rounding("hht")
 
 
 def test_soft_mount_many_reentries_match_few(breaking_sheet):
-    """The mount's scalars that live in the loop between calls (the candidates' reference
-    u, the structure's last acceleration for the warm start) survive ~80 re-entries."""
-    cfg = resolve_config(on_spring(SHEET_CFG), ["solver.n_snapshots=80",
-                                                "solver.record_every=7"])
-    ref, new = both(lambda: build_scene(cfg, breaking_sheet, 0.5), n_steps=300)
-    assert_same(ref, new)
-    assert new.snapshots["snapshot"].nunique() > 60
+    check_soft_mount_reentries(breaking_sheet, "hht")
 
 
 def test_impact_on_a_mount_across_a_gap_is_bit_identical():
-    """The moving sheet strikes the mounted structure across a gap, mu = 0.3: catches are
-    impulses with the structure and the nodes already in contact, sticking and slipping."""
-    cfg = on_spring(impact_cfg("hht"), (5.0e3, 2.0e6, 0.02))
-    sheet = sample_sheet(cfg, 1)
-    ref, new = both(lambda: build_scene(cfg, sheet, 1.0))
-    assert_same(ref, new)
-    assert ref.status == "ok"
-    assert ref.history["impact_dissipated_J"].iloc[-1] > 0.0
-    _structure_moves(ref, 0.01)
+    check_mount_impact("hht")
 
 
 def test_inclined_wall_on_a_mount_with_friction_is_bit_identical():
-    """mu = 0.3 on an inclined wall: the structure friction has an x-component, which
-    loads the structure (its x-sum in the structure's right-hand side and books)."""
-    cfg = on_spring(friction_cfg(INCLINED, "hht"))
-    sheet = sample_sheet(cfg, np.random.default_rng(0))
-    ref, new = both(lambda: build_scene(cfg, sheet, 0.5))
-    assert_same(ref, new)
-    h = ref.history
-    assert (h["friction_dissipated_J"].diff().abs() > 0).sum() > 20
-    assert h["force_tangential_N"].abs().max() > 0.0
-    _structure_moves(ref, 0.01)
+    check_mount_friction("hht")
 
 
 def test_mount_started_displaced_and_moving_is_bit_identical(breaking_sheet):
-    """``simulate(mount0=(u0, w0))``: the structure starts 2 cm off and moving towards the
-    ice at 0.3 m/s, so it strikes the face early (and _mount_init's A_0 is not zero)."""
-    cfg = on_spring(SHEET_CFG)
-    ref, new = both(lambda: build_scene(cfg, breaking_sheet, 0.5), n_steps=400,
-                    mount0=(0.02, -0.3))
-    assert_same(ref, new)
-    h = ref.history
-    assert h["structure_displacement_m"].iloc[0] == 0.02
-    assert h["structure_velocity_m_s"].iloc[0] == -0.3
-    assert h["structure_kinetic_J"].iloc[0] > 0.0 and h["structure_spring_J"].iloc[0] > 0.0
-    _structure_moves(ref, 0.02)
+    check_mount_started_moving(breaking_sheet, "hht")
 
 
 def test_failed_bordered_solve_stops_identically(breaking_sheet):

@@ -133,11 +133,11 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     (m, m/s) is the initial state of a spring-mounted structure (default at rest).
 
     ``compiled``: a run with no ``observer`` steps in a compiled loop, with the
-    integrators ``explicit`` (rigid structure, :mod:`icelattice.integrators.explicit_loop`)
-    and ``hht`` (rigid or spring-mounted, :mod:`icelattice.integrators.hht_loop`; Python
+    integrators ``explicit`` (:mod:`icelattice.integrators.explicit_loop`) and ``hht``
+    (:mod:`icelattice.integrators.hht_loop`), rigid or spring-mounted structure (Python
     is entered only for snapshots, log lines, the progress bar and the end), which gives
-    the same bits as the Python loop here; ``hht-newton`` and the explicit integrator with
-    a spring-mounted structure run the Python loop. None (default): the compiled loop
+    the same bits as the Python loop here; ``hht-newton`` runs the Python loop. None
+    (default): the compiled loop
     where it applies; False: the Python loop always (the reference); True: the compiled
     loop, or a ValueError where it does not apply.
 
@@ -172,8 +172,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
             x_edge0=rec.x_edge0, n_steps=n_steps, record_every=rec.rec_every))
     if compiled and loop is None:
         raise ValueError(f"simulate(compiled=True): no compiled loop for integrator "
-                         f"{scene.integrator!r}" + (" with an observer" if observer else "")
-                         + (" with a spring-mounted structure" if mnt is not None else ""))
+                         f"{scene.integrator!r}" + (" with an observer" if observer else ""))
     if loop is not None:
         loop.advance(0)  # dispatch now (numba cache load or compile), not in the timed loop
     status, error = "ok", ""
@@ -182,7 +181,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     try:
         if loop is not None:
             _run_compiled(loop, n_steps, rec, scene)
-        else:  # the Python loop (the reference): hht-newton, explicit's mount, observers
+        else:  # the Python loop (the reference): hht-newton, observers
             for step in range(1, n_steps + 1):
                 terms = _integrator_step(integ, s, step, terms, dt)
                 books.on_step(s, terms)

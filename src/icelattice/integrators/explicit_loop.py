@@ -1,4 +1,4 @@
-"""The compiled time loop of the explicit integrator (rigid structure).
+"""The compiled time loop of the explicit integrator (rigid or spring-mounted structure).
 
 :func:`run_steps` advances a run by many velocity-Verlet steps inside numba and returns
 to Python only when Python must act: a snapshot, a thermo log line, the progress bar's
@@ -17,6 +17,21 @@ reference: same operations, same order, so the same bits):
   fracture, impact, friction), the structure's candidate refresh and contact update
   (:mod:`icelattice.contact.structure`), the peak tracking, the energy-residual and NaN
   stops, the history rows.
+
+A spring-mounted structure (:mod:`icelattice.contact.mount`, ``ipar[Q_MOUNT]``) adds, in
+the order of ``Explicit._step_spring``, ``Explicit.after_contact`` and the Python loop: the
+structure's drift with its segments (:func:`~icelattice.contact.mount.verlet_drift`);
+:func:`close_step_mount` in place of the fused closing pass (the rest of the force, the
+friction applied, the structure and its contact nodes as one body,
+:func:`~icelattice.contact.mount.body_accel`, loaded by the structure friction's x-sum,
+the half-kicks, :func:`~icelattice.contact.mount.verlet_close`, the step's books); and
+:func:`end_of_step_mount_explicit`: the candidate refresh relative to the structure and
+the contact update against it (:func:`~icelattice.integrators.loop_parts.mount_contacts`,
+shared with the HHT loop), the candidates' accelerations and the body's A again when the
+contact sets changed (:func:`~icelattice.contact.mount.body_accel_after_contact`), then
+the books, stops and history row with the structure's energies and columns
+(:func:`~icelattice.integrators.loop_parts.step_tail`). ``Explicit.init`` (the structure's
+A_0) stays at set-up, in Python.
 
 The pieces that do not depend on the integrator (the break log and the lip candidates,
 the lip-list upkeep, the structure contact and candidate refresh, the stops and the
@@ -177,6 +192,7 @@ def run_steps(stop_step,
         # -- one pass over the nodes: the rest of the force (structure friction, applied
         # forces), the applied friction of the step, the closing half-kick, the energy
         # books (kernels.step_books, in node order) and the candidates' displacement
+        # (a rigid structure: n_fused rows; with a mount none, close_step_mount below)
         fric_on = n_cand != 0 and mu_s > 0.0
         work = 0.0
         fric = 0.0
@@ -373,7 +389,8 @@ class ExplicitLoop(CompiledLoop):
     """The arrays of :func:`run_steps` for one run, set up from the stepper's model.
 
     ``integ`` is an :class:`~icelattice.integrators.explicit.Explicit` over a model with a
-    rigid structure, ``s`` the :class:`~icelattice.model.State` after ``integ.init`` and
+    rigid or spring-mounted structure (the MountState's arrays are shared too), ``s`` the
+    :class:`~icelattice.model.State` after ``integ.init`` and
     ``terms`` the :class:`~icelattice.model.ForceTerms` of that state; ``books`` as
     :class:`~icelattice.integrators.loop_parts.CompiledLoop` takes them. The arrays are
     shared, not copied: :meth:`advance` moves the state, the books and the model in

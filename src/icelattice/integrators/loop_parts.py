@@ -15,8 +15,9 @@ bits):
   (:mod:`icelattice.contact.structure`), the impact and stick books, the peak, the NaN,
   energy-residual and mechanical-energy stops and the history row
   (:func:`step_tail`); :func:`end_of_step_mount` the same with a spring-mounted
-  structure (:mod:`icelattice.contact.mount`: the relative candidate refresh, the contact
-  update against the moving structure, its energies and history columns).
+  structure (:mod:`icelattice.contact.mount`: the relative candidate refresh and the
+  contact update against the moving structure, :func:`mount_contacts`, which the explicit
+  loop's end of step calls too; its energies and history columns).
 
 The loops keep their scalars in two small arrays, ``fs`` (float64) and ``ist`` (int64),
 and their parameters in ``fpar`` (float64) and ``ipar`` (int64), indexed by the constants
