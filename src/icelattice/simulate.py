@@ -137,9 +137,8 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     (:mod:`icelattice.integrators.hht_loop`), rigid or spring-mounted structure (Python
     is entered only for snapshots, log lines, the progress bar and the end), which gives
     the same bits as the Python loop here; ``hht-newton`` runs the Python loop. None
-    (default): the compiled loop
-    where it applies; False: the Python loop always (the reference); True: the compiled
-    loop, or a ValueError where it does not apply.
+    (default): the compiled loop where it applies; False: the Python loop always (the
+    reference); True: the compiled loop, or a ValueError where it does not apply.
 
     The loop: the integrator's step, the structure contact, then the observers: the
     energy books (:class:`icelattice.books.EnergyBooks`, which also stop a diverging
