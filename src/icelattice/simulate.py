@@ -299,8 +299,8 @@ def _run_compiled(loop, n_steps, rec, scene):
         step = loop.step
         if code != lp.REACHED:
             t_stop = s.t
-            if code == lp.CG_FAILED:  # as _integrator_step words a failed solve
-                reason, t_stop = loop.failure_reason(), s.t + scene.dt_s
+            if code in (lp.CG_FAILED, lp.NEWTON_FAILED):  # as _integrator_step words it
+                reason, t_stop = loop.failure_reason(code), s.t + scene.dt_s
             elif code == lp.NON_FINITE:
                 reason = "non-finite state (NaN or inf)"
             elif code == lp.RESIDUAL:

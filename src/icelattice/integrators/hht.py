@@ -329,12 +329,10 @@ class HHT:
     def compiled_loop(self, s, terms, books):
         """The compiled time loop of this run (:class:`~icelattice.integrators.hht_loop.
         HhtLoop`; ``books`` as :class:`~icelattice.integrators.loop_parts.CompiledLoop`
-        takes them), or None where it does not apply: Newton iterations (``hht-newton``,
-        which refuses a spring-mounted structure) keep the Python loop of
-        :func:`icelattice.simulate.simulate`. A spring-mounted structure runs compiled
-        (:meth:`_solve_spring` inside the loop)."""
-        if self.newton:
-            return None
+        takes them), for both variants: the one-solve step with a rigid or a
+        spring-mounted structure (:meth:`_solve_spring` inside the loop), and the Newton
+        iterations of ``hht-newton`` (rigid structure: it refuses a mount at set-up;
+        :func:`icelattice.integrators.newton_step.newton_solve` inside the loop)."""
         from .hht_loop import HhtLoop
 
         return HhtLoop(self, s, terms, books)

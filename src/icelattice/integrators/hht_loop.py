@@ -63,7 +63,7 @@ from ..contact import structure as cs
 from ..forces import element_forces_assemble, linearised_forces
 from ..linsolve import pair_order, pcg, pcg_pairs, project
 from .kernels import axpby, hht_rhs, max_displacement2, step_books
-from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC,
+from .loop_parts import (CG_FAILED, NEWTON_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC,
                          F_P_DAMP, F_STRAIN, F_T, F_U_REF, F_WORK, I_CG_ITERS, I_L_ACTIVE,
                          I_L_NPAIRS, I_N_CAND, I_N_LIP, I_N_MAT_PAIRS, I_N_PORDER, I_STEP,
                          P_A_C, P_A_K, P_ALPHA, P_BETA, P_C_LIP, P_C_S, P_CG_TOL, P_CV,
@@ -71,6 +71,8 @@ from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FR
                          P_MU_S, P_POW2, P_S_SS, Q_APPLIED, Q_CG_MAX, Q_CONTACT, Q_LIPS, Q_MOUNT,
                          REACHED, CompiledLoop, end_of_step, end_of_step_mount, log_breaks,
                          maintain_lips)
+from .newton_step import (N_NIST, N_NPAR, NI_ITERS, NI_MAX, NI_ON, NP_FLOOR, NP_RES,
+                          NP_SCALE, NP_TOL, newton_solve)
 
 
 @njit(cache=True)
@@ -87,7 +89,8 @@ def run_steps(stop_step,
               is_cand, lcand, lx_ref, contact_len, adj_ptr, adj, pairs, pair_d, pblk, pfr,
               porder, known, is_new, new_nodes, both_a, both_b, brk_idx,
               x_old, reaction_old, peak_x, hist, brk_step, brk_t, brk_e, brk_mid,
-              fpar, ipar, fs, ist, mq, mbooks, body_idx, body_c, segments0, xs):
+              fpar, ipar, fs, ist, mq, mbooks, body_idx, body_c, segments0, xs,
+              no_limit, da, sq, npar, nist):
     """Advance the run from step ``ist[I_STEP]`` to ``stop_step`` (or a stop).
 
     Arrays as in :class:`~icelattice.model.Model`, :class:`~icelattice.model.State`,
@@ -99,10 +102,15 @@ def run_steps(stop_step,
     :func:`~icelattice.integrators.explicit_loop.run_steps`; with ``ipar[Q_MOUNT]`` a
     spring-mounted structure (:class:`~icelattice.contact.mount.MountState`'s ``q``,
     ``books``, ``body_idx``, ``body_c``, ``segments0``; ``xs`` (1,) HHT's unknown A, the
-    other arrays ignored otherwise). Returns ``(code, pairs,
-    pair_d, pblk, pfr, porder)``: REACHED, NON_FINITE, RESIDUAL, MECHANICAL or CG_FAILED
+    other arrays ignored otherwise). With ``nist[NI_ON]`` (``hht-newton``, rigid structure)
+    the Newton iterations of :func:`~icelattice.integrators.newton_step.newton_solve`
+    (``no_limit`` (E,), ``da`` (N, 2), ``sq`` (2N,), ``npar``, ``nist``; ignored otherwise)
+    replace the right-hand side and the solve, and the exact forces assemble the
+    consistent tangent (no linearised force). Returns ``(code, pairs,
+    pair_d, pblk, pfr, porder)``: REACHED, NON_FINITE, RESIDUAL, MECHANICAL, CG_FAILED
     (the step ``ist[I_STEP]`` stopped in its solve, ``fs[F_CG_RES]`` the relative
-    residual; the state as the solve left it), and the lip arrays (new ones if they grew).
+    residual; the state as the solve left it) or NEWTON_FAILED (Newton did not converge,
+    ``npar`` its last residual and scale), and the lip arrays (new ones if they grew).
     """
     dt = fpar[P_DT]
     al = fpar[P_ALPHA]
@@ -118,6 +126,7 @@ def run_steps(stop_step,
     lips_on = ipar[Q_LIPS] != 0
     has_applied = ipar[Q_APPLIED] != 0
     mount_on = ipar[Q_MOUNT] != 0
+    newton_on = nist[NI_ON] != 0
     k_s = fpar[P_K_S]
     c_s = fpar[P_C_S]
     s_ss = fpar[P_S_SS]
@@ -180,8 +189,21 @@ def run_steps(stop_step,
                 porder = np.zeros(pairs.shape[0], dtype=np.int64)
             ist[I_N_PORDER] = pair_order(pairs, pblk, n_lip, pcount, porder)
         # -- the right-hand side, the warm start, the solve (HHT._solve) ------------------
-        hht_rhs(g, fl, f_fric, f_applied, has_applied, f_old, al, b, a, a_prev)
-        if mount_on:
+        if not newton_on:
+            hht_rhs(g, fl, f_fric, f_applied, has_applied, f_old, al, b, a, a_prev)
+        if newton_on:  # HHT.step's Newton iterations (rigid structure)
+            it, res = 0, 0.0
+            fric_n = n_cand != 0 and mu_s > 0.0  # (not inline: numba's call bytecode)
+            code = newton_solve(x, v, a, f, xt, vt, f_old, fl, b, a_prev, r, z, p, q, dinv,
+                                diag_w, da, sq, mass, elements, k, c, l0, no_limit, alive,
+                                break_flags, u, length, diag, off, mat_elements, g, c_x,
+                                ctype, cnorm, fric_n, f_fric,
+                                friction_state, has_applied, f_applied, pairs, pblk, porder,
+                                n_lip, ist[I_N_PORDER], sum_stack, sum_vals, dt, al, beta,
+                                gamma, a_k, a_c, cg_tol, cg_max, npar, nist, fs, ist)
+            if code != REACHED:
+                return code, pairs, pair_d, pblk, pfr, porder
+        elif mount_on:
             # HHT._solve_spring: the structure's acceleration an unknown of the system;
             # its predictors and right-hand side with the structure friction's x-sum of the
             # n+1 side (StructureFriction.x_component) and of the step before (books[1])
@@ -259,7 +281,7 @@ def run_steps(stop_step,
         # -- exact forces at the new state, failure rule; the next matrix (total_force) --
         se, dp, fe, nb = element_forces_assemble(
             x, v, elements, k, c, l0, dl_lim, alive, f, break_flags, u, length, diag, off,
-            mass, a_k, a_c, False, a, c_x, c_v, g, True)
+            mass, a_k, a_c, newton_on, a, c_x, c_v, g, not newton_on)
         strain = se
         damping_w = dp
         has_broken = False
@@ -308,9 +330,10 @@ def run_steps(stop_step,
             if mount_on and n_cand:
                 # the contact nodes keep the structure's acceleration
                 cmount.set_body_components(cand, n_cand, cstate, cseg, normals, mq[2], a)
-            axpby(c_x[0], v, c_x[1], a, xt)  # predictor increment dx
-            axpby(1.0, v, c_v, a, vt)  # velocity predictor
-            linearised_forces(elements, k, c, l0, alive, u, length, xt, vt, g)
+            if not newton_on:  # (Newton has no linearised force)
+                axpby(c_x[0], v, c_x[1], a, xt)  # predictor increment dx
+                axpby(1.0, v, c_v, a, vt)  # velocity predictor
+                linearised_forces(elements, k, c, l0, alive, u, length, xt, vt, g)
         # -- energy books of the step (EnergyBooks.on_step, trapezoidal damping) ----------
         fs[F_DAMP] += 0.5 * (fs[F_P_DAMP] + damping_w) * dt
         fs[F_FRAC] += fe
@@ -321,18 +344,19 @@ def run_steps(stop_step,
         fs[F_P_DAMP] = damping_w
         # -- structure contact, peak, stops, history row ---------------------------------
         moved2 = max_displacement2(x, cand_x_ref) if contact_on else 0.0
+        iters = float(ist[I_CG_ITERS] + nist[NI_ITERS])  # CG and Newton, as the history's
         if mount_on:
             code = end_of_step_mount(step, t, x, v, a, f, mass, movable, segments, normals,
                                      cstate, cseg, slip_sign, lam_n, cand, cand_x_ref,
                                      cand_old, cand_keep, cand_merged, contact_out, x_old,
-                                     peak_x, moved2, strain, float(ist[I_CG_ITERS]),
+                                     peak_x, moved2, strain, iters,
                                      pushed_idx, edge_buf, sum_stack, sum_vals, hist, mq,
                                      mbooks, fpar, ipar, fs, ist)
         else:
             code = end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate,
                                cseg, slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep,
                                cand_merged, contact_out, x_old, peak_x, moved2, strain,
-                               float(ist[I_CG_ITERS]), pushed_idx, edge_buf, sum_stack,
+                               iters, pushed_idx, edge_buf, sum_stack,
                                sum_vals, hist, fpar, ipar, fs, ist)
         if code != REACHED:
             return code, pairs, pair_d, pblk, pfr, porder
@@ -342,8 +366,9 @@ def run_steps(stop_step,
 class HhtLoop(CompiledLoop):
     """The arrays of :func:`run_steps` for one run, set up from the stepper.
 
-    ``integ`` is an :class:`~icelattice.integrators.hht.HHT` with ``newton=False`` (rigid
-    or spring-mounted structure: the MountState's arrays are shared too), ``s`` the
+    ``integ`` is an :class:`~icelattice.integrators.hht.HHT`: ``newton=False`` (rigid
+    or spring-mounted structure: the MountState's arrays are shared too) or ``newton=True``
+    (``hht-newton``, rigid structure: :mod:`~icelattice.integrators.newton_step`), ``s`` the
     :class:`~icelattice.model.State` after ``integ.init``, ``terms`` its
     :class:`~icelattice.model.ForceTerms`, ``books`` as
     :class:`~icelattice.integrators.loop_parts.CompiledLoop` takes them. The arrays are
@@ -352,13 +377,14 @@ class HhtLoop(CompiledLoop):
     """
 
     def __init__(self, integ, s, terms, books):
-        if integ.newton:
-            raise ValueError("HhtLoop: the one-solve HHT step only (not hht-newton)")
+        if integ.newton and integ.m.mount is not None:
+            raise ValueError("HhtLoop: hht-newton with a rigid structure only")
         self._setup(integ, s, terms, books)
         m, lp, fpar, ipar = self.m, self.m.lips, self.fpar, self.ipar
         n, e = m.n, m.elements.shape[0]
         a_k, a_c, _ = integ.matrix_coefficients
-        c_x, c_v = integ.predictor
+        # Newton steps have no linearised force: its predictor coefficients are not read
+        c_x, c_v = integ.predictor if integ.predictor is not None else (np.zeros(2), 0.0)
         fpar[P_ALPHA], fpar[P_BETA], fpar[P_GAMMA] = integ.alpha, integ.beta, integ.gamma
         fpar[P_A_K], fpar[P_A_C] = a_k, a_c
         fpar[P_CX0], fpar[P_CX1], fpar[P_CV] = c_x[0], c_x[1], c_v
@@ -390,6 +416,13 @@ class HhtLoop(CompiledLoop):
         self._book_args = (books["x_old"], books["reaction_old"], books["peak_x"], self.hist,
                            self.brk_step, self.brk_t, self.brk_e, self.brk_mid,
                            fpar, ipar, self.fs, self.ist)
+        npar, nist = np.zeros(N_NPAR), np.zeros(N_NIST, dtype=np.int64)
+        if integ.newton:
+            npar[NP_TOL], npar[NP_FLOOR] = integ.newton_tol, integ.newton_floor
+            nist[NI_ON], nist[NI_MAX] = 1, integ.newton_max_iter
+            nist[NI_ITERS] = integ.newton_iterations
+        self.npar, self.nist = npar, nist
+        self._newton_args = (m.no_limit, integ.da, np.zeros(2 * n), npar, nist)
         ms = m.mount
         if ms is None:  # the mount's arrays are not read
             self._mount_args = (np.zeros(5), np.zeros(4), np.zeros(0, dtype=np.int64),
@@ -406,10 +439,12 @@ class HhtLoop(CompiledLoop):
 
     def advance(self, stop_step: int) -> int:
         """Run steps until ``stop_step`` is done or the run stopped; returns the code
-        (REACHED, NON_FINITE, RESIDUAL, MECHANICAL, CG_FAILED) and writes the state back."""
+        (REACHED, NON_FINITE, RESIDUAL, MECHANICAL, CG_FAILED, NEWTON_FAILED) and writes the
+        state back."""
         code, self.pairs, self.pair_d, self.pblk, self.pfr, self.porder = run_steps(
             stop_step, *self._args, *self._lip_args, self.pairs, self.pair_d, self.pblk,
-            self.pfr, self.porder, *self._lip_args2, *self._book_args, *self._mount_args)
+            self.pfr, self.porder, *self._lip_args2, *self._book_args, *self._mount_args,
+            *self._newton_args)
         self.write_back()
         return int(code)
 
@@ -422,19 +457,31 @@ class HhtLoop(CompiledLoop):
         integ.porder = self.porder
         integ.n_lip = int(self.ist[I_N_MAT_PAIRS])
         integ.n_porder = int(self.ist[I_N_PORDER])
+        integ.newton_iterations = int(self.nist[NI_ITERS])
         ms = self.m.mount
         if ms is not None:
             ms.u_ref = float(self.fs[F_U_REF])
             integ.a_s_prev = float(self.fs[F_A_S_PREV])
 
-    def failure_reason(self) -> str:
-        """Why a CG_FAILED step stopped, worded as the Python loop's SimulationDiverged
-        (:func:`icelattice.simulate._integrator_step`)."""
+    @property
+    def iterations(self) -> int:
+        """CG plus Newton iterations so far, as the thermo table's ``iters`` and the
+        history's ``solver_iterations`` (``Recorder.iterations``)."""
+        return int(self.ist[I_CG_ITERS]) + int(self.nist[NI_ITERS])
+
+    def failure_reason(self, code=CG_FAILED) -> str:
+        """Why a CG_FAILED or NEWTON_FAILED step stopped, worded as the Python loop's
+        SimulationDiverged (:func:`icelattice.simulate._integrator_step` of HHT.step's
+        SolverDivergence)."""
         s = self.s
         finite = bool(np.isfinite(s.x).all() and np.isfinite(s.v).all()
                       and np.isfinite(s.a).all())
         if not finite:
             return "non-finite state (NaN or inf)"
+        if code == NEWTON_FAILED:
+            return (f"the implicit solve failed: Newton did not converge in "
+                    f"{self.integ.newton_max_iter} iterations (residual "
+                    f"{float(self.npar[NP_RES]):.3e} N, scale {float(self.npar[NP_SCALE]):.3e} N)")
         return (f"the implicit solve failed: CG did not converge in "
                 f"{self.integ.cg_max_iter} iterations (relative residual "
                 f"{self.value('cg_res'):.2e})")

@@ -41,6 +41,7 @@ NON_FINITE = 1  # NaN or inf in the energy or the contact force
 RESIDUAL = 2  # the energy residual exceeds the tolerance
 MECHANICAL = 3  # the mechanical energy exceeds the energy put in
 CG_FAILED = 4  # the implicit step's CG did not converge (state as the solve left it)
+NEWTON_FAILED = 5  # hht-newton: Newton did not converge in newton_max_iter (state as left)
 
 # -- float parameters (fpar) ------------------------------------------------------------
 P_DT, P_HALF_DT, P_MU_S, P_DEPTH, P_MARGIN, P_CAND_THR = 0, 1, 2, 3, 4, 5
