@@ -142,7 +142,7 @@ def test_nan_start_stops_identically(breaking_sheet):
 def test_which_runs_are_compiled(breaking_sheet, monkeypatch):
     """compiled=None: the compiled loop for explicit without an observer; the Python loop
     with an observer (and not this loop for HHT: test_hht_loop); compiled=True where no
-    compiled loop applies (hht-newton) is an error."""
+    compiled loop applies (an observer) is an error."""
     calls = []
     adv = el.ExplicitLoop.advance
     monkeypatch.setattr(el.ExplicitLoop, "advance",
@@ -157,9 +157,8 @@ def test_which_runs_are_compiled(breaking_sheet, monkeypatch):
     h.integrator = "hht"
     simulate(h, n_steps=2)
     assert not calls
-    h.integrator = "hht-newton"
     with pytest.raises(ValueError, match="no compiled loop"):
-        simulate(h, n_steps=2, compiled=True)
+        simulate(sc(), n_steps=2, compiled=True, observer=lambda *a: None)
 
 
 @pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 127, 128, 129, 130, 255, 256, 1000, 4097])

@@ -1,8 +1,10 @@
-"""The compiled HHT time loop (icelattice.integrators.hht_loop, the one-solve step with a
-rigid structure) against the Python loop of ``simulate`` (``compiled=False``, the
-reference), bit for bit (the checks and scene builders of _loop_scenes, shared with
-test_explicit_loop). Both loops call the same kernels in the same order, so nothing has a
-tolerance. Scenes:
+"""The compiled HHT time loop (icelattice.integrators.hht_loop: the one-solve step with a
+rigid or spring-mounted structure, and hht-newton's Newton iterations,
+icelattice.integrators.newton_step, with a rigid one) against the Python loop of
+``simulate`` (``compiled=False``, the reference), bit for bit (the checks and scene
+builders of _loop_scenes, shared with test_explicit_loop). Both loops call the same
+kernels in the same order, so nothing has a tolerance. Scenes (rigid structure: each for
+``hht`` and ``hht-newton``):
 
 - the 12 m x 8 m sheet pushed into a wall at alpha = 0 and alpha = 1/3: breaks in many
   steps, crack lips at the predictors and in the matrix (pcg_pairs), full and local
@@ -14,8 +16,10 @@ tolerance. Scenes:
 - many re-entries (a snapshot every few steps) against few;
 - stops: a CG that fails (``solver.cg_max_iter`` = 1), a NaN start, and
   ``solver.energy_tolerance`` stopping a run at a large step (status, reason, history
-  up to the stop, the same exception text when raised);
-- which runs are compiled: hht (a spring-mounted structure too), not hht-newton;
+  up to the stop, the same exception text when raised); for hht-newton also Newton that
+  does not converge in ``solver.newton_max_iter`` after breaks;
+- which runs are compiled: hht (a spring-mounted structure too) and hht-newton, not a run
+  with an observer;
 - a spring-mounted structure (``structure.mount: spring``, the bordered solve with the
   structure's acceleration an unknown, the contact against the moving structure): the
   breaking sheet on a soft mount at alpha = 0 and 1/3 (also re-entering often), the impact
@@ -39,6 +43,13 @@ from _loop_scenes import (INCLINED, INDENTER, applied_force_scene, assert_same, 
                           friction_cfg, impact_cfg, on_spring, sheet_cfg, small_lip_lists)
 
 SHEET_CFG = sheet_cfg("hht")
+# the rigid-structure scenes run with both variants of the step (one solve; Newton)
+INTEGRATORS = pytest.mark.parametrize("integrator", ["hht", "hht-newton"])
+
+
+def _as(cfg, integrator):
+    """``cfg`` with ``solver.integrator`` = integrator."""
+    return resolve_config(cfg, [f"solver.integrator={integrator}"])
 
 
 @pytest.fixture(scope="module")
@@ -46,9 +57,10 @@ def breaking_sheet():
     return sample_sheet(SHEET_CFG, np.random.default_rng(2008))
 
 
+@INTEGRATORS
 @pytest.mark.parametrize("alpha", [0.0, 1.0 / 3.0], ids=["alpha0", "alpha1/3"])
-def test_breaking_sheet_with_lips_is_bit_identical(breaking_sheet, alpha):
-    cfg = sheet_cfg("hht", alpha=alpha)
+def test_breaking_sheet_with_lips_is_bit_identical(breaking_sheet, alpha, integrator):
+    cfg = sheet_cfg(integrator, alpha=alpha)
     ref, new = both(lambda: build_scene(cfg, breaking_sheet, 0.5))
     assert_same(ref, new)
     assert ref.status == "ok"
@@ -72,36 +84,42 @@ def test_lip_list_outgrowing_its_capacity_is_bit_identical(breaking_sheet, monke
     assert caps[1].n_pairs == caps[0].n_pairs and caps[1].n_builds == caps[0].n_builds
 
 
-def test_many_reentries_match_few(breaking_sheet):
+@INTEGRATORS
+def test_many_reentries_match_few(breaking_sheet, integrator):
     """A snapshot every ~3 steps: the compiled loop leaves and re-enters ~80 times; the
     history every 7 steps (rows between re-entries)."""
-    cfg = resolve_config(SHEET_CFG, ["solver.n_snapshots=80", "solver.record_every=7"])
+    cfg = resolve_config(_as(SHEET_CFG, integrator), ["solver.n_snapshots=80",
+                                                      "solver.record_every=7"])
     ref, new = both(lambda: build_scene(cfg, breaking_sheet, 0.5), n_steps=250)
     assert_same(ref, new)
     assert new.snapshots["snapshot"].nunique() > 60
 
 
-def test_impact_across_a_gap_with_the_sheet_moving_is_bit_identical():
-    check_impact("hht")
+@INTEGRATORS
+def test_impact_across_a_gap_with_the_sheet_moving_is_bit_identical(integrator):
+    check_impact(integrator)
 
 
+@INTEGRATORS
 @pytest.mark.parametrize("structure", [INCLINED, INDENTER], ids=["inclined", "indenter"])
-def test_structure_friction_is_bit_identical(structure):
-    check_structure_friction(structure, "hht")
+def test_structure_friction_is_bit_identical(structure, integrator):
+    check_structure_friction(structure, integrator)
 
 
+@INTEGRATORS
 @pytest.mark.parametrize("alpha", [0.0, 1.0 / 3.0], ids=["alpha0", "alpha1/3"])
-def test_applied_forces_without_contact_or_lips_are_bit_identical(alpha):
-    ref, new = both(lambda: applied_force_scene("hht", alpha))
+def test_applied_forces_without_contact_or_lips_are_bit_identical(alpha, integrator):
+    ref, new = both(lambda: applied_force_scene(integrator, alpha))
     assert_same(ref, new)
     assert ref.history["external_work_J"].abs().iloc[-1] > 0.0
 
 
-def test_failed_solve_stops_identically(breaking_sheet):
+@INTEGRATORS
+def test_failed_solve_stops_identically(breaking_sheet, integrator):
     """CG limited to 1 iteration: both loops stop in the same step's solve with the
     status, reason and history up to there; raised, the same SimulationDiverged."""
     def scene():
-        s = build_scene(SHEET_CFG, breaking_sheet, 0.5)
+        s = build_scene(_as(SHEET_CFG, integrator), breaking_sheet, 0.5)
         s.cg_max_iter = 1
         return s
     ref, new = both(scene, raise_on_divergence=False)
@@ -113,21 +131,24 @@ def test_failed_solve_stops_identically(breaking_sheet):
     assert str(info.value) == ref.error
 
 
-def test_nan_start_stops_identically(breaking_sheet):
+@INTEGRATORS
+def test_nan_start_stops_identically(breaking_sheet, integrator):
     x0 = breaking_sheet.positions_m.copy()
     x0[len(x0) // 2, 0] = np.nan
-    ref, new = both(lambda: build_scene(SHEET_CFG, breaking_sheet, 0.5), x0=x0,
+    cfg = _as(SHEET_CFG, integrator)
+    ref, new = both(lambda: build_scene(cfg, breaking_sheet, 0.5), x0=x0,
                     raise_on_divergence=False)
     assert ref.status == "diverged" and "non-finite" in ref.error
     assert_same(ref, new)
 
 
-def test_energy_tolerance_stops_identically(breaking_sheet):
+@INTEGRATORS
+def test_energy_tolerance_stops_identically(breaking_sheet, integrator):
     """dt = 5 T_crit (test_stability: the energy blow-up is caught there) with
     solver.energy_tolerance: the run stops on its residual or mechanical energy in the
     same step of both loops."""
     def scene():
-        s = build_scene(SHEET_CFG, breaking_sheet, 0.5)
+        s = build_scene(_as(SHEET_CFG, integrator), breaking_sheet, 0.5)
         s.dt_s = 5.0 * s.t_crit_s
         return s
     ref, new = both(scene, raise_on_divergence=False)
@@ -138,9 +159,31 @@ def test_energy_tolerance_stops_identically(breaking_sheet):
     assert str(info.value) == ref.error
 
 
+def test_newton_not_converging_stops_identically(breaking_sheet):
+    """hht-newton at dt = T_crit with solver.newton_max_iter = 2: both loops stop in the
+    same step (the 21st, after 40 breaks, measured) with Newton's SolverDivergence worded
+    the same (its last residual and scale), the history up to there; raised, the same
+    SimulationDiverged."""
+    cfg = _as(SHEET_CFG, "hht-newton")
+
+    def scene():
+        s = build_scene(cfg, breaking_sheet, 0.5)
+        s.dt_s = s.t_crit_s
+        s.newton_max_iter = 2
+        return s
+    ref, new = both(scene, raise_on_divergence=False)
+    assert ref.status == "diverged"
+    assert "the implicit solve failed: Newton did not converge in 2 iterations" in ref.error
+    assert ref.summary["n_steps"] > 5 and ref.summary["n_broken"] > 0  # not the first step
+    assert_same(ref, new)
+    with pytest.raises(SimulationDiverged) as info:
+        simulate(scene(), compiled=True)
+    assert str(info.value) == ref.error
+
+
 def test_which_runs_are_compiled(breaking_sheet, monkeypatch):
-    """compiled=None: the compiled loop for hht; the Python loop for hht-newton and with an
-    observer; compiled=True with hht-newton is an error."""
+    """compiled=None: the compiled loop for hht and hht-newton; the Python loop with an
+    observer; compiled=True with an observer is an error."""
     calls = []
     adv = hl.HhtLoop.advance
     monkeypatch.setattr(hl.HhtLoop, "advance",
@@ -154,9 +197,12 @@ def test_which_runs_are_compiled(breaking_sheet, monkeypatch):
     h = sc()
     h.integrator = "hht-newton"
     simulate(h, n_steps=2)
+    assert calls and calls[-1] == 2
+    calls.clear()
+    simulate(h, n_steps=2, observer=lambda *a: None)
     assert not calls
     with pytest.raises(ValueError, match="no compiled loop"):
-        simulate(h, n_steps=2, compiled=True)
+        simulate(h, n_steps=2, compiled=True, observer=lambda *a: None)
 
 
 # -- a spring-mounted structure ---------------------------------------------------------------
