@@ -133,11 +133,12 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     (m, m/s) is the initial state of a spring-mounted structure (default at rest).
 
     ``compiled``: a run with no ``observer`` steps in a compiled loop, with the
-    integrators ``explicit`` (rigid structure, :mod:`icelattice.integrators.explicit_loop`)
-    and ``hht`` (rigid or spring-mounted, :mod:`icelattice.integrators.hht_loop`; Python
-    is entered only for snapshots, log lines, the progress bar and the end), which gives
-    the same bits as the Python loop here; ``hht-newton`` and the explicit integrator with
-    a spring-mounted structure run the Python loop. None (default): the compiled loop
+    integrators ``explicit`` (rigid structure, :mod:`icelattice.integrators.explicit_loop`),
+    ``hht`` (rigid or spring-mounted, :mod:`icelattice.integrators.hht_loop`) and
+    ``hht-newton`` (rigid: the same loop with
+    :mod:`icelattice.integrators.newton_step`); Python is entered only for snapshots, log
+    lines, the progress bar and the end, and the bits are those of the Python loop here;
+    the explicit integrator with a spring-mounted structure runs the Python loop. None (default): the compiled loop
     where it applies; False: the Python loop always (the reference); True: the compiled
     loop, or a ValueError where it does not apply.
 
@@ -182,7 +183,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     try:
         if loop is not None:
             _run_compiled(loop, n_steps, rec, scene)
-        else:  # the Python loop (the reference): hht-newton, explicit's mount, observers
+        else:  # the Python loop (the reference): explicit's mount, observers
             for step in range(1, n_steps + 1):
                 terms = _integrator_step(integ, s, step, terms, dt)
                 books.on_step(s, terms)

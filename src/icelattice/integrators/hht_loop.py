@@ -1,8 +1,9 @@
-"""The compiled time loop of the HHT integrator (one solve per step; rigid or spring-mounted
-structure).
+"""The compiled time loop of the HHT integrator (one solve per step, rigid or spring-mounted
+structure; Newton iterations, rigid structure).
 
 :func:`run_steps` advances a run by many HHT-alpha steps (the paper's one linear solve per
-step, :class:`~icelattice.integrators.hht.HHT` with ``newton=False``) inside numba and
+step, :class:`~icelattice.integrators.hht.HHT` with ``newton=False``; or ``hht-newton``'s
+Newton iterations, ``newton=True``, below) inside numba and
 returns to Python only when Python must act: a snapshot, a thermo log line, the progress
 bar's tick, the end of the run, a divergence or a CG that did not converge. Inside the
 loop, in the order of :meth:`HHT.step <icelattice.integrators.hht.HHT.step>` and of the
@@ -38,6 +39,14 @@ elements' correction (:func:`~icelattice.contact.mount.set_body_components`) and
 :func:`~icelattice.integrators.loop_parts.end_of_step_mount` (the candidate refresh
 relative to the structure, the contact update against it, its energies and columns).
 ``HHT._mount_init`` (the structure's A_0) stays at set-up, in Python.
+
+``hht-newton`` (``nist[NI_ON]``, rigid structure: HHT refuses a mount) replaces the
+right-hand side and the solve by a call of
+:func:`~icelattice.integrators.newton_step.newton_solve` (HHT.step's Newton iterations from
+a = a_n, with the consistent tangent; Newton that does not converge returns NEWTON_FAILED);
+the exact forces at the new state then assemble the tangent (geometric stiffness) and no
+linearised force, and the broken elements' correction has no predictor to redo. The rest
+of the step is the one-solve step's.
 
 The node-wise work between the kernel calls runs in three fused passes (predictors,
 copies and resets at the start; the Newmark correction; the friction applied) and one
