@@ -46,11 +46,15 @@ from .config import ConfigError
 #: 534.0 us/step, explicit 116.0 us/step; the fixed cost from 36- and ~300-node sheets
 #: (HHT 8.4 and 54.0 us/step, explicit 2.9 and 12.9) -> intercepts 2.2 and 1.6 us; per node
 #: HHT 160 ns, explicit 34.5 ns. (Before the compiled loops: HHT 606 us/step = 35 us + 172
-#: ns/node, explicit 185 us/step = 30 us + 47 ns/node.) hht-newton: 3 x HHT, the ratio of
-#: ``bench_compare.py --integrators hht,hht-newton`` on the paper scene (537.7 and 1,607.2
-#: us/step, benchmarks/README.md "Issue 9 target 2 for HHT").
-NS_PER_NODE_STEP = {"hht": 160.0, "explicit": 34.5, "hht-newton": 480.0}
-US_PER_STEP = {"hht": 2.2, "explicit": 1.6, "hht-newton": 6.6}
+#: ns/node, explicit 185 us/step = 30 us + 47 ns/node.) hht-newton, in the compiled HHT loop
+#: since issue 9 item 1: HHT's constants times the ratios measured in one run of
+#: ``bench_preflight.py --repeats 3 --integrators hht hht-newton`` (2026-12-16 19:19, load
+#: 2-4, commit 1fb813d; benchmarks/measurements/2026-12-16_1919_bench_preflight_hht_newton_
+#: issue9o.txt): the paper run hht-newton 1,158.5 against HHT 584.8 us/step, per node 347.9
+#: against 175.3 ns (x 1.985), fixed 3.27 against 2.69 us (x 1.22); so 317.6 ns and 2.7 us,
+#: 1,057 us/step on the paper run. (The Python loop before it: 3 x HHT, 480 ns + 6.6 us.)
+NS_PER_NODE_STEP = {"hht": 160.0, "explicit": 34.5, "hht-newton": 317.6}
+US_PER_STEP = {"hht": 2.2, "explicit": 1.6, "hht-newton": 2.7}
 #: Node count of the calibration run above.
 N_REF_NODES = 3321
 #: Exponent of time/step ~ N^p (benchmarks/README.md, bench_scaling, cpu, all sizes).

@@ -72,7 +72,7 @@ from ..contact import structure as cs
 from ..forces import element_forces_assemble, linearised_forces
 from ..linsolve import pair_order, pcg, pcg_pairs, project
 from .kernels import axpby, hht_rhs, max_displacement2, step_books
-from .loop_parts import (CG_FAILED, NEWTON_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC,
+from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC,
                          F_P_DAMP, F_STRAIN, F_T, F_U_REF, F_WORK, I_CG_ITERS, I_L_ACTIVE,
                          I_L_NPAIRS, I_N_CAND, I_N_LIP, I_N_MAT_PAIRS, I_N_PORDER, I_STEP,
                          P_A_C, P_A_K, P_ALPHA, P_BETA, P_C_LIP, P_C_S, P_CG_TOL, P_CV,
@@ -80,6 +80,7 @@ from .loop_parts import (CG_FAILED, NEWTON_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP,
                          P_MU_S, P_POW2, P_S_SS, Q_APPLIED, Q_CG_MAX, Q_CONTACT, Q_LIPS, Q_MOUNT,
                          REACHED, CompiledLoop, end_of_step, end_of_step_mount, log_breaks,
                          maintain_lips)
+from .loop_parts import NEWTON_FAILED  # hht-newton (newton_step)
 from .newton_step import (N_NIST, N_NPAR, NI_ITERS, NI_MAX, NI_ON, NP_FLOOR, NP_RES,
                           NP_SCALE, NP_TOL, newton_solve)
 
@@ -200,16 +201,16 @@ def run_steps(stop_step,
         # -- the right-hand side, the warm start, the solve (HHT._solve) ------------------
         if not newton_on:
             hht_rhs(g, fl, f_fric, f_applied, has_applied, f_old, al, b, a, a_prev)
-        if newton_on:  # HHT.step's Newton iterations (rigid structure)
+        if newton_on:  # hht-newton: HHT.step's Newton iterations in place of rhs and solve
             it, res = 0, 0.0
             fric_n = n_cand != 0 and mu_s > 0.0  # (not inline: numba's call bytecode)
             code = newton_solve(x, v, a, f, xt, vt, f_old, fl, b, a_prev, r, z, p, q, dinv,
                                 diag_w, da, sq, mass, elements, k, c, l0, no_limit, alive,
                                 break_flags, u, length, diag, off, mat_elements, g, c_x,
-                                ctype, cnorm, fric_n, f_fric,
-                                friction_state, has_applied, f_applied, pairs, pblk, porder,
-                                n_lip, ist[I_N_PORDER], sum_stack, sum_vals, dt, al, beta,
-                                gamma, a_k, a_c, cg_tol, cg_max, npar, nist, fs, ist)
+                                ctype, cnorm, fric_n, f_fric, friction_state, has_applied,
+                                f_applied, pairs, pblk, porder, n_lip, ist[I_N_PORDER],
+                                sum_stack, sum_vals, dt, al, beta, gamma, a_k, a_c, cg_tol,
+                                cg_max, npar, nist, fs, ist)
             if code != REACHED:
                 return code, pairs, pair_d, pblk, pfr, porder
         elif mount_on:
