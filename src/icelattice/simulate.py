@@ -134,10 +134,11 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
 
     ``compiled``: a run with no ``observer`` steps in a compiled loop, with the
     integrators ``explicit`` (:mod:`icelattice.integrators.explicit_loop`) and ``hht``
-    (:mod:`icelattice.integrators.hht_loop`), rigid or spring-mounted structure (Python
-    is entered only for snapshots, log lines, the progress bar and the end), which gives
-    the same bits as the Python loop here; ``hht-newton`` runs the Python loop. None
-    (default): the compiled loop where it applies; False: the Python loop always (the
+    (:mod:`icelattice.integrators.hht_loop`), rigid or spring-mounted structure, and
+    ``hht-newton`` (rigid: the same loop with :mod:`icelattice.integrators.newton_step`);
+    Python is entered only for snapshots, log lines, the progress bar and the end, and the
+    bits are those of the Python loop here. None (default): the compiled loop where it
+    applies (every run without an ``observer``); False: the Python loop always (the
     reference); True: the compiled loop, or a ValueError where it does not apply.
 
     The loop: the integrator's step, the structure contact, then the observers: the
@@ -180,7 +181,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     try:
         if loop is not None:
             _run_compiled(loop, n_steps, rec, scene)
-        else:  # the Python loop (the reference): hht-newton, observers
+        else:  # the Python loop (the reference): observers, compiled=False
             for step in range(1, n_steps + 1):
                 terms = _integrator_step(integ, s, step, terms, dt)
                 books.on_step(s, terms)
@@ -297,8 +298,8 @@ def _run_compiled(loop, n_steps, rec, scene):
         step = loop.step
         if code != lp.REACHED:
             t_stop = s.t
-            if code == lp.CG_FAILED:  # as _integrator_step words a failed solve
-                reason, t_stop = loop.failure_reason(), s.t + scene.dt_s
+            if code in (lp.CG_FAILED, lp.NEWTON_FAILED):  # as _integrator_step words it
+                reason, t_stop = loop.failure_reason(code), s.t + scene.dt_s
             elif code == lp.NON_FINITE:
                 reason = "non-finite state (NaN or inf)"
             elif code == lp.RESIDUAL:
