@@ -81,6 +81,15 @@ def sub_coupling(i, j, bxx, bxy, byy, x, y):
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def sub_couplings(off, elements, x, y):
+    """The element part of :func:`matvec`: ``y_i -= B_e x_j``, ``y_j -= B_e x_i`` for every
+    element e = (i, j) in element order (for callers that fuse the node part with other
+    node-wise work)."""
+    for e in range(elements.shape[0]):
+        sub_coupling(elements[e, 0], elements[e, 1], off[e, 0], off[e, 1], off[e, 2], x, y)
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def matvec(diag, off, elements, x, y):
     """y = A x; x, y : (N, 2)."""
     for i in range(x.shape[0]):

@@ -24,7 +24,7 @@ from numba import njit
 
 from ._numba import FASTMATH
 from .constants import FULLY_FIXED, UNCONSTRAINED
-from .assembly import matvec, matvec_update, sub_coupling
+from .assembly import matvec, matvec_update, sub_coupling, sub_couplings
 
 
 @njit(inline="always")
@@ -267,6 +267,83 @@ def cg_update(x, r, z, p, q, dinv, alpha):
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def _setup_rows(diag, ctype, cnorm, dinv, x, q):
+    """PCG's first node pass: row by row :func:`block_jacobi`, :func:`project` of x and the
+    node part of :func:`~icelattice.assembly.matvec` (``q_i = A_ii x_i``)."""
+    for i in range(diag.shape[0]):
+        t = ctype[i]
+        a00 = diag[i, 0]
+        a01 = diag[i, 1]
+        a11 = diag[i, 2]
+        if t == UNCONSTRAINED:
+            det = a00 * a11 - a01 * a01
+            dinv[i, 0] = a11 / det
+            dinv[i, 1] = -a01 / det
+            dinv[i, 2] = a00 / det
+        elif t == FULLY_FIXED:
+            dinv[i, 0] = 0.0
+            dinv[i, 1] = 0.0
+            dinv[i, 2] = 0.0
+            x[i, 0] = 0.0
+            x[i, 1] = 0.0
+        else:
+            tx = -cnorm[i, 1]
+            ty = cnorm[i, 0]
+            d = tx * (a00 * tx + a01 * ty) + ty * (a01 * tx + a11 * ty)
+            dinv[i, 0] = tx * tx / d
+            dinv[i, 1] = tx * ty / d
+            dinv[i, 2] = ty * ty / d
+            dn = x[i, 0] * cnorm[i, 0] + x[i, 1] * cnorm[i, 1]
+            x[i, 0] -= dn * cnorm[i, 0]
+            x[i, 1] -= dn * cnorm[i, 1]
+        q[i, 0] = diag[i, 0] * x[i, 0] + diag[i, 1] * x[i, 1]
+        q[i, 1] = diag[i, 1] * x[i, 0] + diag[i, 2] * x[i, 1]
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def _initial_residual(b, q, ctype, cnorm, dinv, r, z, p, copy_p):
+    """PCG's second node pass, q = A x: row by row r = P(b - q), P b, the norms
+    ``(P b).(P b)`` and ``r.r``, z = D^+ r and ``r.z`` (:func:`precondition` without the
+    pair sweeps), and, if ``copy_p``, p = z. Returns ``(bnorm2, rnorm2, rz)``."""
+    bnorm2 = 0.0
+    rnorm2 = 0.0
+    rz = 0.0
+    for i in range(b.shape[0]):
+        b0 = b[i, 0]
+        b1 = b[i, 1]
+        r0 = b0 - q[i, 0]
+        r1 = b1 - q[i, 1]
+        t = ctype[i]
+        if t == FULLY_FIXED:
+            r0 = 0.0
+            r1 = 0.0
+            b0 = 0.0
+            b1 = 0.0
+        elif t != UNCONSTRAINED:
+            n0 = cnorm[i, 0]
+            n1 = cnorm[i, 1]
+            d = r0 * n0 + r1 * n1
+            r0 -= d * n0
+            r1 -= d * n1
+            d = b0 * n0 + b1 * n1
+            b0 -= d * n0
+            b1 -= d * n1
+        r[i, 0] = r0
+        r[i, 1] = r1
+        bnorm2 += b0 * b0 + b1 * b1
+        rnorm2 += r0 * r0 + r1 * r1
+        z0 = dinv[i, 0] * r0 + dinv[i, 1] * r1
+        z1 = dinv[i, 1] * r0 + dinv[i, 2] * r1
+        z[i, 0] = z0
+        z[i, 1] = z1
+        rz += r0 * z0 + r1 * z1
+        if copy_p:
+            p[i, 0] = z0
+            p[i, 1] = z1
+    return bnorm2, rnorm2, rz
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def pcg_pairs(diag, off, elements, pairs, pblk, order, n_act, ctype, cnorm, b, x, tol,
               max_iter, r, z, p, q, dinv):
     """:func:`pcg` on the element matrix plus extra node-pair blocks (crack lips).
@@ -282,22 +359,14 @@ def pcg_pairs(diag, off, elements, pairs, pblk, order, n_act, ctype, cnorm, b, x
     Returns (iterations, relative residual); iterations = -1 if not converged.
     """
     n = b.shape[0]
-    block_jacobi(diag, ctype, cnorm, dinv)
-    project(x, ctype, cnorm)
-    matvec(diag, off, elements, x, q)
+    # the set-up in two node passes around the product's element pass; row by row the
+    # operations of block_jacobi, project (x), matvec's node part, then of the residual,
+    # project (r, z), the norms, precondition's D^+ r and the copy p = z, in the same
+    # order (each sum taken over the rows in order), so the same bits as the separate passes
+    _setup_rows(diag, ctype, cnorm, dinv, x, q)
+    sub_couplings(off, elements, x, q)
     _pair_matvec(pairs, pblk, order, n_act, x, q)
-    for i in range(n):
-        z[i, 0] = b[i, 0]
-        z[i, 1] = b[i, 1]
-        r[i, 0] = b[i, 0] - q[i, 0]
-        r[i, 1] = b[i, 1] - q[i, 1]
-    project(r, ctype, cnorm)
-    project(z, ctype, cnorm)
-    bnorm2 = 0.0
-    rnorm2 = 0.0
-    for i in range(n):
-        bnorm2 += z[i, 0] * z[i, 0] + z[i, 1] * z[i, 1]
-        rnorm2 += r[i, 0] * r[i, 0] + r[i, 1] * r[i, 1]
+    bnorm2, rnorm2, rz = _initial_residual(b, q, ctype, cnorm, dinv, r, z, p, n_act == 0)
     if bnorm2 == 0.0:
         if rnorm2 == 0.0:
             return 0, 0.0
@@ -305,10 +374,11 @@ def pcg_pairs(diag, off, elements, pairs, pblk, order, n_act, ctype, cnorm, b, x
     thresh = tol * tol * bnorm2
     if rnorm2 <= thresh:
         return 0, np.sqrt(rnorm2 / bnorm2)
-    rz = precondition(dinv, pairs, pblk, order, n_act, r, z)
-    for i in range(n):
-        p[i, 0] = z[i, 0]
-        p[i, 1] = z[i, 1]
+    if n_act:
+        rz += _pair_sweeps(dinv, pairs, pblk, order, n_act, r, z)
+        for i in range(n):
+            p[i, 0] = z[i, 0]
+            p[i, 1] = z[i, 1]
     beta = 0.0
     for it in range(1, max_iter + 1):
         if it == 1:
