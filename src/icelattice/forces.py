@@ -128,10 +128,12 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
 
     Returns the same tuple as :func:`element_forces`.
     """
-    f[:, :] = 0.0
-    if predict:
-        g[:, :] = 0.0
-    for i in range(diag.shape[0]):
+    for i in range(diag.shape[0]):  # f = 0, g = 0 (if predict), diag = M: one pass
+        f[i, 0] = 0.0
+        f[i, 1] = 0.0
+        if predict:
+            g[i, 0] = 0.0
+            g[i, 1] = 0.0
         diag[i, 0] = mass[i]
         diag[i, 1] = 0.0
         diag[i, 2] = mass[i]

@@ -40,7 +40,8 @@ relative to the structure, the contact update against it, its energies and colum
 ``HHT._mount_init`` (the structure's A_0) stays at set-up, in Python.
 
 The node-wise work between the kernel calls runs in three fused passes (predictors,
-copies and resets at the start; the Newmark correction; the friction applied) and one
+copies and resets at the start; the Newmark correction with the friction state's reset;
+the friction applied, in the correction's pass when no lip pair is in the matrix) and one
 for the structure friction and applied forces added to the exact forces: each row's
 operations are those of the separate kernels (:mod:`icelattice.integrators.kernels`), so
 the bits are the same. Nothing is allocated per step; the rare events that allocate are those of the explicit
@@ -242,18 +243,26 @@ def run_steps(stop_step,
         # the Newmark correction (kernels.newmark_correct); the lip friction the step
         # applied on its n+1 side (HHT._lip_friction_applied), plus the structure friction,
         # its (1 - alpha) share into the friction applied (add_into, axpby)
+        # (one pass without lip pairs: the lip friction is then zero; with them the lip
+        # friction at the new velocities needs all of v first); the friction state of the
+        # new state zeroed in the same pass (it is next written by the lips below)
         for i in range(n_nodes):
             for d in range(2):
                 x[i, d] = xt[i, d] + c_corr_x * a[i, d]
                 v[i, d] = vt[i, d] + c_corr_v * a[i, d]
+                friction_state[i, d] = 0.0
                 ffl[i, d] = 0.0
+                if not n_lip:
+                    s_f = ffl[i, d] + f_fric[i, d]
+                    ffl[i, d] = s_f
+                    friction_applied[i, d] = one_m_al * s_f + 1.0 * friction_applied[i, d]
         if n_lip:
             cl.lip_friction_at(v, pairs, pfr, n_lip, ffl)
-        for i in range(n_nodes):
-            for d in range(2):
-                s_f = ffl[i, d] + f_fric[i, d]
-                ffl[i, d] = s_f
-                friction_applied[i, d] = one_m_al * s_f + 1.0 * friction_applied[i, d]
+            for i in range(n_nodes):
+                for d in range(2):
+                    s_f = ffl[i, d] + f_fric[i, d]
+                    ffl[i, d] = s_f
+                    friction_applied[i, d] = one_m_al * s_f + 1.0 * friction_applied[i, d]
         t = fs[F_T] + dt
         fs[F_T] = t
         # -- exact forces at the new state, failure rule; the next matrix (total_force) --
@@ -271,7 +280,7 @@ def run_steps(stop_step,
                                          both_b, f_broken, brk_step, brk_t, brk_e, brk_mid,
                                          nb, fpar, fs, ist)
             has_broken = True
-        friction_state[:, :] = 0.0  # all friction forces at (x, v)
+        # friction_state (all friction forces at (x, v)) was zeroed with the correction
         if lips_on:
             pot = 0.0
             ldp = 0.0
