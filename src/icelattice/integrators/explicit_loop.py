@@ -100,6 +100,24 @@ def run_steps(stop_step,
     n_nodes = x.shape[0]
     n_pushed = pushed_idx.shape[0]
     step = ist[I_STEP]
+    # flat (2N,) views of the (N, 2) node arrays for the node passes: row i is [2i, 2i + 1]
+    # (an (N, 2) array's row length is a run-time value to the compiler, and ~15 of them
+    # in one loop cost a stride per array per node)
+    nn = 2 * n_nodes
+    xf = x.reshape(nn)
+    vf = v.reshape(nn)
+    af = a.reshape(nn)
+    ff = f.reshape(nn)
+    vhf = vh.reshape(nn)
+    cnormf = cnorm.reshape(nn)
+    crefx = cand_x_ref.reshape(nn)
+    ffricf = f_fric.reshape(nn)
+    fbf = f_broken.reshape(nn)
+    fstf = friction_state.reshape(nn)
+    fapf = friction_applied.reshape(nn)
+    fappf = f_applied.reshape(nn)
+    xoldf = x_old.reshape(nn)
+    roldf = reaction_old.reshape(nn)
     while step < stop_step:
         step += 1
         ist[I_STEP] = step
@@ -110,18 +128,20 @@ def run_steps(stop_step,
         # of this step's applied friction; the friction forces are re-evaluated below
         for i in range(n_nodes):
             ctype[i] = ctype_base[i]
-            vh0 = 1.0 * v[i, 0] + half_dt * a[i, 0]
-            vh1 = 1.0 * v[i, 1] + half_dt * a[i, 1]
-            vh[i, 0] = vh0
-            vh[i, 1] = vh1
-            x[i, 0] = 1.0 * x[i, 0] + dt * vh0
-            x[i, 1] = 1.0 * x[i, 1] + dt * vh1
-            f_fric[i, 0] = 0.0
-            f_fric[i, 1] = 0.0
-            friction_applied[i, 0] = friction_state[i, 0]
-            friction_applied[i, 1] = friction_state[i, 1]
-            friction_state[i, 0] = 0.0
-            friction_state[i, 1] = 0.0
+            p = 2 * i
+            q = p + 1
+            vh0 = 1.0 * vf[p] + half_dt * af[p]
+            vh1 = 1.0 * vf[q] + half_dt * af[q]
+            vhf[p] = vh0
+            vhf[q] = vh1
+            xf[p] = 1.0 * xf[p] + dt * vh0
+            xf[q] = 1.0 * xf[q] + dt * vh1
+            ffricf[p] = 0.0
+            ffricf[q] = 0.0
+            fapf[p] = fstf[p]
+            fapf[q] = fstf[q]
+            fstf[p] = 0.0
+            fstf[q] = 0.0
         if n_cand:
             cs.constraint_arrays(cand, n_cand, cstate, cseg, normals, ctype, cnorm)
             for q in range(n_pushed):
@@ -172,42 +192,44 @@ def run_steps(stop_step,
         fric = 0.0
         moved2 = 0.0
         for i in range(n_nodes):
-            f0 = f[i, 0]
-            f1 = f[i, 1]
-            s0 = friction_state[i, 0]
-            s1 = friction_state[i, 1]
+            p = 2 * i
+            q = p + 1
+            f0 = ff[p]
+            f1 = ff[q]
+            s0 = fstf[p]
+            s1 = fstf[q]
             if fric_on:
-                q0 = f_fric[i, 0]
-                q1 = f_fric[i, 1]
+                q0 = ffricf[p]
+                q1 = ffricf[q]
                 f0 += q0
                 f1 += q1
                 s0 += q0
                 s1 += q1
-                friction_state[i, 0] = s0
-                friction_state[i, 1] = s1
+                fstf[p] = s0
+                fstf[q] = s1
             if has_applied:
-                f0 += f_applied[i, 0]
-                f1 += f_applied[i, 1]
-            fa0 = 0.5 * friction_applied[i, 0] + 0.5 * s0
-            fa1 = 0.5 * friction_applied[i, 1] + 0.5 * s1
-            friction_applied[i, 0] = fa0
-            friction_applied[i, 1] = fa1
+                f0 += fappf[p]
+                f1 += fappf[q]
+            fa0 = 0.5 * fapf[p] + 0.5 * s0
+            fa1 = 0.5 * fapf[q] + 0.5 * s1
+            fapf[p] = fa0
+            fapf[q] = fa1
             # the closing half-kick (kernels.explicit_accel, axpby): elements that broke at
             # x_{n+1} still act in it
             mi = mass[i]
             ct = ctype[i]
-            n0 = cnorm[i, 0]
-            n1 = cnorm[i, 1]
-            vh0 = vh[i, 0]
-            vh1 = vh[i, 1]
+            n0 = cnormf[p]
+            n1 = cnormf[q]
+            vh0 = vhf[p]
+            vh1 = vhf[q]
             if has_broken:
-                fb0 = f_broken[i, 0]
-                fb1 = f_broken[i, 1]
+                fb0 = fbf[p]
+                fb1 = fbf[q]
                 g0 = f0 + fb0
                 g1 = f1 + fb1
                 a0, a1 = constrained_accel(g0, g1, mi, ct, n0, n1)
-                v[i, 0] = 1.0 * vh0 + half_dt * a0
-                v[i, 1] = 1.0 * vh1 + half_dt * a1
+                vf[p] = 1.0 * vh0 + half_dt * a0
+                vf[q] = 1.0 * vh1 + half_dt * a1
                 f0 = g0 - fb0
                 f1 = g1 - fb1
                 if fb0 != 0.0 or fb1 != 0.0:
@@ -216,36 +238,36 @@ def run_steps(stop_step,
                 # the same acceleration: not computed twice
             else:
                 a0, a1 = constrained_accel(f0, f1, mi, ct, n0, n1)
-            a[i, 0] = a0
-            a[i, 1] = a1
-            f[i, 0] = f0
-            f[i, 1] = f1
+            af[p] = a0
+            af[q] = a1
+            ff[p] = f0
+            ff[q] = f1
             if not has_broken:
-                v[i, 0] = 1.0 * vh0 + half_dt * a0
-                v[i, 1] = 1.0 * vh1 + half_dt * a1
+                vf[p] = 1.0 * vh0 + half_dt * a0
+                vf[q] = 1.0 * vh1 + half_dt * a1
             # kernels.step_books, row i (the same expressions)
-            x0 = x[i, 0]
-            x1 = x[i, 1]
-            d0 = x0 - x_old[i, 0]
-            d1 = x1 - x_old[i, 1]
+            x0 = xf[p]
+            x1 = xf[q]
+            d0 = x0 - xoldf[p]
+            d1 = x1 - xoldf[q]
             fric -= fa0 * d0 + fa1 * d1
             if pushed[i]:
                 r0 = -f0
                 r1 = -f1
                 if has_broken:
-                    r0 -= f_broken[i, 0]
-                    r1 -= f_broken[i, 1]
-                work += 0.5 * ((reaction_old[i, 0] + r0) * d0
-                               + (reaction_old[i, 1] + r1) * d1)
+                    r0 -= fbf[p]
+                    r1 -= fbf[q]
+                work += 0.5 * ((roldf[p] + r0) * d0 + (roldf[q] + r1) * d1)
+                # only the pushed rows of reaction_old are read
+                roldf[p] = -f0
+                roldf[q] = -f1
             elif has_applied:
-                work += f_applied[i, 0] * d0 + f_applied[i, 1] * d1
-            reaction_old[i, 0] = -f0
-            reaction_old[i, 1] = -f1
-            x_old[i, 0] = x0
-            x_old[i, 1] = x1
+                work += fappf[p] * d0 + fappf[q] * d1
+            xoldf[p] = x0
+            xoldf[q] = x1
             if contact_on:
-                dx = x0 - cand_x_ref[i, 0]
-                dy = x1 - cand_x_ref[i, 1]
+                dx = x0 - crefx[p]
+                dy = x1 - crefx[q]
                 d2 = dx * dx + dy * dy
                 if d2 > moved2:
                     moved2 = d2
