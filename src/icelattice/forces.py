@@ -84,8 +84,10 @@ def element_forces(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags):
     for e in range(elements.shape[0]):
         if alive[e] == 0:
             continue
-        i = elements[e, 0]
-        j = elements[e, 1]
+        # unsigned node indices: numba wraps a signed index that may be negative
+        # (a compare and add per array access); node indices never are (-15 % per pass)
+        i = np.uint64(elements[e, 0])
+        j = np.uint64(elements[e, 1])
         l, ux, uy, dl, dvn = bond(x, v, i, j, l0[e])
         if bond_breaks(dl, dl_lim[e]):
             alive[e] = 0

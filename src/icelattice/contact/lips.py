@@ -365,8 +365,10 @@ def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f, ff):
     fpow = 0.0
     nact = 0
     for p in range(n_pairs):
-        i = pairs[p, 0]
-        j = pairs[p, 1]
+        # unsigned node indices: numba wraps a signed index that may be negative (a
+        # compare and add per array access); node indices never are
+        i = np.uint64(pairs[p, 0])
+        j = np.uint64(pairs[p, 1])
         st, fn, nx, ny, ft, tx, ty, vt, delta, w = _pair_force(
             x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1], mass[i],
             mass[j], pair_d[p], k_lip, c_lip, mu, dt)
@@ -408,8 +410,8 @@ def lip_forces_implicit(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt
     fpow = 0.0
     nact = 0
     for p in range(n_pairs):
-        i = pairs[p, 0]
-        j = pairs[p, 1]
+        i = np.uint64(pairs[p, 0])  # unsigned: no wrap of negative indices
+        j = np.uint64(pairs[p, 1])
         st, fn, nx, ny, ft, tx, ty, vt, delta, w = _pair_force(
             x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1], mass[i],
             mass[j], pair_d[p], k_lip, c_lip, mu, dt)
@@ -500,7 +502,7 @@ def max_displacement2(x, x_ref, cand, n_cand):
     """Largest squared displacement of the candidates since ``x_ref`` was taken."""
     m = 0.0
     for q in range(n_cand):
-        i = cand[q]
+        i = np.uint64(cand[q])  # unsigned: no wrap of negative indices
         dx = x[i, 0] - x_ref[i, 0]
         dy = x[i, 1] - x_ref[i, 1]
         m = max(m, dx * dx + dy * dy)
