@@ -23,11 +23,14 @@ the lip-list upkeep, the structure contact and candidate refresh, the stops and 
 history row) are :mod:`icelattice.integrators.loop_parts`' kernels, shared with the HHT
 loop (:mod:`icelattice.integrators.hht_loop`).
 
-The node-wise work of a step runs in two fused passes over the nodes (kick, drift and
-the friction books' reset; the rest of the force, the closing half-kick, the row of
+The node-wise work of a step runs in three fused passes over the nodes (kick, drift and
+the friction books' reset; the rest of the force and the closing half-kick; the row of
 ``step_books`` and the candidates' displacement) instead of a dozen kernel calls: each
 row's operations are those of the separate kernels and every sum runs in node order, so
-the bits are the same. The kinetic energy is its own pass (after the contact update).
+the bits are the same. The passes index flat (2N,) views of the (N, 2) arrays (row i at
+2i, 2i + 1): the row length 2 is then known to the compiler, where an (N, 2) array's is a
+run-time value, a stride to load and add per array and node. The kinetic energy is its
+own pass (after the contact update).
 
 State is plain arrays; the scalars that live across calls are two small arrays,
 ``fs`` (float64) and ``ist`` (int64), indexed by the constants of
@@ -184,9 +187,11 @@ def run_steps(stop_step,
             ist[I_N_LIP] = nact
         fs[F_STRAIN] = strain
         fs[F_DAMP_W] = damping_w
-        # -- one pass over the nodes: the rest of the force (structure friction, applied
-        # forces), the applied friction of the step, the closing half-kick, the energy
-        # books (kernels.step_books, in node order) and the candidates' displacement
+        # -- two passes over the nodes: the rest of the force (structure friction, applied
+        # forces), the applied friction of the step and the closing half-kick; then the
+        # energy books (kernels.step_books, in node order) and the candidates'
+        # displacement (two passes with ~10 arrays each, not one with ~16: fewer base
+        # pointers than registers)
         fric_on = n_cand != 0 and mu_s > 0.0
         work = 0.0
         fric = 0.0
@@ -245,6 +250,13 @@ def run_steps(stop_step,
             if not has_broken:
                 vf[p] = 1.0 * vh0 + half_dt * a0
                 vf[q] = 1.0 * vh1 + half_dt * a1
+        for i in range(n_nodes):
+            p = 2 * i
+            q = p + 1
+            f0 = ff[p]
+            f1 = ff[q]
+            fa0 = fapf[p]
+            fa1 = fapf[q]
             # kernels.step_books, row i (the same expressions)
             x0 = xf[p]
             x1 = xf[q]
