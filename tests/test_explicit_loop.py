@@ -203,3 +203,17 @@ def test_progress_bar_ticks_do_not_change_the_run(breaking_sheet, monkeypatch):
     new = simulate(build_scene(SHEET_CFG, breaking_sheet, 0.5), compiled=True, progress=True)
     assert_same(ref, new)
     assert sum(ticks) == ref.summary["n_steps"] and len(ticks) > 1
+
+
+def test_node_arrays_must_be_c_contiguous():
+    """run_steps indexes the (N, 2) node arrays through flat (2N,) views (a view only for a
+    C-contiguous array): ExplicitLoop refuses any other with a ValueError naming it."""
+    good = np.zeros((5, 2))
+    el.check_node_rows(x=good, v=good.copy())
+    with pytest.raises(ValueError, match="needs vh as a C-contiguous"):
+        el.check_node_rows(x=good, vh=np.asfortranarray(np.zeros((5, 2))))
+    with pytest.raises(ValueError, match="needs f as a C-contiguous"):
+        el.check_node_rows(f=np.zeros((5, 4))[:, ::2])
+    with pytest.raises(ValueError, match=r"needs a as a C-contiguous \(N, 2\) array, got "
+                                         r"shape \(5, 3\)"):
+        el.check_node_rows(a=np.zeros((5, 3)))

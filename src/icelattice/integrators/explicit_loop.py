@@ -299,6 +299,17 @@ def run_steps(stop_step,
     return REACHED, pairs, pair_d
 
 
+def check_node_rows(**arrays):
+    """The (N, 2) float64 node arrays :func:`run_steps` indexes through flat views must be
+    C-contiguous (``reshape`` to (2N,) is a view only then); raises a ValueError naming the
+    first that is not."""
+    for name, arr in arrays.items():
+        if arr.ndim != 2 or arr.shape[1] != 2 or not arr.flags.c_contiguous:
+            raise ValueError(f"the compiled explicit loop needs {name} as a C-contiguous "
+                             f"(N, 2) array, got shape {arr.shape} "
+                             f"(C-contiguous: {arr.flags.c_contiguous})")
+
+
 class ExplicitLoop(CompiledLoop):
     """The arrays of :func:`run_steps` for one run, set up from the stepper's model.
 
@@ -328,6 +339,11 @@ class ExplicitLoop(CompiledLoop):
             m.cand_x_ref, np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
             np.zeros(n, dtype=np.int64), m.contact_out,
             m.f_fric, m.f_broken, m.friction_state, integ.friction_applied, applied)
+        check_node_rows(x=s.x, v=s.v, a=s.a, f=s.f, vh=integ.vh, cnorm=m.cnorm,
+                        cand_x_ref=m.cand_x_ref, f_fric=m.f_fric, f_broken=m.f_broken,
+                        friction_state=m.friction_state,
+                        friction_applied=integ.friction_applied, f_applied=applied,
+                        x_old=books["x_old"], reaction_old=books["reaction_old"])
         self._lip_args = (lp.is_cand, lp.cand, lp.x_ref, lp.contact_len, lp.adj_ptr, lp.adj)
         self._lip_args2 = (lp.known, lp.is_new, np.zeros(n, dtype=np.int64),
                            np.zeros(e, dtype=np.int64), np.zeros(e, dtype=np.int64),
