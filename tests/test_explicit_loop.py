@@ -279,3 +279,17 @@ def test_spring_mount_runs_compiled(breaking_sheet, monkeypatch):
     calls.clear()
     simulate(sc(), n_steps=5, observer=lambda *a: None)
     assert not calls
+
+
+def test_node_arrays_must_be_c_contiguous():
+    """run_steps indexes the (N, 2) node arrays through flat (2N,) views (a view only for a
+    C-contiguous array): ExplicitLoop refuses any other with a ValueError naming it."""
+    good = np.zeros((5, 2))
+    el.check_node_rows(x=good, v=good.copy())
+    with pytest.raises(ValueError, match="needs vh as a C-contiguous"):
+        el.check_node_rows(x=good, vh=np.asfortranarray(np.zeros((5, 2))))
+    with pytest.raises(ValueError, match="needs f as a C-contiguous"):
+        el.check_node_rows(f=np.zeros((5, 4))[:, ::2])
+    with pytest.raises(ValueError, match=r"needs a as a C-contiguous \(N, 2\) array, got "
+                                         r"shape \(5, 3\)"):
+        el.check_node_rows(a=np.zeros((5, 3)))
