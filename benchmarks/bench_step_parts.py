@@ -95,7 +95,8 @@ def run_steps_timed(stop_step,
                     fpar, ipar, fs, ist, mq, mbooks, segments0, tsc):
     """:func:`icelattice.integrators.explicit_loop.run_steps` with the cycles of each
     block of step s added to ``tsc[s]`` ((steps + 1, N_BLOCKS + 1) int64; the last
-    column: the whole step)."""
+    column: the whole step). Rigid structure only: ``mq, mbooks, segments0`` (the spring
+    mount's arrays, which run_steps takes last) are not read."""
     dt = fpar[P_DT]
     half_dt = fpar[P_HALF_DT]
     mu_s = fpar[P_MU_S]
