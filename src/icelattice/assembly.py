@@ -80,13 +80,16 @@ def sub_coupling(i, j, bxx, bxy, byy, x, y):
     y[j, 1] -= bxy * xi0 + byy * xi1
 
 
+# The element loops below index with unsigned node numbers: numba wraps a signed index that
+# may be negative (a compare and add per array access); node numbers never are. Same bits.
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def sub_couplings(off, elements, x, y):
     """The element part of :func:`matvec`: ``y_i -= B_e x_j``, ``y_j -= B_e x_i`` for every
     element e = (i, j) in element order (for callers that fuse the node part with other
     node-wise work)."""
     for e in range(elements.shape[0]):
-        sub_coupling(elements[e, 0], elements[e, 1], off[e, 0], off[e, 1], off[e, 2], x, y)
+        sub_coupling(np.uint64(elements[e, 0]), np.uint64(elements[e, 1]), off[e, 0],
+                     off[e, 1], off[e, 2], x, y)
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
@@ -96,7 +99,8 @@ def matvec(diag, off, elements, x, y):
         y[i, 0] = diag[i, 0] * x[i, 0] + diag[i, 1] * x[i, 1]
         y[i, 1] = diag[i, 1] * x[i, 0] + diag[i, 2] * x[i, 1]
     for e in range(elements.shape[0]):
-        sub_coupling(elements[e, 0], elements[e, 1], off[e, 0], off[e, 1], off[e, 2], x, y)
+        sub_coupling(np.uint64(elements[e, 0]), np.uint64(elements[e, 1]), off[e, 0],
+                     off[e, 1], off[e, 2], x, y)
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
@@ -112,4 +116,5 @@ def matvec_update(diag, off, elements, z, beta, p, y):
         y[i, 0] = diag[i, 0] * p0 + diag[i, 1] * p1
         y[i, 1] = diag[i, 1] * p0 + diag[i, 2] * p1
     for e in range(elements.shape[0]):
-        sub_coupling(elements[e, 0], elements[e, 1], off[e, 0], off[e, 1], off[e, 2], p, y)
+        sub_coupling(np.uint64(elements[e, 0]), np.uint64(elements[e, 1]), off[e, 0],
+                     off[e, 1], off[e, 2], p, y)

@@ -144,8 +144,8 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
     cx0 = c_x[0]
     cx1 = c_x[1]
     for e in range(elements.shape[0]):
-        i = elements[e, 0]
-        j = elements[e, 1]
+        i = np.uint64(elements[e, 0])
+        j = np.uint64(elements[e, 1])
         l, ux, uy, dl, dvn = bond(x, v, i, j, l0[e])
         u[e, 0] = ux
         u[e, 1] = uy
@@ -230,8 +230,8 @@ def linearised_forces(elements, k, c, l0, alive, u, length, dx, vel, g):
     for e in range(elements.shape[0]):
         if alive[e] == 0:
             continue
-        i = elements[e, 0]
-        j = elements[e, 1]
+        i = np.uint64(elements[e, 0])
+        j = np.uint64(elements[e, 1])
         ux = u[e, 0]
         uy = u[e, 1]
         dln = (dx[j, 0] - dx[i, 0]) * ux + (dx[j, 1] - dx[i, 1]) * uy
