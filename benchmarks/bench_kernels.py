@@ -46,6 +46,33 @@ def plain_forces(x, v, elements, k, c, l0, alive, f):
     for e in range(elements.shape[0]):
         if alive[e] == 0:
             continue
+        # unsigned node indices, as forces.element_forces takes them: numba wraps a
+        # signed index that may be negative (a compare and add per array access)
+        i = np.uint64(elements[e, 0])
+        j = np.uint64(elements[e, 1])
+        dx = x[j, 0] - x[i, 0]
+        dy = x[j, 1] - x[i, 1]
+        l = np.sqrt(dx * dx + dy * dy)
+        inv = 1.0 / l
+        ux = dx * inv
+        uy = dy * inv
+        s = k[e] * (l - l0[e]) + c[e] * ((v[j, 0] - v[i, 0]) * ux + (v[j, 1] - v[i, 1]) * uy)
+        fx = s * ux
+        fy = s * uy
+        f[i, 0] += fx
+        f[i, 1] += fy
+        f[j, 0] -= fx
+        f[j, 1] -= fy
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def plain_forces_signed(x, v, elements, k, c, l0, alive, f):
+    """:func:`plain_forces` with signed node indices: the floor the issue-9 ratios were
+    taken against until 2026-12-16 20:15 (the element kernels took signed indices then)."""
+    f[:, :] = 0.0
+    for e in range(elements.shape[0]):
+        if alive[e] == 0:
+            continue
         i = elements[e, 0]
         j = elements[e, 1]
         dx = x[j, 0] - x[i, 0]
@@ -61,6 +88,12 @@ def plain_forces(x, v, elements, k, c, l0, alive, f):
         f[i, 1] += fy
         f[j, 0] -= fx
         f[j, 1] -= fy
+
+
+@njit(cache=True)
+def repeat_plain_signed(n, x, v, elements, k, c, l0, alive, f):
+    for _ in range(n):
+        plain_forces_signed(x, v, elements, k, c, l0, alive, f)
 
 
 @njit(cache=True)

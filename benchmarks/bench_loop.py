@@ -4,7 +4,10 @@ On the paper's sheet (70 m x 40 m, h = 1 m, seed 1), single core, interleaved, a
 discarded warm-up round:
 
 - ``plain``: the plain fused numba loop over the same elements (forces only, no failure
-  rule, no energy terms; ``bench_kernels.plain_forces``), repeated inside numba: the floor;
+  rule, no energy terms; ``bench_kernels.plain_forces``, unsigned node indices as the
+  element kernels take them), repeated inside numba: the floor; ``plain signed``: the same
+  loop with signed indices (``plain_forces_signed``), the floor of the ratios printed before
+  2026-12-16 20:15, for continuity;
 - ``elements``: ``forces.element_forces`` (failure rule + energy terms) repeated inside numba;
 - ``compiled on`` / ``compiled no lips`` / ``compiled off``: ``simulate`` of the paper scene
   at v = 0.5 m/s with the compiled loop, structure contact and crack lips on; contact on and
@@ -42,7 +45,8 @@ import _benchutil as bu  # noqa: E402  (sets single-thread env before numpy)
 
 import numpy as np  # noqa: E402
 
-from bench_kernels import plain_forces, repeat_ours, repeat_plain  # noqa: E402,F401
+from bench_kernels import (plain_forces, repeat_ours, repeat_plain,  # noqa: E402,F401
+                           repeat_plain_signed)
 from numba import njit  # noqa: E402
 
 from icelattice import forces  # noqa: E402
@@ -117,12 +121,17 @@ def main(argv=None):
             repeat_plain(inner, x, v, el, k, c, l0, alive, f)
         return sw.cpu / inner
 
+    def plain_signed():
+        with bu.Stopwatch() as sw:
+            repeat_plain_signed(inner, x, v, el, k, c, l0, alive, f)
+        return sw.cpu / inner
+
     def elements():
         with bu.Stopwatch() as sw:
             repeat_ours(inner, x, v, el, k, c, l0, dl, alive, f, bf)
         return sw.cpu / inner
 
-    tasks = {"plain": plain, "elements": elements}
+    tasks = {"plain": plain, "plain signed": plain_signed, "elements": elements}
     if args.hht:
         hsc = scenes["hht compiled on"][0]
         dt, al = hsc.dt_s, hsc.alpha
@@ -171,6 +180,9 @@ def main(argv=None):
              bu.spread(res[kk])] for kk in tasks]
     print(bu.table(rows, ["task (cpu us per step)", "min", "median", "min / plain min",
                           "median / plain median", "spread"]))
+    print(f"    explicit: whole compiled step / plain (min) {mn['compiled on'] / mn['plain']:.2f}; "
+          f"against the plain loop with signed indices (the floor before 2026-12-16 20:15) "
+          f"{mn['compiled on'] / mn['plain signed']:.2f}")
     print(f"    explicit: python loop / compiled loop (min): "
           f"{mn['python on'] / mn['compiled on']:.2f}")
     parts = [("element pass (failure rule, energies)", mn["elements"]),
@@ -192,7 +204,9 @@ def main(argv=None):
           f"{mn['hht python on'] / mn['hht compiled on']:.2f}; whole compiled HHT step / "
           f"plain (min): {mn['hht compiled on'] / mn['plain']:.2f}, python HHT step / plain: "
           f"{mn['hht python on'] / mn['plain']:.2f}; HHT compiled / explicit compiled: "
-          f"{mn['hht compiled on'] / mn['compiled on']:.2f}")
+          f"{mn['hht compiled on'] / mn['compiled on']:.2f}; whole compiled HHT step / plain "
+          f"with signed indices (the floor before 2026-12-16 20:15): "
+          f"{mn['hht compiled on'] / mn['plain signed']:.2f}")
     cg = (its["hht compiled off"] + 1.0) * mn["cg iteration"]
     hparts = [("element pass + assembly (failure rule, matrix, linearised force)",
                mn["assemble"]),
