@@ -32,7 +32,7 @@ from .contact import mount as cmount
 from .contact import structure as cs
 from .contact.lips import LipContacts, lip_friction_at
 from .forces import (broken_element_forces, element_forces, element_forces_assemble,
-                     linearised_forces)
+                     linearised_forces, node_elements, predicted_forces_local)
 
 _NO_PREDICT = np.zeros(2)
 
@@ -78,6 +78,14 @@ class Bonds:
         self._zero_a = np.zeros((sheet.n_nodes, 2))
         self.f_broken = np.zeros((sheet.n_nodes, 2))
         self.has_broken_force = False
+        # the node->element CSR (forces.node_elements) and the scratch of the HHT step's
+        # local redo of g after a break (forces.predicted_forces_local); implicit only
+        if implicit:
+            self.ne_ptr, self.ne_idx = node_elements(sheet.n_nodes, sheet.elements)
+        else:
+            self.ne_ptr, self.ne_idx = np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        self.ne_mark = np.zeros(sheet.n_nodes if implicit else 0, dtype=np.uint8)
+        self.ne_buf = np.zeros(sheet.n_nodes if implicit else 0, dtype=np.int64)
         self.breaks: list[tuple] = []
 
     def warm_up(self, x):
@@ -140,6 +148,21 @@ class Bonds:
         linearised_forces`); returns ``g``."""
         linearised_forces(self.elements, self.k, self.c, self.l0, self.alive, self.u,
                           self.length, dx, vel, self.g)
+        return self.g
+
+    def predict_again(self, v, a, predictor, changed):
+        """``g`` (N, 2), the last assembly's linearised force at the next predictor, redone
+        after a changed at the nodes ``changed`` (int array; a superset will do) with the
+        velocities ``v`` (N, 2): at every node of an element touching one of them
+        (:func:`icelattice.forces.predicted_forces_local`, as the compiled HHT loop does;
+        ``predictor = (c_x, c_v)`` as :meth:`forces` takes it). The HHT step's redo after
+        the broken elements' correction of a. Returns ``g``."""
+        c_x, c_v = predictor
+        changed = np.ascontiguousarray(changed, dtype=np.int64)
+        predicted_forces_local(changed, changed.size, self.ne_ptr, self.ne_idx, self.elements,
+                               self.k, self.c, self.l0, self.alive, self.u, self.length, v,
+                               a, np.ascontiguousarray(c_x, dtype=np.float64), float(c_v),
+                               self.g, self.ne_mark, self.ne_buf)
         return self.g
 
     @property

@@ -173,7 +173,7 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
             dax = a[j, 0] - a[i, 0]
             day = a[j, 1] - a[i, 1]
             dan = dax * ux + day * uy
-            sp = k[e] * (dl + cx0 * dvn + cx1 * dan) + c[e] * (dvn + c_v * dan)
+            sp = predicted_tension(k[e], c[e], dl, dvn, dan, cx0, cx1, c_v)
             g[i, 0] += sp * ux
             g[i, 1] += sp * uy
             g[j, 0] -= sp * ux
@@ -241,6 +241,105 @@ def linearised_forces(elements, k, c, l0, alive, u, length, dx, vel, g):
         g[i, 1] += s * uy
         g[j, 0] -= s * ux
         g[j, 1] -= s * uy
+
+
+@njit(cache=True, inline="always")
+def predicted_tension(k_e, c_e, dl, dvn, dan, cx0, cx1, c_v):
+    """The axial force of element e linearised about the assembly state at the next
+    Newmark predictor (N): ``k (dl + cx0 dvn + cx1 dan) + c (dvn + c_v dan)``, dvn, dan
+    the elongation rate and its rate ``(a_j - a_i).u`` (:func:`element_forces_assemble`'s
+    ``predict`` part, written once for it and the refreshes below)."""
+    return k_e * (dl + cx0 * dvn + cx1 * dan) + c_e * (dvn + c_v * dan)
+
+
+@njit(cache=True, inline="always")
+def _predicted_term(e, elements, k, c, l0, u, length, v, a, cx0, cx1, c_v):
+    """(sp ux, sp uy) of element e at the stored direction and length (the assembly's)."""
+    i = elements[e, 0]
+    j = elements[e, 1]
+    ux = u[e, 0]
+    uy = u[e, 1]
+    dvn = (v[j, 0] - v[i, 0]) * ux + (v[j, 1] - v[i, 1]) * uy
+    dan = (a[j, 0] - a[i, 0]) * ux + (a[j, 1] - a[i, 1]) * uy
+    sp = predicted_tension(k[e], c[e], length[e] - l0[e], dvn, dan, cx0, cx1, c_v)
+    return sp * ux, sp * uy
+
+
+@njit(cache=True, boundscheck=False)
+def predicted_forces(elements, k, c, l0, alive, u, length, v, a, c_x, c_v, g):
+    """g (N, 2, overwritten) = :func:`element_forces_assemble`'s linearised force at the
+    next predictor, from the stored ``u, length`` (E, 2), (E,) of the last assembly and the
+    velocities v and accelerations a (N, 2) given here: the same terms in the same order,
+    so with the assembly's a the same g. The reference of :func:`predicted_forces_local`
+    (the HHT step redoes g after the broken elements' correction of a)."""
+    g[:, :] = 0.0
+    cx0 = c_x[0]
+    cx1 = c_x[1]
+    for e in range(elements.shape[0]):
+        if alive[e] == 0:
+            continue
+        i = elements[e, 0]
+        j = elements[e, 1]
+        gx, gy = _predicted_term(e, elements, k, c, l0, u, length, v, a, cx0, cx1, c_v)
+        g[i, 0] += gx
+        g[i, 1] += gy
+        g[j, 0] -= gx
+        g[j, 1] -= gy
+
+
+@njit(cache=True, boundscheck=False)
+def predicted_forces_local(changed, n_changed, ne_ptr, ne_idx, elements, k, c, l0, alive,
+                           u, length, v, a, c_x, c_v, g, mark, rbuf):
+    """:func:`predicted_forces` redone only where it can differ: a changed only at the
+    nodes ``changed[:n_changed]`` (int64; repeats allowed), so g is recomputed at every
+    node of an element touching one of them, each from the node's elements in ascending
+    order (the node->element CSR ``ne_ptr`` (N + 1,), ``ne_idx``; the scatter loop's sum
+    order at that node), and kept elsewhere (the terms there did not change). With g the
+    assembly's (or :func:`predicted_forces`') at the old a, the result is
+    :func:`predicted_forces` at the new a, bit for bit. ``mark`` (N,) uint8 all zero (left
+    so), ``rbuf`` (N,) int64 scratch. Returns the number of nodes recomputed."""
+    cx0 = c_x[0]
+    cx1 = c_x[1]
+    nr = 0
+    for q in range(n_changed):
+        ic = changed[q]
+        for pe in range(ne_ptr[ic], ne_ptr[ic + 1]):
+            e = ne_idx[pe]
+            for s in range(2):
+                nd = elements[e, s]
+                if mark[nd] == 0:
+                    mark[nd] = 1
+                    rbuf[nr] = nd
+                    nr += 1
+    for q in range(nr):
+        nd = rbuf[q]
+        mark[nd] = 0
+        g[nd, 0] = 0.0
+        g[nd, 1] = 0.0
+        for pe in range(ne_ptr[nd], ne_ptr[nd + 1]):
+            e = ne_idx[pe]
+            if alive[e] == 0:
+                continue
+            gx, gy = _predicted_term(e, elements, k, c, l0, u, length, v, a, cx0, cx1, c_v)
+            if elements[e, 0] == nd:
+                g[nd, 0] += gx
+                g[nd, 1] += gy
+            else:
+                g[nd, 0] -= gx
+                g[nd, 1] -= gy
+    return nr
+
+
+def node_elements(n_nodes, elements):
+    """The node->element CSR (``ne_ptr`` (N + 1,), ``ne_idx`` (2E,), int64): the elements
+    of node i, ascending, are ``ne_idx[ne_ptr[i]:ne_ptr[i + 1]]``."""
+    e = np.arange(elements.shape[0], dtype=np.int64)
+    nodes = np.concatenate([elements[:, 0], elements[:, 1]]).astype(np.int64)
+    ids = np.concatenate([e, e])
+    order = np.lexsort((ids, nodes))
+    ne_ptr = np.zeros(n_nodes + 1, dtype=np.int64)
+    np.cumsum(np.bincount(nodes, minlength=n_nodes), out=ne_ptr[1:])
+    return ne_ptr, np.ascontiguousarray(ids[order])
 
 
 def strain_energy(x, elements, k, l0, alive) -> float:
