@@ -317,10 +317,12 @@ class HHT:
                 # the contact nodes keep the structure's acceleration
                 cons.set_body_components(cons.mount.q[cmount.A], s.a)
             if self.predictor is not None:
-                c_x, c_v = self.predictor
-                axpby(c_x[0], s.v, c_x[1], s.a, self.xt)  # predictor increment dx
-                axpby(1.0, s.v, c_v, s.a, self.vt)  # velocity predictor
-                ff.bonds.linearise(self.xt, self.vt)
+                # g redone around the rows of a that changed: the broken elements' nodes
+                # and the constrained contact candidates (as the compiled loop does)
+                broken = ff.bonds.elements[ff.bonds.breaks[-1][2]].ravel()
+                cand = cons.cand[:cons.n_cand]
+                changed = np.concatenate([broken, cand[cons.ctype[cand] != 0]])
+                ff.bonds.predict_again(s.v, s.a, self.predictor, changed)
         return terms
 
     def after_contact(self, s):

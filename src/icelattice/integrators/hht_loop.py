@@ -70,9 +70,11 @@ from ..constants import FULLY_FIXED
 from ..contact import lips as cl
 from ..contact import mount as cmount
 from ..contact import structure as cs
-from ..forces import element_forces_assemble, linearised_forces
-from ..linsolve import pair_order, pcg, pcg_pairs, project
-from .kernels import axpby, hht_rhs, max_displacement2, step_books
+from .._numba import FASTMATH
+from ..constants import UNCONSTRAINED
+from ..forces import element_forces_assemble, predicted_forces_local
+from ..linsolve import pair_order, pcg, pcg_pairs
+from .kernels import hht_rhs, max_displacement2, step_books
 from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC,
                          F_P_DAMP, F_STRAIN, F_T, F_U_REF, F_WORK, I_CG_ITERS, I_L_ACTIVE,
                          I_L_NPAIRS, I_N_CAND, I_N_LIP, I_N_MAT_PAIRS, I_N_PORDER, I_STEP,
@@ -84,6 +86,57 @@ from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FR
 from .loop_parts import NEWTON_FAILED  # hht-newton (newton_step)
 from .newton_step import (N_NIST, N_NPAR, NI_ITERS, NI_MAX, NI_ON, NP_FLOOR, NP_RES,
                           NP_SCALE, NP_TOL, newton_solve)
+
+
+@njit(cache=True)
+def correct_broken(a, f_broken, mass, one_m_al, elements, brk_idx, nb, cand, n_cand, ctype,
+                   mark, chg):
+    """The broken elements' (1 - alpha) share out of a (N, 2) at their nodes (HHT.step's
+    ``a -= (1 - alpha) f_broken / m`` over all rows: f_broken (N, 2) is zero off the nodes
+    of the ``nb`` elements ``brk_idx[:nb]``), each node once. ``chg`` (N,) int64 gets the
+    rows whose a may change in the correction (those nodes, and the contact candidates
+    with a constraint: their projection and, on a mount, the structure's acceleration),
+    each once; ``mark`` (N,) uint8 zeros, left so. Returns their number. (Not fastmath:
+    the expression compiles as in the loop it came from.)"""
+    n_ch = 0
+    for q in range(nb):
+        e = brk_idx[q]
+        for s in range(2):
+            i = elements[e, s]
+            if mark[i] == 0:
+                mark[i] = 1
+                chg[n_ch] = i
+                n_ch += 1
+                a[i, 0] -= one_m_al * f_broken[i, 0] / mass[i]
+                a[i, 1] -= one_m_al * f_broken[i, 1] / mass[i]
+    for q in range(n_cand):
+        i = cand[q]
+        if ctype[i] != UNCONSTRAINED and mark[i] == 0:
+            mark[i] = 1
+            chg[n_ch] = i
+            n_ch += 1
+    for q in range(n_ch):
+        mark[chg[q]] = 0
+    return n_ch
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def project_rows(y, rows, n_rows, ctype, cnorm):
+    """:func:`icelattice.linsolve.project` on the rows ``rows[:n_rows]`` only (each at most
+    once, or a fully fixed row), the same operations (and flags): the constrained rows of
+    the HHT step are the pushed nodes and the contact candidates."""
+    for q in range(n_rows):
+        i = rows[q]
+        t = ctype[i]
+        if t == UNCONSTRAINED:
+            continue
+        if t == FULLY_FIXED:
+            y[i, 0] = 0.0
+            y[i, 1] = 0.0
+        else:
+            d = y[i, 0] * cnorm[i, 0] + y[i, 1] * cnorm[i, 1]
+            y[i, 0] -= d * cnorm[i, 0]
+            y[i, 1] -= d * cnorm[i, 1]
 
 
 @njit(cache=True)
@@ -101,7 +154,7 @@ def run_steps(stop_step,
               porder, known, is_new, new_nodes, both_a, both_b, brk_idx,
               x_old, reaction_old, peak_x, hist, brk_step, brk_t, brk_e, brk_mid,
               fpar, ipar, fs, ist, mq, mbooks, body_idx, body_c, segments0, xs,
-              no_limit, da, sq, npar, nist):
+              no_limit, da, sq, npar, nist, ne_ptr, ne_idx, ne_mark, ne_buf, chg):
     """Advance the run from step ``ist[I_STEP]`` to ``stop_step`` (or a stop).
 
     Arrays as in :class:`~icelattice.model.Model`, :class:`~icelattice.model.State`,
@@ -117,7 +170,9 @@ def run_steps(stop_step,
     the Newton iterations of :func:`~icelattice.integrators.newton_step.newton_solve`
     (``no_limit`` (E,), ``da`` (N, 2), ``sq`` (2N,), ``npar``, ``nist``; ignored otherwise)
     replace the right-hand side and the solve, and the exact forces assemble the
-    consistent tangent (no linearised force). Returns ``(code, pairs,
+    consistent tangent (no linearised force). ``ne_ptr, ne_idx`` the node->element CSR
+    (:func:`~icelattice.forces.node_elements`), ``ne_mark`` (N,) uint8 zeros, ``ne_buf``,
+    ``chg`` (N,) int64 scratch: the broken elements' correction's local passes. Returns ``(code, pairs,
     pair_d, pblk, pfr, porder)``: REACHED, NON_FINITE, RESIDUAL, MECHANICAL, CG_FAILED
     (the step ``ist[I_STEP]`` stopped in its solve, ``fs[F_CG_RES]`` the relative
     residual; the state as the solve left it) or NEWTON_FAILED (Newton did not converge,
@@ -341,18 +396,20 @@ def run_steps(stop_step,
         fs[F_DAMP_W] = damping_w
         if has_broken:
             # elements broken at the new state no longer push: their (1 - alpha) share out
-            # of a_{n+1}, and the next step's linearised force redone (it depends on a)
-            for i in range(n_nodes):
-                a[i, 0] -= (1.0 - al) * f_broken[i, 0] / mass[i]
-                a[i, 1] -= (1.0 - al) * f_broken[i, 1] / mass[i]
-            project(a, ctype, cnorm)
+            # of a_{n+1}, and the next step's linearised force redone (it depends on a);
+            # HHT.step's passes over all rows, done where they can change something: the
+            # broken elements' nodes (f_broken is zero elsewhere), the constrained rows
+            # (pushed nodes, contact candidates), g around the changed nodes
+            n_ch = correct_broken(a, f_broken, mass, one_m_al, elements, brk_idx, nb, cand,
+                                  n_cand, ctype, ne_mark, chg)
+            project_rows(a, pushed_idx, n_pushed, ctype, cnorm)
+            project_rows(a, cand, n_cand, ctype, cnorm)
             if mount_on and n_cand:
                 # the contact nodes keep the structure's acceleration
                 cmount.set_body_components(cand, n_cand, cstate, cseg, normals, mq[2], a)
             if not newton_on:  # (Newton has no linearised force)
-                axpby(c_x[0], v, c_x[1], a, xt)  # predictor increment dx
-                axpby(1.0, v, c_v, a, vt)  # velocity predictor
-                linearised_forces(elements, k, c, l0, alive, u, length, xt, vt, g)
+                predicted_forces_local(chg, n_ch, ne_ptr, ne_idx, elements, k, c, l0, alive,
+                                       u, length, v, a, c_x, c_v, g, ne_mark, ne_buf)
         # -- energy books of the step (EnergyBooks.on_step, trapezoidal damping) ----------
         fs[F_DAMP] += 0.5 * (fs[F_P_DAMP] + damping_w) * dt
         fs[F_FRAC] += fe
@@ -441,7 +498,10 @@ class HhtLoop(CompiledLoop):
             nist[NI_ON], nist[NI_MAX] = 1, integ.newton_max_iter
             nist[NI_ITERS] = integ.newton_iterations
         self.npar, self.nist = npar, nist
-        self._newton_args = (m.no_limit, integ.da, np.zeros(2 * n), npar, nist)
+        bonds = integ.ff.bonds
+        self._newton_args = (m.no_limit, integ.da, np.zeros(2 * n), npar, nist,
+                             bonds.ne_ptr, bonds.ne_idx, bonds.ne_mark, bonds.ne_buf,
+                             np.zeros(n, dtype=np.int64))
         ms = m.mount
         if ms is None:  # the mount's arrays are not read
             self._mount_args = (np.zeros(5), np.zeros(4), np.zeros(0, dtype=np.int64),
