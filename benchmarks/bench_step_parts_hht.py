@@ -158,13 +158,12 @@ def main(argv=None):
         best = None
         for _ in range(args.repeats):
             tsc, is_brk = np.zeros(N_BLOCKS, dtype=np.int64), np.zeros(2, dtype=np.int64)
-            c0 = time.perf_counter()
             r, wall = run(mk(), args.steps, timed, tsc, is_brk)
             best = tsc.copy() if best is None else np.minimum(best, tsc)
             brk = is_brk.copy()
-        checks.append(f"{name}: history and breaks {'the same bits' if same_bits(ref, r) else 'DIFFER'}"
-                      f" as the production loop's")
-        # the counter's rate: from a timed sleep-free interval
+        same = "the same bits" if same_bits(ref, r) else "DIFFER"
+        checks.append(f"{name}: history and breaks {same} as the production loop's")
+        # the counter's rate against perf_counter (rdtsc ticks at a constant rate)
         t0, k0 = time.perf_counter(), int(timed_cycles_now())
         time.sleep(0.2)
         hz = (int(timed_cycles_now()) - k0) / (time.perf_counter() - t0)

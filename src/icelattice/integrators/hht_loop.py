@@ -23,7 +23,10 @@ kernels, same order, so the same bits):
 - the exact forces at the new state with the failure rule and the next step's matrix and
   linearised force (:func:`icelattice.forces.element_forces_assemble`), the break log
   (:func:`~icelattice.integrators.loop_parts.log_breaks`), the lips at the new state, the
-  broken elements' correction of a_{n+1} and of the linearised force;
+  broken elements' correction of a_{n+1} and of the linearised force, done where it can
+  change something (:func:`correct_broken`, :func:`project_rows`,
+  :func:`icelattice.forces.predicted_forces_local`: the broken elements' nodes, the
+  constrained rows, g around the changed nodes; HHT.step calls the same g kernel);
 - the energy books (trapezoidal damping, :func:`~icelattice.integrators.kernels.step_books`)
   and :func:`~icelattice.integrators.loop_parts.end_of_step` (structure contact and
   candidates, peak, stops, history row with the CG iterations so far).
@@ -172,8 +175,8 @@ def run_steps(stop_step,
     replace the right-hand side and the solve, and the exact forces assemble the
     consistent tangent (no linearised force). ``ne_ptr, ne_idx`` the node->element CSR
     (:func:`~icelattice.forces.node_elements`), ``ne_mark`` (N,) uint8 zeros, ``ne_buf``,
-    ``chg`` (N,) int64 scratch: the broken elements' correction's local passes. Returns ``(code, pairs,
-    pair_d, pblk, pfr, porder)``: REACHED, NON_FINITE, RESIDUAL, MECHANICAL, CG_FAILED
+    ``chg`` (N,) int64 scratch: the broken elements' correction's local passes.
+    Returns ``(code, pairs, pair_d, pblk, pfr, porder)``: REACHED, NON_FINITE, RESIDUAL, MECHANICAL, CG_FAILED
     (the step ``ist[I_STEP]`` stopped in its solve, ``fs[F_CG_RES]`` the relative
     residual; the state as the solve left it) or NEWTON_FAILED (Newton did not converge,
     ``npar`` its last residual and scale), and the lip arrays (new ones if they grew).
