@@ -3,7 +3,7 @@
 ``linsolve.project`` (constraints: every 7th node NORMAL_FIXED, every 11th FULLY_FIXED),
 ``block_jacobi``, ``assembly.matvec``, ``precondition`` without pairs,
 ``forces.element_forces_assemble`` (exact forces, failure rule, matrix, linearised force at
-the next predictor), ``linearised_forces``, and ``pcg`` with tolerance 0 for 1 and for 21
+the next predictor), ``predicted_forces`` (that linearised force alone), and ``pcg`` with tolerance 0 for 1 and for 21
 iterations (one CG iteration = the difference / 20). Thread CPU per call, min of 5 x 200
 calls (20 / 50 for pcg), one process: compare trees by running it in each, ratios only.
 
@@ -85,9 +85,9 @@ def main():
                                                linsolve._NO_ORDER, 0, y, yo), 200)),
         ("forces.element_forces_assemble",
          best_of(lambda: forces.element_forces_assemble(*asm_args), 200)),
-        ("forces.linearised_forces",
-         best_of(lambda: forces.linearised_forces(el, k, c, l0, alive, u, length, x, v, g),
-                 200)),
+        ("forces.predicted_forces",
+         best_of(lambda: forces.predicted_forces(el, k, c, l0, alive, u, length, v, acc, c_x,
+                                                 c_v, g), 200)),
         ("pcg, 1 iteration", best_of(cg(1), 50)),
         ("pcg, 21 iterations", best_of(cg(21), 20)),
     ]

@@ -32,7 +32,7 @@ from .contact import mount as cmount
 from .contact import structure as cs
 from .contact.lips import LipContacts, lip_friction_at
 from .forces import (broken_element_forces, element_forces, element_forces_assemble,
-                     linearised_forces, node_elements, predicted_forces_local)
+                     node_elements, predicted_forces_local)
 
 _NO_PREDICT = np.zeros(2)
 
@@ -141,14 +141,6 @@ class Bonds:
                               np.ascontiguousarray(idx, dtype=np.int64), self.f_broken)
         self.has_broken_force = True
         return idx, self.l0[idx], np.hypot(*(xj - xi).T)
-
-    def linearise(self, dx, vel):
-        """``g`` (N, 2) = the force linearised about the last assembly, at the predictor
-        increment ``dx`` (m) and velocity ``vel`` (m/s) (:func:`icelattice.forces.
-        linearised_forces`); returns ``g``."""
-        linearised_forces(self.elements, self.k, self.c, self.l0, self.alive, self.u,
-                          self.length, dx, vel, self.g)
-        return self.g
 
     def predict_again(self, v, a, predictor, changed):
         """``g`` (N, 2), the last assembly's linearised force at the next predictor, redone

@@ -218,33 +218,6 @@ def broken_element_forces(x, v, elements, k, c, l0, idx, f):
         f[j, 1] -= s * uy
 
 
-@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
-def linearised_forces(elements, k, c, l0, alive, u, length, dx, vel, g):
-    """Internal force linearised about the configuration where ``u, length`` were taken.
-
-    ``g_i = sum_e [k (l_n - l0 + u.(dx_j - dx_i)) + c u.(vel_j - vel_i)] u``
-    (node j: the opposite), i.e. ``F0 - K (x_n + dx) - C vel`` of eq. 6 with
-    ``K, C`` frozen at state n, as the paper's one-solve HHT step uses them.
-
-    dx, vel, g : (N, 2) float64 (g is overwritten), m, m/s, N.
-    """
-    g[:, :] = 0.0
-    for e in range(elements.shape[0]):
-        if alive[e] == 0:
-            continue
-        i = np.uint64(elements[e, 0])
-        j = np.uint64(elements[e, 1])
-        ux = u[e, 0]
-        uy = u[e, 1]
-        dln = (dx[j, 0] - dx[i, 0]) * ux + (dx[j, 1] - dx[i, 1]) * uy
-        dvn = (vel[j, 0] - vel[i, 0]) * ux + (vel[j, 1] - vel[i, 1]) * uy
-        s = k[e] * (length[e] - l0[e] + dln) + c[e] * dvn
-        g[i, 0] += s * ux
-        g[i, 1] += s * uy
-        g[j, 0] -= s * ux
-        g[j, 1] -= s * uy
-
-
 @njit(cache=True, inline="always")
 def predicted_tension(k_e, c_e, dl, dvn, dan, cx0, cx1, c_v):
     """The axial force of element e linearised about the assembly state at the next
