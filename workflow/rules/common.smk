@@ -201,6 +201,12 @@ def batch_priority(wildcards):
     return int(round(batch_count(wildcards) * end_time(CFG, VELOCITIES[vi])))
 
 
+#: the warm-up's priority: above every study batch job's (batch_priority), since it gates
+#: every simulate job: it starts at once, beside the first sample jobs, not after them all
+WARM_CACHE_PRIORITY = 1 + int(round(STUDY["batch_size"]
+                                    * max(end_time(CFG, v) for v in VELOCITIES)))
+
+
 # ---------------------------------------------------------------- the resolved config
 
 

@@ -29,6 +29,7 @@ rule warm_cache:
     log:
         "results/logs/warm_cache.log",
     threads: 1
+    priority: WARM_CACHE_PRIORITY
     conda:
         "../envs/icelattice.yaml"
     resources:
