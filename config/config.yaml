@@ -8,7 +8,7 @@ study:
   seed: 2008                     # realisation seeds: SeedSequence((seed, velocity index, realisation index))
   velocities_m_s: [0.1, 0.2, 0.3, 0.4, 0.5]
   realisations: 30               # random sheets per velocity
-  batch_size: 10                 # realisations per workflow job (sample and simulate): 3 jobs per velocity
+  batch_size: 15                 # realisations per workflow job (sample and simulate): 2 jobs per velocity
   history_grid_s: 0.05           # time grid of the force-history bands, s
   psd_segment_s: 2.0             # Welch segment of the contact-force spectra, s (resolution 0.5 Hz)
   runtime_min_per_realisation: 10   # scheduler estimate; a simulate job asks for 5 + count x this, min

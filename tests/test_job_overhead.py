@@ -65,7 +65,7 @@ def test_default_study_jobs_and_their_priorities(tmp_path):
     cfg = load_config(REPO / "config" / "config.yaml")
     n_v = len(cfg["study"]["velocities_m_s"])
     n_b = -(-cfg["study"]["realisations"] // cfg["study"]["batch_size"])
-    assert cfg["study"]["batch_size"] == 10 and n_b == 3
+    assert cfg["study"]["batch_size"] == 15 and n_b == 2
     assert re.search(rf"^simulate\s+{n_v * n_b}$", text, re.M), text
     assert re.search(r"^warm_cache\s+1$", text, re.M), text
     # each simulate job's priority is its simulated time: batch count x end time, s
@@ -73,4 +73,7 @@ def test_default_study_jobs_and_their_priorities(tmp_path):
     assert len(jobs) == n_v * n_b
     for vi, b, prio in jobs:
         v = cfg["study"]["velocities_m_s"][int(vi)]
-        assert int(prio) == round(10 * end_time(cfg, v)), (vi, b, prio)
+        assert int(prio) == round(15 * end_time(cfg, v)), (vi, b, prio)
+    # the warm-up gates every simulate job: it outranks them all, so it starts first
+    warm = re.search(r"rule warm_cache:.*?priority: (\d+)", text, re.S)
+    assert warm and int(warm.group(1)) > max(int(p) for _, _, p in jobs), text
