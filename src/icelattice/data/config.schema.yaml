@@ -20,7 +20,7 @@ properties:
         default: [0.1, 0.2, 0.3, 0.4, 0.5]
         description: "ice velocities of the sweep, m/s"
       realisations: {type: integer, minimum: 1, maximum: 1000000, default: 30, description: "random sheets per velocity"}
-      batch_size: {type: integer, minimum: 1, maximum: 100000, default: 10, description: "realisations run by one workflow job (10: a job of the paper study lasts 0.5-3 min, so start-up, about 2 s a job, stays below 2 %)"}
+      batch_size: {type: integer, minimum: 1, maximum: 100000, default: 15, description: "realisations run by one workflow job (15: a job of the paper study lasts 0.7-3.3 min, so its start-up, about 2.7 s, is 1-6 % of it)"}
       history_grid_s: {type: number, exclusiveMinimum: 0, default: 0.05, description: "time grid of the per-velocity force-history bands, s"}
       psd_segment_s: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 2.0, description: "Welch segment of the contact-force spectra, s (frequency resolution 1/segment; cut to a record shorter than it)"}
       target_ci_halfwidth_N: {type: ["number", "null"], exclusiveMinimum: 0, default: null, description: "adaptive precision: after study.realisations sheets per velocity, add batches of study.batch_size until the 95 % confidence half-width of the mean peak force is below this, N (null: a fixed study.realisations)"}
