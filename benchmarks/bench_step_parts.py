@@ -28,11 +28,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _benchutil as bu  # noqa: E402  (sets single-thread env before numpy)
 
 import numpy as np  # noqa: E402
-from llvmlite import ir  # noqa: E402
-from numba import njit, types  # noqa: E402
-from numba.core import cgutils  # noqa: E402
-from numba.extending import intrinsic  # noqa: E402
+from numba import njit  # noqa: E402
 
+from _cycles import cycles  # noqa: E402
 from bench_kernels import repeat_plain  # noqa: E402
 from icelattice.constants import FULLY_FIXED  # noqa: E402
 from icelattice.contact import lips as cl  # noqa: E402
@@ -47,18 +45,6 @@ from icelattice.integrators.loop_parts import (  # noqa: E402
     P_CAND_THR, P_DEPTH, P_DT, P_E0, P_FLOOR, P_HALF_DT, P_K_LIP, P_MARGIN, P_MU_ICE,
     P_MU_S, P_TOL, P_X_EDGE0, Q_APPLIED, Q_CONTACT, Q_LIPS, Q_N_STEPS, Q_REC_EVERY, REACHED,
     RESIDUAL, I_L_NPAIRS, log_breaks, maintain_lips, numpy_sum, refresh_candidates)
-
-
-@intrinsic
-def cycles(typingctx):
-    """The processor's cycle counter (``llvm.readcyclecounter``), int64."""
-    sig = types.int64()
-
-    def codegen(context, builder, signature, args):
-        fnty = ir.FunctionType(ir.IntType(64), [])
-        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.readcyclecounter")
-        return builder.call(fn, [])
-    return sig, codegen
 
 
 #: the blocks, in the order of the step (slot = index)

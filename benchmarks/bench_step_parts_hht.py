@@ -29,26 +29,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _benchutil as bu  # noqa: E402  (sets single-thread env before numpy)
 
 import numpy as np  # noqa: E402
-from llvmlite import ir  # noqa: E402
-from numba import njit, types  # noqa: E402
-from numba.core import cgutils  # noqa: E402
-from numba.extending import intrinsic  # noqa: E402
+from numba import njit  # noqa: E402
 
+from _cycles import cycles  # noqa: E402
 from bench_scaling import prebroken, sheet_config  # noqa: E402
 from icelattice import sampling  # noqa: E402
 from icelattice.integrators import hht_loop as hl  # noqa: E402
-
-
-@intrinsic
-def cycles(typingctx):
-    """The processor's cycle counter (``llvm.readcyclecounter``), int64."""
-    sig = types.int64()
-
-    def codegen(context, builder, signature, args):
-        fnty = ir.FunctionType(ir.IntType(64), [])
-        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.readcyclecounter")
-        return builder.call(fn, [])
-    return sig, codegen
 
 
 #: (block name, the first statement of the block in the loop body, stripped)

@@ -69,14 +69,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..constants import FULLY_FIXED
+from .._numba import FASTMATH
+from ..constants import FULLY_FIXED, UNCONSTRAINED
 from ..contact import lips as cl
 from ..contact import mount as cmount
 from ..contact import structure as cs
-from .._numba import FASTMATH
-from ..constants import UNCONSTRAINED
 from ..forces import element_forces_assemble, predicted_forces_local
-from ..linsolve import pair_order, pcg, pcg_pairs
+from ..linsolve import pair_order, pcg, pcg_pairs, project_row
 from .kernels import hht_rhs, max_displacement2, step_books
 from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC,
                          F_P_DAMP, F_STRAIN, F_T, F_U_REF, F_WORK, I_CG_ITERS, I_L_ACTIVE,
@@ -84,9 +83,8 @@ from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FR
                          P_A_C, P_A_K, P_ALPHA, P_BETA, P_C_LIP, P_C_S, P_CG_TOL, P_CV,
                          P_CX0, P_CX1, P_DT, P_GAMMA, P_K_LIP, P_K_S, P_M_S, P_MU_ICE,
                          P_MU_S, P_POW2, P_S_SS, Q_APPLIED, Q_CG_MAX, Q_CONTACT, Q_LIPS, Q_MOUNT,
-                         REACHED, CompiledLoop, end_of_step, end_of_step_mount, log_breaks,
-                         maintain_lips)
-from .loop_parts import NEWTON_FAILED  # hht-newton (newton_step)
+                         NEWTON_FAILED, REACHED, CompiledLoop, end_of_step, end_of_step_mount,
+                         log_breaks, maintain_lips)
 from .newton_step import (N_NIST, N_NPAR, NI_ITERS, NI_MAX, NI_ON, NP_FLOOR, NP_RES,
                           NP_SCALE, NP_TOL, newton_solve)
 
@@ -127,19 +125,10 @@ def correct_broken(a, f_broken, mass, one_m_al, elements, brk_idx, nb, cand, n_c
 def project_rows(y, rows, n_rows, ctype, cnorm):
     """:func:`icelattice.linsolve.project` on the rows ``rows[:n_rows]`` only (each at most
     once, or a fully fixed row), the same operations (and flags): the constrained rows of
-    the HHT step are the pushed nodes and the contact candidates."""
+    the HHT step are the pushed nodes and the contact candidates (a few rows: the inlined
+    row helper's reference counting costs nothing here)."""
     for q in range(n_rows):
-        i = rows[q]
-        t = ctype[i]
-        if t == UNCONSTRAINED:
-            continue
-        if t == FULLY_FIXED:
-            y[i, 0] = 0.0
-            y[i, 1] = 0.0
-        else:
-            d = y[i, 0] * cnorm[i, 0] + y[i, 1] * cnorm[i, 1]
-            y[i, 0] -= d * cnorm[i, 0]
-            y[i, 1] -= d * cnorm[i, 1]
+        project_row(y, rows[q], ctype, cnorm)
 
 
 @njit(cache=True)
