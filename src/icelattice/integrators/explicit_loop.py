@@ -70,8 +70,8 @@ from ..contact import lips as cl
 from ..contact import mount as cmount
 from ..contact import structure as cs
 from ..forces import element_forces
-from .kernels import (add_into, axpby, constrained_accel, explicit_accel, max_displacement2,
-                      step_books)
+from .kernels import (add_friction_and_applied, add_into, axpby, constrained_accel,
+                      explicit_accel, max_displacement2, step_books)
 
 from .loop_parts import (  # noqa: F401  (the codes and the state layout, shared)
     CG_FAILED, F_CUTOFF, F_DAMP, F_DAMP_W, F_E_IN, F_FNORM, F_FRAC, F_FRIC, F_IMPACT, F_KE,
@@ -362,15 +362,8 @@ def close_step_mount(x, vh, v, a, f, mass, ctype, cnorm, cand, n_cand, cstate, c
     k_s = fpar[P_K_S]
     c_s = fpar[P_C_S]
     # ForceField.forces' last parts: StructureFriction.forces, AppliedForces.forces
-    fric_on = n_cand != 0 and mu_s > 0.0
-    if fric_on or has_applied:
-        for i in range(x.shape[0]):
-            for d in range(2):
-                if fric_on:
-                    f[i, d] += f_fric[i, d]
-                    friction_state[i, d] += f_fric[i, d]
-                if has_applied:
-                    f[i, d] += f_applied[i, d]
+    add_friction_and_applied(f, friction_state, f_fric, f_applied, n_cand != 0 and mu_s > 0.0,
+                             has_applied)
     axpby(0.5, friction_applied, 0.5, friction_state, friction_applied)
     # StructureFriction.x_component
     fx = 0.0

@@ -76,7 +76,7 @@ from ..contact import mount as cmount
 from ..contact import structure as cs
 from ..forces import element_forces_assemble, predicted_forces_local
 from ..linsolve import pair_order, pcg, pcg_pairs, project_row
-from .kernels import hht_rhs, max_displacement2, step_books
+from .kernels import add_friction_and_applied, hht_rhs, max_displacement2, step_books
 from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC,
                          F_P_DAMP, F_STRAIN, F_T, F_U_REF, F_WORK, I_CG_ITERS, I_L_ACTIVE,
                          I_L_NPAIRS, I_N_CAND, I_N_LIP, I_N_MAT_PAIRS, I_N_PORDER, I_STEP,
@@ -375,15 +375,8 @@ def run_steps(stop_step,
             strain += pot
             damping_w += ldp
             ist[I_N_LIP] = nact
-        fric_on = n_cand != 0 and mu_s > 0.0
-        if fric_on or has_applied:
-            for i in range(n_nodes):
-                for d in range(2):
-                    if fric_on:
-                        f[i, d] += f_fric[i, d]
-                        friction_state[i, d] += f_fric[i, d]
-                    if has_applied:
-                        f[i, d] += f_applied[i, d]
+        add_friction_and_applied(f, friction_state, f_fric, f_applied,
+                                 n_cand != 0 and mu_s > 0.0, has_applied)
         fs[F_STRAIN] = strain
         fs[F_DAMP_W] = damping_w
         if has_broken:

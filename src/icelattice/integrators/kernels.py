@@ -117,6 +117,23 @@ def max_displacement2(x, x_ref):
 
 
 @njit(cache=True)
+def add_friction_and_applied(f, friction_state, f_fric, f_applied, fric_on, has_applied):
+    """The last parts of the force at the new state (StructureFriction.forces,
+    AppliedForces.forces): ``f += f_fric`` and ``friction_state += f_fric`` if ``fric_on``,
+    ``f += f_applied`` if ``has_applied``; all (N, 2), N. One pass over the nodes, only when
+    either is on."""
+    if not (fric_on or has_applied):
+        return
+    for i in range(f.shape[0]):
+        for d in range(2):
+            if fric_on:
+                f[i, d] += f_fric[i, d]
+                friction_state[i, d] += f_fric[i, d]
+            if has_applied:
+                f[i, d] += f_applied[i, d]
+
+
+@njit(cache=True)
 def step_books(x, x_old, f, reaction_old, pushed, friction_applied, f_broken, has_broken,
                f_applied, has_applied):
     """Work terms of the step x_old -> x, in one pass; then x_old = x, reaction_old = -f.
