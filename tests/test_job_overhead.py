@@ -5,8 +5,10 @@
   kernel. The test uses its own, empty NUMBA_CACHE_DIR, so it cannot pass on a
   cache the rest of the suite already filled: the warm-up has to compile every
   signature a study job needs (read-only arrays from Parquet included).
-- The default study is 3 jobs of 10 realisations per velocity, and each job's
+- The default study is 2 jobs of 15 realisations per velocity, and each job's
   scheduling priority is its simulated time, so the ready jobs start longest first.
+- Every job starts an ``icelattice`` command, which builds the whole parser: building it
+  loads no solver, no scipy.signal and no scikit-learn (a sample job needs none of them).
 """
 from __future__ import annotations
 
@@ -77,3 +79,17 @@ def test_default_study_jobs_and_their_priorities(tmp_path):
     # the warm-up gates every simulate job: it outranks them all, so it starts first
     warm = re.search(r"rule warm_cache:.*?priority: (\d+)", text, re.S)
     assert warm and int(warm.group(1)) > max(int(p) for _, _, p in jobs), text
+
+
+def test_building_the_parser_loads_no_solver():
+    # every workflow job builds the whole parser; a subcommand's module that imports the
+    # solver (or scipy.signal, scikit-learn) at import time costs every job that start-up
+    code = ("import sys; from icelattice.cli import build_parser; build_parser(); "
+            "heavy = ('icelattice.simulate', 'icelattice.run', 'icelattice.integrators', "
+            "'scipy.signal', 'sklearn', 'matplotlib', 'seaborn', 'numba'); "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('icelattice', 'scipy', "
+            "'sklearn', 'matplotlib', 'seaborn', 'numba') and m.startswith(heavy)))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]", proc.stdout

@@ -7,6 +7,9 @@
 
 The design points are run by ``icelattice design-run --section calibrate``
 (:func:`icelattice.sensitivity.points.run_points`: common sheets at every point).
+
+The submodules are imported by their full names, not here: ``icelattice.calibration.cli`` is
+imported by every ``icelattice`` command to build the parser, and this package importing
+:mod:`.history` (which loads the whole solver and scipy.signal) cost every workflow job
+~1.5 s of start-up.
 """
-from .emulator import Emulator  # noqa: F401
-from .history import Emulators, combined, targets_table  # noqa: F401
