@@ -9,6 +9,10 @@ discarded warm-up round:
   loop with signed indices (``plain_forces_signed``), the floor of the ratios printed before
   2026-12-16 20:15, for continuity;
 - ``elements``: ``forces.element_forces`` (failure rule + energy terms) repeated inside numba;
+- ``verlet floor``: the least an explicit step of this model does (:func:`repeat_verlet_floor`:
+  kick and drift, ``element_forces``, closing half-kick, kinetic energy; no contact, lips,
+  constraints, books), inside numba: the whole step against it says what contact, lips and
+  books cost above the unavoidable, and 1.5 x plain - floor what a 1.5x target leaves them;
 - ``compiled on`` / ``compiled no lips`` / ``compiled off``: ``simulate`` of the paper scene
   at v = 0.5 m/s with the compiled loop, structure contact and crack lips on; contact on and
   lips off; both off (CPU time of the stepping loop per step, ``_benchutil.run_simulation``);
@@ -64,6 +68,45 @@ def repeat_assemble(n, x, v, elements, k, c, l0, dl_lim, alive, f, bf, u, length
                                            length, diag, off, mass, a_k, a_c, False, a, c_x,
                                            c_v, g, True)
         s += r[0]
+    return s
+
+
+@njit(cache=True, boundscheck=False)
+def repeat_verlet_floor(n, x, v, a, vh, mass, elements, k, c, l0, dl_lim, alive, f, bf, dt):
+    """The least a velocity-Verlet step of this model does, n times: the kick and drift
+    (v_{n+1/2}, x_{n+1}), ``forces.element_forces`` at (x_{n+1}, v_{n+1/2}) (the failure rule
+    and the strain/damping energies the books need), a = f/m, the closing half-kick and the
+    kinetic energy, in two node passes over flat (2N,) views. No contact, no crack lips, no
+    constraints, no energy books, no break log, no history: the floor under the whole
+    explicit step, in the same data layout. Returns a sum of the energies (kept live)."""
+    h = 0.5 * dt
+    nn = 2 * x.shape[0]
+    xf = x.reshape(nn)
+    vf = v.reshape(nn)
+    af = a.reshape(nn)
+    vhf = vh.reshape(nn)
+    ff = f.reshape(nn)
+    s = 0.0
+    for _ in range(n):
+        for p in range(nn):
+            w = 1.0 * vf[p] + h * af[p]
+            vhf[p] = w
+            xf[p] = 1.0 * xf[p] + dt * w
+        se, dp, fe, nb = forces.element_forces(x, vh, elements, k, c, l0, dl_lim, alive, f, bf)
+        ke = 0.0
+        for i in range(x.shape[0]):
+            mi = mass[i]
+            im = 1.0 / mi  # one division a node, not two: the floor errs low
+            a0 = ff[2 * i] * im
+            a1 = ff[2 * i + 1] * im
+            af[2 * i] = a0
+            af[2 * i + 1] = a1
+            v0 = 1.0 * vhf[2 * i] + h * a0
+            v1 = 1.0 * vhf[2 * i + 1] + h * a1
+            vf[2 * i] = v0
+            vf[2 * i + 1] = v1
+            ke += mi * (v0 * v0 + v1 * v1)
+        s += se + dp + fe + 0.5 * ke
     return s
 
 
@@ -131,7 +174,20 @@ def main(argv=None):
             repeat_ours(inner, x, v, el, k, c, l0, dl, alive, f, bf)
         return sw.cpu / inner
 
-    tasks = {"plain": plain, "plain signed": plain_signed, "elements": elements}
+    # the floor step moves a state of its own (at rest, 1e-9 of dt: nothing breaks)
+    xv, vv = x.copy(), np.zeros((n, 2))
+    av, vhv = np.zeros((n, 2)), np.zeros((n, 2))
+    fv, bfv = np.zeros((n, 2)), np.zeros(e, np.uint8)
+    alive_v = np.ones(e, np.uint8)
+
+    def verlet_floor():
+        with bu.Stopwatch() as sw:
+            repeat_verlet_floor(inner, xv, vv, av, vhv, sheet.mass_kg, el, k, c, l0, dl,
+                                alive_v, fv, bfv, 1e-9)
+        return sw.cpu / inner
+
+    tasks = {"plain": plain, "plain signed": plain_signed, "elements": elements,
+             "verlet floor": verlet_floor}
     if args.hht:
         hsc = scenes["hht compiled on"][0]
         dt, al = hsc.dt_s, hsc.alpha
@@ -183,6 +239,14 @@ def main(argv=None):
     print(f"    explicit: whole compiled step / plain (min) {mn['compiled on'] / mn['plain']:.2f}; "
           f"against the plain loop with signed indices (the floor before 2026-12-16 20:15) "
           f"{mn['compiled on'] / mn['plain signed']:.2f}")
+    floor = mn["verlet floor"]
+    print(f"    explicit: the velocity-Verlet floor (element pass with the failure rule, kick/drift, "
+          f"closing half-kick, kinetic energy; no contact, lips, constraints, books, break log, "
+          f"history) / plain (min) {floor / mn['plain']:.2f}; whole compiled step / floor "
+          f"{mn['compiled on'] / floor:.2f}; 1.5 x plain leaves "
+          f"{1e6 * (1.5 * mn['plain'] - floor):.1f} us a step above the floor for contact, lips, "
+          f"constraints and books (they cost {1e6 * (mn['compiled on'] - floor):.1f} us now)")
+    assert alive_v.all()
     print(f"    explicit: python loop / compiled loop (min): "
           f"{mn['python on'] / mn['compiled on']:.2f}")
     parts = [("element pass (failure rule, energies)", mn["elements"]),
@@ -208,6 +272,9 @@ def main(argv=None):
           f"with signed indices (the floor before 2026-12-16 20:15): "
           f"{mn['hht compiled on'] / mn['plain signed']:.2f}")
     cg = (its["hht compiled off"] + 1.0) * mn["cg iteration"]
+    print(f"    HHT: the solve's floor (assembly + the run's CG products, {its['hht compiled on']:.2f} "
+          f"+ 1 a step x cg iteration, nothing else) / plain (min): "
+          f"{(mn['assemble'] + (its['hht compiled on'] + 1.0) * mn['cg iteration']) / mn['plain']:.2f}")
     hparts = [("element pass + assembly (failure rule, matrix, linearised force)",
                mn["assemble"]),
               (f"CG ({its['hht compiled off']:.2f} + 1 products x cg iteration)", cg),
