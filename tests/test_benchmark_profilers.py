@@ -1,19 +1,21 @@
-"""The block profiler of the HHT loop (benchmarks/bench_step_parts_hht.py) is generated from
-the production loop's source by markers: a refactor of ``hht_loop.run_steps`` that drops a
-marker must fail here, in CI, not the next time someone profiles."""
+"""The block profilers of the HHT loop (benchmarks/bench_step_parts_hht.py) and of the
+explicit loop (benchmarks/bench_step_parts.py) are generated from the production loops'
+source by markers: a refactor of ``hht_loop.run_steps`` or ``explicit_loop.run_steps`` that
+drops a marker must fail here, in CI, not the next time someone profiles."""
 import sys
 from pathlib import Path
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
-def _profiler():
+def _profiler(name="bench_step_parts_hht"):
     sys.path.insert(0, str(BENCH))
     try:
-        import bench_step_parts_hht
+        import importlib
+        mod = importlib.import_module(name)
     finally:
         sys.path.remove(str(BENCH))
-    return bench_step_parts_hht
+    return mod
 
 
 def test_every_marker_is_a_statement_of_the_loop_body():
@@ -22,4 +24,14 @@ def test_every_marker_is_a_statement_of_the_loop_body():
     # one counter read per block boundary, plus the last block's close
     assert src.count("_c = cycles(); tsc[") == prof.N_BLOCKS
     assert src.count("_c0 = cycles()") == 1
+    compile(src, "<run_steps_timed>", "exec")  # still Python after the insertions
+
+
+def test_every_explicit_marker_is_a_statement_of_the_loop_body():
+    prof = _profiler("bench_step_parts")
+    src = prof._timed_source()  # raises naming the markers it did not find, in order
+    # one counter read per block boundary after the first, plus the close of the last
+    assert src.count("_c = cycles(); tsc[step, ") == prof.N_BLOCKS
+    assert src.count("_c0 = cycles(); _cs = _c0") == 1
+    assert src.count(f"tsc[step, {prof.N_BLOCKS}] += _c - _cs") == 1
     compile(src, "<run_steps_timed>", "exec")  # still Python after the insertions
