@@ -97,6 +97,7 @@ def run_steps(stop_step,
               f_fric, f_broken, friction_state, friction_applied, f_applied,
               is_cand, lcand, lx_ref, contact_len, adj_ptr, adj, pairs, pair_d, known, is_new,
               new_nodes, both_a, both_b, brk_idx,
+              rmark, rows, app_rows, wrows, ct_prev, bstamp, lean_n,
               x_old, reaction_old, peak_x, hist, brk_step, brk_t, brk_e, brk_mid,
               fpar, ipar, fs, ist, mq, mbooks, segments0):
     """Advance the run from step ``ist[I_STEP]`` to ``stop_step`` (or a divergence).
@@ -105,7 +106,11 @@ def run_steps(stop_step,
     :class:`~icelattice.contact.lips.LipContacts`; scratch buffers ``cand_old``,
     ``cand_keep``, ``cand_merged`` (N,) int64, ``new_nodes`` (N,) int64, ``both_a``,
     ``both_b``, ``brk_idx`` (E,) int64, ``edge_buf`` (n_pushed,), ``sum_stack``,
-    ``sum_vals`` (see :func:`numpy_sum`); the history ``hist``
+    ``sum_vals`` (see :func:`numpy_sum`); the lean passes' row lists (a rigid structure,
+    rebuilt at every call: :func:`friction_rows`): ``rmark`` (N,) uint8, ``rows``,
+    ``app_rows``, ``wrows``, ``ct_prev``, ``bstamp`` (N,) int64 (``bstamp`` filled with
+    -1), ``lean_n`` (2,) int64 out (the friction rows and the constrained candidates at
+    the end of the last step: what the tests of the lists read); the history ``hist``
     (rows, 24) and the break log ``brk_*`` (E rows) filled from ``ist[I_ROW]``,
     ``ist[I_N_BREAKS]`` on; with ``ipar[Q_MOUNT]`` a spring-mounted structure
     (:class:`~icelattice.contact.mount.MountState`'s ``q``, ``books``, ``segments0``; not
@@ -119,8 +124,6 @@ def run_steps(stop_step,
     lips_on = ipar[Q_LIPS] != 0
     has_applied = ipar[Q_APPLIED] != 0
     mount_on = ipar[Q_MOUNT] != 0
-    # with a mount, close_step_mount does the closing pass over the nodes instead
-    n_fused = 0 if mount_on else x.shape[0]
     n_steps = ipar[Q_N_STEPS]
     rec_every = ipar[Q_REC_EVERY]
     n_nodes = x.shape[0]
@@ -144,34 +147,84 @@ def run_steps(stop_step,
     fappf = f_applied.reshape(nn)
     xoldf = x_old.reshape(nn)
     roldf = reaction_old.reshape(nn)
+    # -- the lean passes' row lists (rigid structure), rebuilt at every call -------------
+    # rows[:nr] (ascending, rmark 1 there): every row where f_fric, friction_state or
+    # friction_applied may be non-zero; outside them all three hold +0.0 (the dense passes
+    # would leave them so). Built here from the arrays; a row joins when it becomes a
+    # source (a structure-contact candidate with friction on, a node of the lip list with
+    # lip friction on) in the step it first gets a value, before the value is read; rows
+    # do not leave within a call
+    nr = 0
+    n_app = 0
+    n_work = 0
+    if not mount_on:
+        nr = friction_rows(ffricf, fstf, fapf, rmark, rows)
+        if has_applied:
+            n_app = nonzero_rows(fappf, app_rows)
+        n_work = merge_rows(pushed_idx, n_pushed, app_rows, n_app, wrows)
+    # the candidates whose constraint type was set in the step before (ctype differs from
+    # ctype_base only there and at the pushed nodes, whose base is FULLY_FIXED); -1: reset
+    # all rows, as the first step of a call does
+    ct_n = -1
+    # the lip list (builds, local additions) when its nodes were last marked
+    lip_key0 = -1
+    lip_key1 = -1
+    lip_src = lips_on and fpar[P_MU_ICE] > 0.0  # lip_forces writes friction_state then
     while step < stop_step:
         step += 1
         ist[I_STEP] = step
         n_cand = ist[I_N_CAND]
         # -- Explicit.step: constraints of the contact sets, kick, drift --------------
-        # one pass over the nodes (each row's operations as in the separate kernels):
         # constraint types reset, v_{n+1/2}, x_{n+1}; the friction of x_n becomes its half
         # of this step's applied friction; the friction forces are re-evaluated below
-        for i in range(n_nodes):
-            ctype[i] = ctype_base[i]
-            p = 2 * i
-            q = p + 1
-            vh0 = 1.0 * vf[p] + half_dt * af[p]
-            vh1 = 1.0 * vf[q] + half_dt * af[q]
-            vhf[p] = vh0
-            vhf[q] = vh1
-            xf[p] = 1.0 * xf[p] + dt * vh0
-            xf[q] = 1.0 * xf[q] + dt * vh1
-            ffricf[p] = 0.0
-            ffricf[q] = 0.0
-            fapf[p] = fstf[p]
-            fapf[q] = fstf[q]
-            fstf[p] = 0.0
-            fstf[q] = 0.0
+        if mount_on:
+            # one pass over the nodes (each row's operations as in the separate kernels)
+            for i in range(n_nodes):
+                ctype[i] = ctype_base[i]
+                p = 2 * i
+                q = p + 1
+                vh0 = 1.0 * vf[p] + half_dt * af[p]
+                vh1 = 1.0 * vf[q] + half_dt * af[q]
+                vhf[p] = vh0
+                vhf[q] = vh1
+                xf[p] = 1.0 * xf[p] + dt * vh0
+                xf[q] = 1.0 * xf[q] + dt * vh1
+                ffricf[p] = 0.0
+                ffricf[q] = 0.0
+                fapf[p] = fstf[p]
+                fapf[q] = fstf[q]
+                fstf[p] = 0.0
+                fstf[q] = 0.0
+        else:
+            # the dense pass: kick and drift only (branch-free, over the flat views)
+            for p in range(nn):
+                w = 1.0 * vf[p] + half_dt * af[p]
+                vhf[p] = w
+                xf[p] = 1.0 * xf[p] + dt * w
+            # the resets, over the rows that can differ from their reset value
+            if ct_n < 0:
+                for i in range(n_nodes):
+                    ctype[i] = ctype_base[i]
+            else:
+                for q in range(ct_n):
+                    i = ct_prev[q]
+                    ctype[i] = ctype_base[i]
+            for q in range(nr):
+                p = 2 * rows[q]
+                ffricf[p] = 0.0
+                ffricf[p + 1] = 0.0
+                fapf[p] = fstf[p]
+                fapf[p + 1] = fstf[p + 1]
+                fstf[p] = 0.0
+                fstf[p + 1] = 0.0
+        ct_n = 0
         if n_cand:
             cs.constraint_arrays(cand, n_cand, cstate, cseg, normals, ctype, cnorm)
             for q in range(n_pushed):
                 ctype[pushed_idx[q]] = FULLY_FIXED
+            for q in range(n_cand):
+                ct_prev[q] = cand[q]
+            ct_n = n_cand
         if mount_on:  # the structure's drift, its segments moved (Explicit._step_spring)
             cmount.verlet_drift(mq, dt, segments, segments0)
         t = fs[F_T] + dt
@@ -212,103 +265,123 @@ def run_steps(stop_step,
             ist[I_N_LIP] = nact
         fs[F_STRAIN] = strain
         fs[F_DAMP_W] = damping_w
-        # -- two passes over the nodes: the rest of the force (structure friction, applied
-        # forces), the applied friction of the step and the closing half-kick; then the
-        # energy books (kernels.step_books, in node order) and the candidates'
-        # displacement (two passes with ~10 arrays each, not one with ~16: fewer base
-        # pointers than registers); a rigid structure: n_fused rows, with a mount none
-        # (close_step_mount below)
         fric_on = n_cand != 0 and mu_s > 0.0
         work = 0.0
         fric = 0.0
         moved2 = 0.0
-        for i in range(n_fused):
-            p = 2 * i
-            q = p + 1
-            f0 = ff[p]
-            f1 = ff[q]
-            s0 = fstf[p]
-            s1 = fstf[q]
+        if not mount_on:
+            # -- the rest of the force (structure friction, applied forces) at the rows
+            # that have it, in the order of ForceField.forces; new friction rows join
+            dirty = False
             if fric_on:
-                q0 = ffricf[p]
-                q1 = ffricf[q]
-                f0 += q0
-                f1 += q1
-                s0 += q0
-                s1 += q1
-                fstf[p] = s0
-                fstf[q] = s1
-            if has_applied:
-                f0 += fappf[p]
-                f1 += fappf[q]
-            fa0 = 0.5 * fapf[p] + 0.5 * s0
-            fa1 = 0.5 * fapf[q] + 0.5 * s1
-            fapf[p] = fa0
-            fapf[q] = fa1
-            # the closing half-kick (kernels.explicit_accel, axpby): elements that broke at
-            # x_{n+1} still act in it
-            mi = mass[i]
-            ct = ctype[i]
-            n0 = cnormf[p]
-            n1 = cnormf[q]
-            vh0 = vhf[p]
-            vh1 = vhf[q]
+                for q in range(n_cand):
+                    i = cand[q]
+                    p = 2 * i
+                    q0 = ffricf[p]
+                    q1 = ffricf[p + 1]
+                    ff[p] = ff[p] + q0
+                    ff[p + 1] = ff[p + 1] + q1
+                    fstf[p] = fstf[p] + q0
+                    fstf[p + 1] = fstf[p + 1] + q1
+                    if not rmark[i]:
+                        rmark[i] = 1
+                        dirty = True
+            if lip_src and ist[I_L_ACTIVE] and (ist[I_L_BUILDS] != lip_key0
+                                                 or ist[I_L_LOCAL] != lip_key1):
+                # the lip list changed since its nodes were last marked
+                lip_key0 = ist[I_L_BUILDS]
+                lip_key1 = ist[I_L_LOCAL]
+                for r in range(ist[I_L_NPAIRS]):
+                    for side in range(2):
+                        i = pairs[r, side]
+                        if not rmark[i]:
+                            rmark[i] = 1
+                            dirty = True
+            if dirty:
+                nr = marked_rows(rmark, rows)
+            for q in range(n_app):
+                p = 2 * app_rows[q]
+                ff[p] = ff[p] + fappf[p]
+                ff[p + 1] = ff[p + 1] + fappf[p + 1]
+            # the friction applied over the step (the mean of x_n's and x_{n+1}'s)
+            for q in range(nr):
+                p = 2 * rows[q]
+                fapf[p] = 0.5 * fapf[p] + 0.5 * fstf[p]
+                fapf[p + 1] = 0.5 * fapf[p + 1] + 0.5 * fstf[p + 1]
+            # -- the closing half-kick (kernels.explicit_accel, axpby): the dense pass for
+            # a free node, a = f / m ...
+            free_half_kick(ff, mass, vhf, half_dt, vf, af)
+            # ... redone at the constrained rows (the pushed nodes, the candidates) ...
+            for q in range(n_pushed + n_cand):
+                i = pushed_idx[q] if q < n_pushed else cand[q - n_pushed]
+                p = 2 * i
+                a0, a1 = constrained_accel(ff[p], ff[p + 1], mass[i], ctype[i], cnormf[p],
+                                           cnormf[p + 1])
+                af[p] = a0
+                af[p + 1] = a1
+                vf[p] = 1.0 * vhf[p] + half_dt * a0
+                vf[p + 1] = 1.0 * vhf[p + 1] + half_dt * a1
+            # ... and at the nodes of the elements that broke at x_{n+1} (f_broken is zero
+            # elsewhere): they still act in the kick, then the accelerations are redone
+            # without them; once per node (the row's force is rewritten, f = (f + fb) - fb)
             if has_broken:
-                fb0 = fbf[p]
-                fb1 = fbf[q]
-                g0 = f0 + fb0
-                g1 = f1 + fb1
-                a0, a1 = constrained_accel(g0, g1, mi, ct, n0, n1)
-                vf[p] = 1.0 * vh0 + half_dt * a0
-                vf[q] = 1.0 * vh1 + half_dt * a1
-                f0 = g0 - fb0
-                f1 = g1 - fb1
-                if fb0 != 0.0 or fb1 != 0.0:
-                    a0, a1 = constrained_accel(f0, f1, mi, ct, n0, n1)
-                # else (all nodes but those of the broken elements) f0 = g0 and f1 = g1,
-                # the same acceleration: not computed twice
-            else:
-                a0, a1 = constrained_accel(f0, f1, mi, ct, n0, n1)
-            af[p] = a0
-            af[q] = a1
-            ff[p] = f0
-            ff[q] = f1
-            if not has_broken:
-                vf[p] = 1.0 * vh0 + half_dt * a0
-                vf[q] = 1.0 * vh1 + half_dt * a1
-        for i in range(n_fused):
-            p = 2 * i
-            q = p + 1
-            f0 = ff[p]
-            f1 = ff[q]
-            fa0 = fapf[p]
-            fa1 = fapf[q]
-            # kernels.step_books, row i (the same expressions)
-            x0 = xf[p]
-            x1 = xf[q]
-            d0 = x0 - xoldf[p]
-            d1 = x1 - xoldf[q]
-            fric -= fa0 * d0 + fa1 * d1
-            if pushed[i]:
-                r0 = -f0
-                r1 = -f1
-                if has_broken:
-                    r0 -= fbf[p]
-                    r1 -= fbf[q]
-                work += 0.5 * ((roldf[p] + r0) * d0 + (roldf[q] + r1) * d1)
-                # only the pushed rows of reaction_old are read
-                roldf[p] = -f0
-                roldf[q] = -f1
-            elif has_applied:
-                work += fappf[p] * d0 + fappf[q] * d1
-            xoldf[p] = x0
-            xoldf[q] = x1
+                for q in range(2 * nb):
+                    i = elements[brk_idx[q >> 1], q & 1]
+                    if bstamp[i] == step:
+                        continue
+                    bstamp[i] = step
+                    p = 2 * i
+                    mi = mass[i]
+                    ct = ctype[i]
+                    n0 = cnormf[p]
+                    n1 = cnormf[p + 1]
+                    fb0 = fbf[p]
+                    fb1 = fbf[p + 1]
+                    g0 = ff[p] + fb0
+                    g1 = ff[p + 1] + fb1
+                    a0, a1 = constrained_accel(g0, g1, mi, ct, n0, n1)
+                    vf[p] = 1.0 * vhf[p] + half_dt * a0
+                    vf[p + 1] = 1.0 * vhf[p + 1] + half_dt * a1
+                    f0 = g0 - fb0
+                    f1 = g1 - fb1
+                    if fb0 != 0.0 or fb1 != 0.0:
+                        a0, a1 = constrained_accel(f0, f1, mi, ct, n0, n1)
+                    af[p] = a0
+                    af[p + 1] = a1
+                    ff[p] = f0
+                    ff[p + 1] = f1
+            # -- the energy books (kernels.step_books, the same expressions and, over the
+            # rows that can be non-zero, the same node order)
+            for q in range(nr):
+                p = 2 * rows[q]
+                d0 = xf[p] - xoldf[p]
+                d1 = xf[p + 1] - xoldf[p + 1]
+                fric -= fapf[p] * d0 + fapf[p + 1] * d1
+            for q in range(n_work):
+                i = wrows[q]
+                p = 2 * i
+                d0 = xf[p] - xoldf[p]
+                d1 = xf[p + 1] - xoldf[p + 1]
+                if pushed[i]:
+                    r0 = -ff[p]
+                    r1 = -ff[p + 1]
+                    if has_broken:
+                        r0 -= fbf[p]
+                        r1 -= fbf[p + 1]
+                    work += 0.5 * ((roldf[p] + r0) * d0 + (roldf[p + 1] + r1) * d1)
+                    # only the pushed rows of reaction_old are read
+                    roldf[p] = -ff[p]
+                    roldf[p + 1] = -ff[p + 1]
+                elif has_applied:
+                    work += fappf[p] * d0 + fappf[p + 1] * d1
+            # x_old = x; the candidates' largest displacement
             if contact_on:
-                dx = x0 - crefx[p]
-                dy = x1 - crefx[q]
-                d2 = dx * dx + dy * dy
-                if d2 > moved2:
-                    moved2 = d2
+                moved2 = copy_and_max_displacement2(xf, xoldf, crefx)
+            else:
+                for p in range(nn):
+                    xoldf[p] = xf[p]
+            lean_n[0] = nr
+            lean_n[1] = ct_n
         if mount_on:
             work, fric = close_step_mount(x, vh, v, a, f, mass, ctype, cnorm, cand, n_cand,
                                           cstate, cseg, normals, f_fric, f_broken, has_broken,
@@ -337,6 +410,138 @@ def run_steps(stop_step,
         if code != REACHED:
             return code, pairs, pair_d
     return REACHED, pairs, pair_d
+
+
+@njit(cache=True, error_model="numpy")
+def free_half_kick(ff, mass, vhf, half_dt, vf, af):
+    """The closing half-kick of a free node, every row: ``a = f / m``, ``v = v_{n+1/2} +
+    dt/2 a`` (:func:`~icelattice.integrators.kernels.constrained_accel` and ``axpby`` of an
+    unconstrained row: the same expressions, so the same bits); flat (2N,) views, ``mass``
+    (N,) kg. numpy's error model: a float division without numba's zero-divisor check
+    (the masses are positive), which lets LLVM vectorise the loop (divisions of 4 rows'
+    components at once: ~2x fewer cycles on this division-bound pass)."""
+    for i in range(mass.shape[0]):
+        mi = mass[i]
+        p = 2 * i
+        a0 = ff[p] / mi
+        a1 = ff[p + 1] / mi
+        af[p] = a0
+        af[p + 1] = a1
+        vf[p] = 1.0 * vhf[p] + half_dt * a0
+        vf[p + 1] = 1.0 * vhf[p + 1] + half_dt * a1
+
+
+@njit(cache=True)
+def copy_and_max_displacement2(xf, xoldf, crefx):
+    """``x_old = x`` and the largest squared distance of a row of x from ``cand_x_ref``
+    (:func:`~icelattice.integrators.kernels.max_displacement2`), flat (2N,) views: four
+    partial maxima over the rows i = 0, 1, 2, 3 mod 4 (a maximum does not depend on the
+    order; one running maximum is a chain of dependent compares, ~4 cycles a row)."""
+    n = xf.shape[0] // 2
+    m0 = 0.0
+    m1 = 0.0
+    m2 = 0.0
+    m3 = 0.0
+    n4 = n - n % 4
+    for i in range(0, n4, 4):
+        p = 2 * i
+        for r in range(8):
+            xoldf[p + r] = xf[p + r]
+        dx = xf[p] - crefx[p]
+        dy = xf[p + 1] - crefx[p + 1]
+        d2 = dx * dx + dy * dy
+        if d2 > m0:
+            m0 = d2
+        dx = xf[p + 2] - crefx[p + 2]
+        dy = xf[p + 3] - crefx[p + 3]
+        d2 = dx * dx + dy * dy
+        if d2 > m1:
+            m1 = d2
+        dx = xf[p + 4] - crefx[p + 4]
+        dy = xf[p + 5] - crefx[p + 5]
+        d2 = dx * dx + dy * dy
+        if d2 > m2:
+            m2 = d2
+        dx = xf[p + 6] - crefx[p + 6]
+        dy = xf[p + 7] - crefx[p + 7]
+        d2 = dx * dx + dy * dy
+        if d2 > m3:
+            m3 = d2
+    for i in range(n4, n):
+        p = 2 * i
+        xoldf[p] = xf[p]
+        xoldf[p + 1] = xf[p + 1]
+        dx = xf[p] - crefx[p]
+        dy = xf[p + 1] - crefx[p + 1]
+        d2 = dx * dx + dy * dy
+        if d2 > m0:
+            m0 = d2
+    if m1 > m0:
+        m0 = m1
+    if m3 > m2:
+        m2 = m3
+    if m2 > m0:
+        m0 = m2
+    return m0
+
+
+@njit(cache=True)
+def friction_rows(ffricf, fstf, fapf, rmark, rows):
+    """The rows where any of the friction books ``f_fric``, ``friction_state``,
+    ``friction_applied`` (flat (2N,) views) is non-zero: ``rmark`` (N,) uint8 set to 1
+    there and 0 elsewhere, their indices ascending into ``rows`` (N,) int64; returns their
+    number. Once per call of :func:`run_steps` (a dense scan of three arrays)."""
+    n = rmark.shape[0]
+    for i in range(n):
+        p = 2 * i
+        rmark[i] = (ffricf[p] != 0.0 or ffricf[p + 1] != 0.0 or fstf[p] != 0.0
+                    or fstf[p + 1] != 0.0 or fapf[p] != 0.0 or fapf[p + 1] != 0.0)
+    return marked_rows(rmark, rows)
+
+
+@njit(cache=True)
+def marked_rows(rmark, rows):
+    """The indices of the rows with ``rmark`` set, ascending, into ``rows``; their number."""
+    nr = 0
+    for i in range(rmark.shape[0]):
+        if rmark[i]:
+            rows[nr] = i
+            nr += 1
+    return nr
+
+
+@njit(cache=True)
+def nonzero_rows(af, out):
+    """The rows of a flat (2N,) view with a non-zero component, ascending, into ``out``;
+    their number."""
+    n = 0
+    for i in range(af.shape[0] // 2):
+        if af[2 * i] != 0.0 or af[2 * i + 1] != 0.0:
+            out[n] = i
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def merge_rows(a, na, b, nb, out):
+    """The sorted union of the ascending index lists ``a[:na]`` and ``b[:nb]`` into
+    ``out``; its length."""
+    p = 0
+    r = 0
+    m = 0
+    while p < na or r < nb:
+        if r >= nb or (p < na and a[p] < b[r]):
+            out[m] = a[p]
+            p += 1
+        elif p >= na or b[r] < a[p]:
+            out[m] = b[r]
+            r += 1
+        else:
+            out[m] = a[p]
+            p += 1
+            r += 1
+        m += 1
+    return m
 
 
 @njit(cache=True)
@@ -462,6 +667,15 @@ class ExplicitLoop(CompiledLoop):
         self._lip_args2 = (lp.known, lp.is_new, np.zeros(n, dtype=np.int64),
                            np.zeros(e, dtype=np.int64), np.zeros(e, dtype=np.int64),
                            np.zeros(e, dtype=np.int64))
+        # the lean passes' row lists (run_steps rebuilds them at every call); lean_n: the
+        # friction rows and constrained candidates at the end of the last step
+        self.rmark = np.zeros(n, dtype=np.uint8)
+        self.rows = np.zeros(n, dtype=np.int64)
+        self.ct_prev = np.zeros(n, dtype=np.int64)
+        self.lean_n = np.zeros(2, dtype=np.int64)
+        self._lean_args = (self.rmark, self.rows, np.zeros(n, dtype=np.int64),
+                           np.zeros(n, dtype=np.int64), self.ct_prev,
+                           np.full(n, -1, dtype=np.int64), self.lean_n)
         self._book_args = (books["x_old"], books["reaction_old"], books["peak_x"], self.hist,
                            self.brk_step, self.brk_t, self.brk_e, self.brk_mid,
                            self.fpar, self.ipar, self.fs, self.ist)
@@ -472,6 +686,6 @@ class ExplicitLoop(CompiledLoop):
         (REACHED, NON_FINITE, RESIDUAL, MECHANICAL) and writes the state back."""
         code, self.pairs, self.pair_d = run_steps(
             stop_step, *self._args, *self._lip_args, self.pairs, self.pair_d,
-            *self._lip_args2, *self._book_args, *self._mount_args)
+            *self._lip_args2, *self._lean_args, *self._book_args, *self._mount_args)
         self.write_back()
         return int(code)
