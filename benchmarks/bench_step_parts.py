@@ -43,13 +43,18 @@ from icelattice.integrators import explicit_loop as el  # noqa: E402
 #: (block name, the first statement of the block in the loop body, stripped), in the order
 #: of the step; the whole step is its own column of ``tsc`` (index N_BLOCKS)
 MARKERS = (
-    ("kick/drift pass (+ constraint reset, friction books reset)", "n_cand = ist[I_N_CAND]"),
-    ("contact constraints, pushed nodes, structure friction", "if n_cand:"),
+    ("kick/drift pass (dense)", "n_cand = ist[I_N_CAND]"),
+    ("constraint-type and friction-book resets (their rows)", "if ct_n < 0:"),
+    ("contact constraints, pushed nodes, structure friction", "ct_n = 0"),
     ("element pass (forces.element_forces)", "se, dp, fe, nb = element_forces("),
     ("break log, lip candidates, broken force (log_breaks)", "strain = se"),
     ("lip-list upkeep (maintain_lips)", "if lips_on:"),
     ("lip forces (lips.lip_forces)", "pot, ldp, lfp, nact = cl.lip_forces("),
-    ("closing passes (rest of force, half-kick; step books, moved2)", "fs[F_STRAIN] = strain"),
+    ("rest of the force, friction rows, friction applied (their rows)",
+     "fs[F_STRAIN] = strain"),
+    ("energy books (their rows)", "# -- the energy books of the step (kernels.step_books"),
+    ("closing half-kick, x_old = x, moved rows (dense)", "# -- the closing half-kick"),
+    ("closing half-kick at constrained and broken rows", "# ... redone at the constrained"),
     ("end of step (candidates, contact update, impact/peak books, kinetic energy, stops, "
      "history row)", "# -- structure contact, peak, stops, history row"),
 )

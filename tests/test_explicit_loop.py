@@ -383,9 +383,14 @@ def test_row_list_kernels():
     k = el.merge_rows(a, 4, b, 3, out)
     assert list(out[:k]) == [0, 1, 3, 4, 8, 9]
     assert el.merge_rows(a, 0, b, 3, out) == 3 and list(out[:3]) == [1, 3, 8]
-    x = np.arange(10.0)
-    xo = np.zeros(10)
-    ref = x.copy()
-    ref[2 * 3 + 1] -= 2.5
-    assert el.copy_and_max_displacement2(x, xo, ref) == 2.5 ** 2
-    assert np.array_equal(xo, x)
+    # free_half_kick: a = f / m, v = vh + dt/2 a, x_old = x, the rows moved >= thr
+    rng = np.random.default_rng(1)
+    f, vh, x, ref = (rng.standard_normal(2 * n) for _ in range(4))
+    mass = rng.random(n) + 0.5
+    v, a, xo = np.zeros(2 * n), np.zeros(2 * n), np.zeros(2 * n)
+    ref[:4] = x[:4]  # rows 0, 1 did not move
+    n_moved = el.free_half_kick(f, mass, vh, 0.25, v, a, x, xo, ref, 1e-30)
+    assert np.array_equal(a, f / np.repeat(mass, 2))
+    assert np.array_equal(v, 1.0 * vh + 0.25 * a) and np.array_equal(xo, x)
+    assert n_moved == n - 2
+    assert el.free_half_kick(f, mass, vh, 0.25, v, a, x, xo, ref, np.inf) == 0

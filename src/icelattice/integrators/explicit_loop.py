@@ -308,9 +308,45 @@ def run_steps(stop_step,
                 p = 2 * rows[q]
                 fapf[p] = 0.5 * fapf[p] + 0.5 * fstf[p]
                 fapf[p + 1] = 0.5 * fapf[p + 1] + 0.5 * fstf[p + 1]
+            # -- the energy books of the step (kernels.step_books: the same expressions
+            # and, over the rows that can be non-zero, the same node order), before the
+            # pass below moves x_old
+            for q in range(nr):
+                p = 2 * rows[q]
+                d0 = xf[p] - xoldf[p]
+                d1 = xf[p + 1] - xoldf[p + 1]
+                fric -= fapf[p] * d0 + fapf[p + 1] * d1
+            for q in range(n_work):
+                i = wrows[q]
+                p = 2 * i
+                d0 = xf[p] - xoldf[p]
+                d1 = xf[p + 1] - xoldf[p + 1]
+                if pushed[i]:
+                    f0 = ff[p]
+                    f1 = ff[p + 1]
+                    if has_broken:
+                        # the row's force as the broken rows' half-kick below leaves it
+                        f0 = (f0 + fbf[p]) - fbf[p]
+                        f1 = (f1 + fbf[p + 1]) - fbf[p + 1]
+                    r0 = -f0
+                    r1 = -f1
+                    if has_broken:
+                        r0 -= fbf[p]
+                        r1 -= fbf[p + 1]
+                    work += 0.5 * ((roldf[p] + r0) * d0 + (roldf[p + 1] + r1) * d1)
+                    # only the pushed rows of reaction_old are read
+                    roldf[p] = -f0
+                    roldf[p + 1] = -f1
+                elif has_applied:
+                    work += fappf[p] * d0 + fappf[p + 1] * d1
             # -- the closing half-kick (kernels.explicit_accel, axpby): the dense pass for
-            # a free node, a = f / m ...
-            free_half_kick(ff, mass, vhf, half_dt, vf, af)
+            # a free node, a = f / m, with x_old = x and the count of rows that moved
+            # margin/2 from the candidates' reference ...
+            n_moved = free_half_kick(ff, mass, vhf, half_dt, vf, af, xf, xoldf, crefx,
+                                     fpar[P_CAND_THR] if contact_on else np.inf)
+            # end_of_step reads moved2 only against that threshold (moved2 >= thr, the
+            # largest squared displacement): any row at or past it says the same
+            moved2 = fpar[P_CAND_THR] if n_moved else 0.0
             # ... redone at the constrained rows (the pushed nodes, the candidates) ...
             for q in range(n_pushed + n_cand):
                 i = pushed_idx[q] if q < n_pushed else cand[q - n_pushed]
@@ -350,36 +386,6 @@ def run_steps(stop_step,
                     af[p + 1] = a1
                     ff[p] = f0
                     ff[p + 1] = f1
-            # -- the energy books (kernels.step_books, the same expressions and, over the
-            # rows that can be non-zero, the same node order)
-            for q in range(nr):
-                p = 2 * rows[q]
-                d0 = xf[p] - xoldf[p]
-                d1 = xf[p + 1] - xoldf[p + 1]
-                fric -= fapf[p] * d0 + fapf[p + 1] * d1
-            for q in range(n_work):
-                i = wrows[q]
-                p = 2 * i
-                d0 = xf[p] - xoldf[p]
-                d1 = xf[p + 1] - xoldf[p + 1]
-                if pushed[i]:
-                    r0 = -ff[p]
-                    r1 = -ff[p + 1]
-                    if has_broken:
-                        r0 -= fbf[p]
-                        r1 -= fbf[p + 1]
-                    work += 0.5 * ((roldf[p] + r0) * d0 + (roldf[p + 1] + r1) * d1)
-                    # only the pushed rows of reaction_old are read
-                    roldf[p] = -ff[p]
-                    roldf[p + 1] = -ff[p + 1]
-                elif has_applied:
-                    work += fappf[p] * d0 + fappf[p + 1] * d1
-            # x_old = x; the candidates' largest displacement
-            if contact_on:
-                moved2 = copy_and_max_displacement2(xf, xoldf, crefx)
-            else:
-                for p in range(nn):
-                    xoldf[p] = xf[p]
             lean_n[0] = nr
             lean_n[1] = ct_n
         if mount_on:
@@ -413,13 +419,16 @@ def run_steps(stop_step,
 
 
 @njit(cache=True, error_model="numpy")
-def free_half_kick(ff, mass, vhf, half_dt, vf, af):
+def free_half_kick(ff, mass, vhf, half_dt, vf, af, xf, xoldf, crefx, thr):
     """The closing half-kick of a free node, every row: ``a = f / m``, ``v = v_{n+1/2} +
     dt/2 a`` (:func:`~icelattice.integrators.kernels.constrained_accel` and ``axpby`` of an
-    unconstrained row: the same expressions, so the same bits); flat (2N,) views, ``mass``
-    (N,) kg. numpy's error model: a float division without numba's zero-divisor check
-    (the masses are positive), which lets LLVM vectorise the loop (divisions of 4 rows'
-    components at once: ~2x fewer cycles on this division-bound pass)."""
+    unconstrained row: the same expressions, so the same bits); and ``x_old = x``. Flat
+    (2N,) views, ``mass`` (N,) kg. Returns the number of rows of x at a squared distance
+    >= ``thr`` (m^2) from ``crefx`` (``inf``: none). numpy's error model: a float division
+    without numba's zero-divisor check (the masses are positive), which lets LLVM
+    vectorise the loop (the divisions of 4 rows' components at once: ~2x fewer cycles on
+    this division-bound pass; a count vectorises where a running maximum would not)."""
+    n_moved = 0
     for i in range(mass.shape[0]):
         mi = mass[i]
         p = 2 * i
@@ -429,60 +438,14 @@ def free_half_kick(ff, mass, vhf, half_dt, vf, af):
         af[p + 1] = a1
         vf[p] = 1.0 * vhf[p] + half_dt * a0
         vf[p + 1] = 1.0 * vhf[p + 1] + half_dt * a1
-
-
-@njit(cache=True)
-def copy_and_max_displacement2(xf, xoldf, crefx):
-    """``x_old = x`` and the largest squared distance of a row of x from ``cand_x_ref``
-    (:func:`~icelattice.integrators.kernels.max_displacement2`), flat (2N,) views: four
-    partial maxima over the rows i = 0, 1, 2, 3 mod 4 (a maximum does not depend on the
-    order; one running maximum is a chain of dependent compares, ~4 cycles a row)."""
-    n = xf.shape[0] // 2
-    m0 = 0.0
-    m1 = 0.0
-    m2 = 0.0
-    m3 = 0.0
-    n4 = n - n % 4
-    for i in range(0, n4, 4):
-        p = 2 * i
-        for r in range(8):
-            xoldf[p + r] = xf[p + r]
-        dx = xf[p] - crefx[p]
-        dy = xf[p + 1] - crefx[p + 1]
-        d2 = dx * dx + dy * dy
-        if d2 > m0:
-            m0 = d2
-        dx = xf[p + 2] - crefx[p + 2]
-        dy = xf[p + 3] - crefx[p + 3]
-        d2 = dx * dx + dy * dy
-        if d2 > m1:
-            m1 = d2
-        dx = xf[p + 4] - crefx[p + 4]
-        dy = xf[p + 5] - crefx[p + 5]
-        d2 = dx * dx + dy * dy
-        if d2 > m2:
-            m2 = d2
-        dx = xf[p + 6] - crefx[p + 6]
-        dy = xf[p + 7] - crefx[p + 7]
-        d2 = dx * dx + dy * dy
-        if d2 > m3:
-            m3 = d2
-    for i in range(n4, n):
-        p = 2 * i
-        xoldf[p] = xf[p]
-        xoldf[p + 1] = xf[p + 1]
-        dx = xf[p] - crefx[p]
-        dy = xf[p + 1] - crefx[p + 1]
-        d2 = dx * dx + dy * dy
-        if d2 > m0:
-            m0 = d2
-    if m1 > m0:
-        m0 = m1
-    if m3 > m2:
-        m2 = m3
-    if m2 > m0:
-        m0 = m2
-    return m0
+        x0 = xf[p]
+        x1 = xf[p + 1]
+        xoldf[p] = x0
+        xoldf[p + 1] = x1
+        dx = x0 - crefx[p]
+        dy = x1 - crefx[p + 1]
+        n_moved += (dx * dx + dy * dy) >= thr
+    return n_moved
 
 
 @njit(cache=True)
