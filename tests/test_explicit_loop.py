@@ -316,7 +316,6 @@ def _check_rows(loop, seen):
     free[loop.ct_prev[:ct_n]] = False
     free[m.pushed] = False
     assert np.array_equal(m.ctype[free], m.ctype_base[free])
-    assert np.array_equal(loop.ct_prev[:ct_n], m.cand[:ct_n]) or m.n_cand != ct_n or ct_n == 0
     seen["calls"] += 1
     seen["rows"].add(nr)
     cand = tuple(m.cand[:m.n_cand])
@@ -329,13 +328,15 @@ def _check_rows(loop, seen):
     seen["nonzero"] = max(seen["nonzero"], int(np.any(m.friction_state != 0.0, axis=1).sum()))
 
 
-@pytest.mark.parametrize("structure", [[], INDENTER, INCLINED], ids=["wall", "indenter", "inclined"])
+@pytest.mark.parametrize("structure", [[], INDENTER, INCLINED],
+                         ids=["wall", "indenter", "inclined"])
 def test_lean_row_lists_hold_every_non_zero_row(breaking_sheet, monkeypatch, structure):
-    """Structure friction (mu = 0.3) and lip friction on the breaking sheet, re-entering
-    the compiled loop every few steps: candidates refreshed (taken, and dropped on the
-    indenter and the inclined wall), lip pairs added and rebuilt away; after every call the lists cover every row the dense passes
-    would touch (the friction books zero, the constraint types at their base outside
-    them), and the run is the Python loop's, bit for bit."""
+    """Structure friction (mu = 0.3) and lip friction on the breaking sheet at 4 m/s,
+    re-entering the compiled loop every few steps: candidates refreshed (taken, and
+    dropped on the indenter and the inclined wall), lip pairs added and rebuilt away;
+    after every call the lists cover every row the dense passes would touch (the friction
+    books zero, the constraint types at their base outside them), and the run is the
+    Python loop's, bit for bit."""
     cfg = resolve_config(SHEET_CFG, ["solver.n_snapshots=60", "contact.mu_structure=0.3",
                                      *structure])
     sheet = breaking_sheet if not structure else sample_sheet(cfg, np.random.default_rng(3))

@@ -38,14 +38,36 @@ the lip-list upkeep, the structure contact and candidate refresh, the stops and 
 history row) are :mod:`icelattice.integrators.loop_parts`' kernels, shared with the HHT
 loop (:mod:`icelattice.integrators.hht_loop`).
 
-The node-wise work of a step runs in three fused passes over the nodes (kick, drift and
-the friction books' reset; the rest of the force and the closing half-kick; the row of
-``step_books`` and the candidates' displacement) instead of a dozen kernel calls: each
-row's operations are those of the separate kernels and every sum runs in node order, so
-the bits are the same. The passes index flat (2N,) views of the (N, 2) arrays (row i at
-2i, 2i + 1): the row length 2 is then known to the compiler, where an (N, 2) array's is a
-run-time value, a stride to load and add per array and node. The kinetic energy is its
-own pass (after the contact update).
+With a rigid structure, the node-wise work of a step streams only what every row needs,
+in two dense, branch-free passes over flat (2N,) views of the (N, 2) arrays (row i at 2i,
+2i + 1: the row length 2 is then known to the compiler, where an (N, 2) array's is a
+run-time value, a stride to load and add per array and node): the kick and drift; the
+closing half-kick of a free node, a = f/m (:func:`free_half_kick`, numpy's error model so
+that its divisions vectorise), with x_old = x and the count of rows that moved margin/2
+from the candidates' reference (``end_of_step`` compares the largest displacement with
+that threshold and nothing else). What only some rows need is done over those rows, in
+small loops that redo the dense code's expressions for them (so the same bits):
+
+- the friction books (``f_fric``, ``friction_state``, ``friction_applied``: their resets,
+  the structure friction added into f, the friction applied over the step, its energy)
+  over the friction rows ``rows[:nr]`` (ascending, ``rmark`` set there). Invariant: outside
+  them the three arrays hold zero, which the dense passes would leave there. The list is
+  rebuilt from the arrays at every call (:func:`friction_rows`); a row joins in the step it
+  becomes a source, before its value is read (a structure-contact candidate with friction
+  on; a node of the lip list when the list changed, counted by its builds and local
+  additions, with lip friction on); rows do not leave within a call, so a candidate
+  dropped or a lip pair gone keeps its row until its books are zero and the call ends;
+- the constraint types: reset to ``ctype_base`` over the candidates the step before
+  constrained (all rows in a call's first step), and the constrained half-kick over the
+  pushed nodes and the candidates (the only rows whose type is not UNCONSTRAINED);
+- the applied forces over their non-zero rows, the work of the pushed edge and the
+  applied forces over those rows in node order (``wrows``);
+- the broken elements' closing force over their nodes, once each (``bstamp``).
+
+Every sum (friction, work) runs in node order over the rows that can be non-zero: the
+rows left out add +-0.0, which changes no finite sum. The kinetic energy is its own pass
+(after the contact update). A spring-mounted structure keeps dense passes (the kick with
+the resets, :func:`close_step_mount`).
 
 State is plain arrays; the scalars that live across calls are two small arrays,
 ``fs`` (float64) and ``ist`` (int64), indexed by the constants of
