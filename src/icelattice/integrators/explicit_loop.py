@@ -68,9 +68,9 @@ Every sum (friction, work) runs in node order over the rows that can be non-zero
 rows left out add +-0.0, which changes no finite sum (a row's displacement is finite while
 the run goes on: the kinetic-energy stop catches a non-finite velocity first). The forces
 the dense passes no longer add into a row there are zeros, and f + 0.0 is f: the force
-sums start from +0.0 and only add, so f is never -0.0 (the one value + 0.0 changes). The kinetic energy is its own pass
-(after the contact update). A spring-mounted structure keeps dense passes (the kick with
-the resets, :func:`close_step_mount`).
+sums start from +0.0 and only add, so f is never -0.0 (the one value + 0.0 changes). The
+kinetic energy is its own pass (after the contact update). A spring-mounted structure
+keeps dense passes (the kick with the resets, :func:`close_step_mount`).
 
 State is plain arrays; the scalars that live across calls are two small arrays,
 ``fs`` (float64) and ``ist`` (int64), indexed by the constants of
