@@ -55,7 +55,8 @@ small loops that redo the dense code's expressions for them (so the same bits):
   rebuilt from the arrays at every call (:func:`friction_rows`); a row joins in the step it
   becomes a source, before its value is read (a structure-contact candidate with friction
   on; a node of the lip list when the list changed, counted by its builds and local
-  additions, with lip friction on); rows do not leave within a call, so a candidate
+  additions, with lip friction on: all pairs after a rebuild, the appended ones after local
+  additions); rows do not leave within a call, so a candidate
   dropped or a lip pair gone keeps its row until its books are zero and the call ends;
 - the constraint types: reset to ``ctype_base`` over the candidates the step before
   constrained (all rows in a call's first step), and the constrained half-kick over the
@@ -191,9 +192,10 @@ def run_steps(stop_step,
     # ctype_base only there and at the pushed nodes, whose base is FULLY_FIXED); -1: reset
     # all rows, as the first step of a call does
     ct_n = -1
-    # the lip list (builds, local additions) when its nodes were last marked
+    # the lip list (builds, local additions, pairs) when its nodes were last marked
     lip_key0 = -1
     lip_key1 = -1
+    lip_np = 0
     lip_src = lips_on and fpar[P_MU_ICE] > 0.0  # lip_forces writes friction_state then
     while step < stop_step:
         step += 1
@@ -313,10 +315,13 @@ def run_steps(stop_step,
                         dirty = True
             if lip_src and ist[I_L_ACTIVE] and (ist[I_L_BUILDS] != lip_key0
                                                  or ist[I_L_LOCAL] != lip_key1):
-                # the lip list changed since its nodes were last marked
+                # the lip list changed since its nodes were last marked: a rebuild makes a
+                # new list, local additions append to it (maintain_lips)
+                r0 = lip_np if ist[I_L_BUILDS] == lip_key0 else 0
                 lip_key0 = ist[I_L_BUILDS]
                 lip_key1 = ist[I_L_LOCAL]
-                for r in range(ist[I_L_NPAIRS]):
+                lip_np = ist[I_L_NPAIRS]
+                for r in range(r0, lip_np):
                     for side in range(2):
                         i = pairs[r, side]
                         if not rmark[i]:
