@@ -50,9 +50,9 @@ MARKERS = (
     ("break log, lip candidates, broken force (log_breaks)", "strain = se"),
     ("lip-list upkeep (maintain_lips)", "if lips_on:"),
     ("lip forces (lips.lip_forces)", "pot, ldp, lfp, nact = cl.lip_forces("),
-    ("rest of the force, friction rows, friction applied (their rows)",
-     "fs[F_STRAIN] = strain"),
-    ("energy books (their rows)", "# -- the energy books of the step (kernels.step_books"),
+    ("rest of the force, friction rows (their rows)", "fs[F_STRAIN] = strain"),
+    ("friction applied, energy books (their rows)",
+     "# -- the energy books of the step (kernels.step_books"),
     ("closing half-kick, x_old = x, moved rows (dense)", "# -- the closing half-kick"),
     ("closing half-kick at constrained and broken rows", "# ... redone at the constrained"),
     ("end of step (candidates, contact update, impact/peak books, kinetic energy, stops, "

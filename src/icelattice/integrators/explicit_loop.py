@@ -333,19 +333,21 @@ def run_steps(stop_step,
                 p = 2 * app_rows[q]
                 ff[p] = ff[p] + fappf[p]
                 ff[p + 1] = ff[p + 1] + fappf[p + 1]
-            # the friction applied over the step (the mean of x_n's and x_{n+1}'s)
-            for q in range(nr):
-                p = 2 * rows[q]
-                fapf[p] = 0.5 * fapf[p] + 0.5 * fstf[p]
-                fapf[p + 1] = 0.5 * fapf[p + 1] + 0.5 * fstf[p + 1]
             # -- the energy books of the step (kernels.step_books: the same expressions
             # and, over the rows that can be non-zero, the same node order), before the
-            # pass below moves x_old
+            # pass below moves x_old; in the same loop over the friction rows, the
+            # friction applied over the step (the mean of x_n's and x_{n+1}'s) that the
+            # books read (one pass over the rows, not two: when the lip lists make most
+            # nodes friction rows, as in crushing, each pass is a stream of them all)
             for q in range(nr):
                 p = 2 * rows[q]
+                fa0 = 0.5 * fapf[p] + 0.5 * fstf[p]
+                fa1 = 0.5 * fapf[p + 1] + 0.5 * fstf[p + 1]
+                fapf[p] = fa0
+                fapf[p + 1] = fa1
                 d0 = xf[p] - xoldf[p]
                 d1 = xf[p + 1] - xoldf[p + 1]
-                fric -= fapf[p] * d0 + fapf[p + 1] * d1
+                fric -= fa0 * d0 + fa1 * d1
             for q in range(n_work):
                 i = wrows[q]
                 p = 2 * i
