@@ -33,9 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _benchutil as bu  # noqa: E402  (sets single-thread env before numpy)
 
 import numpy as np  # noqa: E402
-from numba import njit  # noqa: E402
 
-from _cycles import cycles  # noqa: E402
+from _cycles import compile_instrumented  # noqa: E402
 from bench_kernels import repeat_plain  # noqa: E402
 from icelattice.integrators import explicit_loop as el  # noqa: E402
 
@@ -96,10 +95,7 @@ def _timed_source():
 
 def timed_run_steps():
     """The instrumented copy of explicit_loop.run_steps (compiled here, not cached)."""
-    ns = dict(vars(el))
-    ns["cycles"] = cycles
-    exec(compile(_timed_source(), "<run_steps_timed>", "exec"), ns)
-    return njit(ns["run_steps_timed"])
+    return compile_instrumented(el, _timed_source(), "run_steps_timed")
 
 
 def main(argv=None):

@@ -31,7 +31,7 @@ import _benchutil as bu  # noqa: E402  (sets single-thread env before numpy)
 import numpy as np  # noqa: E402
 from numba import njit  # noqa: E402
 
-from _cycles import cycles  # noqa: E402
+from _cycles import compile_instrumented, cycles  # noqa: E402
 from bench_scaling import prebroken, sheet_config  # noqa: E402
 from icelattice import sampling  # noqa: E402
 from icelattice.integrators import hht_loop as hl  # noqa: E402
@@ -88,10 +88,7 @@ def _timed_source():
 
 def timed_run_steps():
     """The instrumented copy of hht_loop.run_steps (compiled here, not cached)."""
-    ns = dict(vars(hl))
-    ns["cycles"] = cycles
-    exec(compile(_timed_source(), "<run_steps_timed>", "exec"), ns)
-    return njit(ns["run_steps_timed"])
+    return compile_instrumented(hl, _timed_source(), "run_steps_timed")
 
 
 def run(scene, n_steps, timed=None, tsc=None, is_brk=None):

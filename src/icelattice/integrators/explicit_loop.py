@@ -108,8 +108,8 @@ from .loop_parts import (  # noqa: F401  (the codes and the state layout, shared
     P_D_FREE, P_DEPTH, P_DT, P_E0, P_FLOOR, P_HALF_DT, P_K_LIP, P_K_S, P_LIP_FACTOR,
     P_LIP_SKIN, P_LIP_THR, P_M_S, P_MARGIN, P_MU_ICE, P_MU_S, P_TOL, P_X_EDGE0, Q_APPLIED,
     Q_CONTACT, Q_FULL_EVERY, Q_LIPS, Q_MOUNT, Q_N_STEPS, Q_REC_EVERY, REACHED, RESIDUAL,
-    end_of_step, log_breaks, CompiledLoop, maintain_lips, mount_contacts, numpy_sum,
-    step_tail)
+    end_of_step, log_breaks, CompiledLoop, maintain_lips, merge_rows, mount_contacts,
+    numpy_sum, step_tail)
 
 
 @njit(cache=True)
@@ -515,28 +515,6 @@ def nonzero_rows(af, out):
             out[n] = i
             n += 1
     return n
-
-
-@njit(cache=True)
-def merge_rows(a, na, b, nb, out):
-    """The sorted union of the ascending index lists ``a[:na]`` and ``b[:nb]`` into
-    ``out``; its length."""
-    p = 0
-    r = 0
-    m = 0
-    while p < na or r < nb:
-        if r >= nb or (p < na and a[p] < b[r]):
-            out[m] = a[p]
-            p += 1
-        elif p >= na or b[r] < a[p]:
-            out[m] = b[r]
-            r += 1
-        else:
-            out[m] = a[p]
-            p += 1
-            r += 1
-        m += 1
-    return m
 
 
 @njit(cache=True)

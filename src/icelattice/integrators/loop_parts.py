@@ -172,6 +172,29 @@ def numpy_sum(a, n, stack, vals):
 
 
 @njit(cache=True)
+def merge_rows(a, na, b, nb, out):
+    """The sorted union of the ascending, duplicate-free index lists ``a[:na]`` and
+    ``b[:nb]`` into ``out``; its length. (The structure's candidate refresh merges the new
+    candidates with those kept in contact; the explicit loop its work rows.)"""
+    p = 0
+    r = 0
+    m = 0
+    while p < na or r < nb:
+        if r >= nb or (p < na and a[p] < b[r]):
+            out[m] = a[p]
+            p += 1
+        elif p >= na or b[r] < a[p]:
+            out[m] = b[r]
+            r += 1
+        else:
+            out[m] = a[p]
+            p += 1
+            r += 1
+        m += 1
+    return m
+
+
+@njit(cache=True)
 def refresh_candidates(x, movable, segments, normals, margin, cand, ist, cand_x_ref,
                         cstate, old, keep, merged):
     """:meth:`icelattice.model.Model.refresh_candidates`, called when a node moved margin/2
@@ -190,21 +213,7 @@ def refresh_candidates(x, movable, segments, normals, margin, cand, ist, cand_x_
             n_keep += 1
     if n_keep > 0:
         # both ascending and unique: merge
-        p = 0
-        r = 0
-        m = 0
-        while p < n_new or r < n_keep:
-            if r >= n_keep or (p < n_new and cand[p] < keep[r]):
-                merged[m] = cand[p]
-                p += 1
-            elif p >= n_new or keep[r] < cand[p]:
-                merged[m] = keep[r]
-                r += 1
-            else:
-                merged[m] = cand[p]
-                p += 1
-                r += 1
-            m += 1
+        m = merge_rows(cand, n_new, keep, n_keep, merged)
         for q in range(m):
             cand[q] = merged[q]
         n_new = m
