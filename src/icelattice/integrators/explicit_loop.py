@@ -108,8 +108,8 @@ from .loop_parts import (  # noqa: F401  (the codes and the state layout, shared
     P_D_FREE, P_DEPTH, P_DT, P_E0, P_FLOOR, P_HALF_DT, P_K_LIP, P_K_S, P_LIP_FACTOR,
     P_LIP_SKIN, P_LIP_THR, P_M_S, P_MARGIN, P_MU_ICE, P_MU_S, P_TOL, P_X_EDGE0, Q_APPLIED,
     Q_CONTACT, Q_FULL_EVERY, Q_LIPS, Q_MOUNT, Q_N_STEPS, Q_REC_EVERY, REACHED, RESIDUAL,
-    end_of_step, log_breaks, CompiledLoop, maintain_lips, merge_rows, mount_contacts,
-    numpy_sum, step_tail)
+    check_node_rows, end_of_step, log_breaks, CompiledLoop, maintain_lips, merge_rows,
+    mount_contacts, numpy_sum, step_tail)
 
 
 @njit(cache=True)
@@ -588,17 +588,6 @@ def end_of_step_mount_explicit(step, t, x, v, a, f, mass, movable, segments, nor
                                         fpar[P_C_S], mq, a)
     return step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, 0.0, pushed_idx,
                      edge_buf, sum_stack, sum_vals, hist, fpar, ipar, fs, ist, True, mq, mbooks)
-
-
-def check_node_rows(**arrays):
-    """The (N, 2) float64 node arrays :func:`run_steps` indexes through flat views must be
-    C-contiguous (``reshape`` to (2N,) is a view only then); raises a ValueError naming the
-    first that is not."""
-    for name, arr in arrays.items():
-        if arr.ndim != 2 or arr.shape[1] != 2 or not arr.flags.c_contiguous:
-            raise ValueError(f"the compiled explicit loop needs {name} as a C-contiguous "
-                             f"(N, 2) array, got shape {arr.shape} "
-                             f"(C-contiguous: {arr.flags.c_contiguous})")
 
 
 class ExplicitLoop(CompiledLoop):

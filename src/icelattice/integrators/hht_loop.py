@@ -83,8 +83,8 @@ from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FR
                          P_A_C, P_A_K, P_ALPHA, P_BETA, P_C_LIP, P_C_S, P_CG_TOL, P_CV,
                          P_CX0, P_CX1, P_DT, P_GAMMA, P_K_LIP, P_K_S, P_M_S, P_MU_ICE,
                          P_MU_S, P_POW2, P_S_SS, Q_APPLIED, Q_CG_MAX, Q_CONTACT, Q_LIPS, Q_MOUNT,
-                         NEWTON_FAILED, REACHED, CompiledLoop, end_of_step, end_of_step_mount,
-                         log_breaks, maintain_lips)
+                         NEWTON_FAILED, REACHED, CompiledLoop, check_node_rows, end_of_step,
+                         end_of_step_mount, log_breaks, maintain_lips)
 from .newton_step import (N_NIST, N_NPAR, NI_ITERS, NI_MAX, NI_ON, NP_FLOOR, NP_RES,
                           NP_SCALE, NP_TOL, newton_solve)
 
@@ -196,6 +196,22 @@ def run_steps(stop_step,
     c_corr_x = beta * dt * dt
     c_corr_v = gamma * dt
     one_m_al = 1.0 - al
+    # flat (2N,) views of the (N, 2) node arrays for the node passes (row i is [2i, 2i + 1]):
+    # an (N, 2) array's row length is a run-time stride to the compiler, as in the explicit
+    # loop; the same operations on the same rows, so the same bits
+    nn = 2 * n_nodes
+    xf = x.reshape(nn)
+    vf = v.reshape(nn)
+    af = a.reshape(nn)
+    ff = f.reshape(nn)
+    xtf = xt.reshape(nn)
+    vtf = vt.reshape(nn)
+    foldf = f_old.reshape(nn)
+    fstf = friction_state.reshape(nn)
+    fapf = friction_applied.reshape(nn)
+    ffricf = f_fric.reshape(nn)
+    fflf = ffl.reshape(nn)
+    flf = fl.reshape(nn)
     step = ist[I_STEP]
     while step < stop_step:
         step += 1
@@ -209,16 +225,16 @@ def run_steps(stop_step,
         # the structure friction (Model.friction) and the lip buffers zeroed
         for i in range(n_nodes):
             ctype[i] = ctype_base[i]
-            for d in range(2):
-                st = dt * v[i, d] + c_pred * a[i, d]
-                xt[i, d] = x[i, d] + st
-                vt[i, d] = v[i, d] + c_vpred * a[i, d]
-                f_old[i, d] = f[i, d]
-                fsd = friction_state[i, d]
-                friction_applied[i, d] = al * fsd + 0.0 * fsd
-                f_fric[i, d] = 0.0
-                ffl[i, d] = 0.0
-                fl[i, d] = 0.0
+            for pp in range(2 * i, 2 * i + 2):
+                st = dt * vf[pp] + c_pred * af[pp]
+                xtf[pp] = xf[pp] + st
+                vtf[pp] = vf[pp] + c_vpred * af[pp]
+                foldf[pp] = ff[pp]
+                fsd = fstf[pp]
+                fapf[pp] = al * fsd + 0.0 * fsd
+                ffricf[pp] = 0.0
+                fflf[pp] = 0.0
+                flf[pp] = 0.0
         if n_cand:
             cs.constraint_arrays(cand, n_cand, cstate, cseg, normals, ctype, cnorm)
             for qq in range(n_pushed):
@@ -325,23 +341,21 @@ def run_steps(stop_step,
         # (one pass without lip pairs: the lip friction is then zero; with them the lip
         # friction at the new velocities needs all of v first); the friction state of the
         # new state zeroed in the same pass (it is next written by the lips below)
-        for i in range(n_nodes):
-            for d in range(2):
-                x[i, d] = xt[i, d] + c_corr_x * a[i, d]
-                v[i, d] = vt[i, d] + c_corr_v * a[i, d]
-                friction_state[i, d] = 0.0
-                ffl[i, d] = 0.0
-                if not n_lip:
-                    s_f = ffl[i, d] + f_fric[i, d]
-                    ffl[i, d] = s_f
-                    friction_applied[i, d] = one_m_al * s_f + 1.0 * friction_applied[i, d]
+        for pp in range(nn):
+            xf[pp] = xtf[pp] + c_corr_x * af[pp]
+            vf[pp] = vtf[pp] + c_corr_v * af[pp]
+            fstf[pp] = 0.0
+            fflf[pp] = 0.0
+            if not n_lip:
+                s_f = fflf[pp] + ffricf[pp]
+                fflf[pp] = s_f
+                fapf[pp] = one_m_al * s_f + 1.0 * fapf[pp]
         if n_lip:
             cl.lip_friction_at(v, pairs, pfr, n_lip, ffl)
-            for i in range(n_nodes):
-                for d in range(2):
-                    s_f = ffl[i, d] + f_fric[i, d]
-                    ffl[i, d] = s_f
-                    friction_applied[i, d] = one_m_al * s_f + 1.0 * friction_applied[i, d]
+            for pp in range(nn):
+                s_f = fflf[pp] + ffricf[pp]
+                fflf[pp] = s_f
+                fapf[pp] = one_m_al * s_f + 1.0 * fapf[pp]
         t = fs[F_T] + dt
         fs[F_T] = t
         # -- exact forces at the new state, failure rule; the next matrix (total_force) --
@@ -470,6 +484,10 @@ class HhtLoop(CompiledLoop):
             m.cand_x_ref, np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
             np.zeros(n, dtype=np.int64), m.contact_out,
             m.f_fric, m.f_broken, m.friction_state, integ.friction_applied, books["applied"])
+        check_node_rows(x=s.x, v=s.v, a=s.a, f=s.f, xt=integ.xt, vt=integ.vt,
+                        f_old=integ.f_old, fl=integ.fl, ffl=integ.ffl, f_fric=m.f_fric,
+                        friction_state=m.friction_state,
+                        friction_applied=integ.friction_applied)
         self._lip_args = (lp.is_cand, lp.cand, lp.x_ref, lp.contact_len, lp.adj_ptr, lp.adj)
         self._lip_args2 = (lp.known, lp.is_new, np.zeros(n, dtype=np.int64),
                            np.zeros(e, dtype=np.int64), np.zeros(e, dtype=np.int64),

@@ -590,6 +590,17 @@ def step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters, pu
     return REACHED
 
 
+def check_node_rows(**arrays):
+    """The (N, 2) float64 node arrays a compiled loop's ``run_steps`` indexes through flat
+    (2N,) views (explicit and HHT) must be C-contiguous (``reshape`` to (2N,) is a view only
+    then); raises a ValueError naming the first that is not."""
+    for name, arr in arrays.items():
+        if arr.ndim != 2 or arr.shape[1] != 2 or not arr.flags.c_contiguous:
+            raise ValueError(f"the compiled loop needs {name} as a C-contiguous "
+                             f"(N, 2) array, got shape {arr.shape} "
+                             f"(C-contiguous: {arr.flags.c_contiguous})")
+
+
 class CompiledLoop:
     """What the compiled loops' Python sides share: the parameters and scalars of a run
     (``fpar``, ``ipar``, ``fs``, ``ist``) set up from the stepper's model, the break log,
