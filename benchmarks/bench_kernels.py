@@ -111,13 +111,21 @@ def repeat_ours(n, x, v, elements, k, c, l0, dl_lim, alive, f, bf):
     return s
 
 
+def strained_state(sheet, rng):
+    """The state the element-pass benchmarks time (this one, bench_loop, bench_step_parts):
+    positions moved ~1e-5 h at random (strain ~1e-5, far below the weak limit 1e-3: nothing
+    breaks) and random velocities ~1e-2 m/s, both drawn from ``rng`` (x first). Returns
+    ``(x, v)``, (N, 2) float64, m and m/s."""
+    n = sheet.n_nodes
+    x = sheet.positions_m + 1e-5 * sheet.spacing_m * rng.standard_normal((n, 2))
+    v = 1e-2 * rng.standard_normal((n, 2))
+    return x, v
+
+
 def part_a(sheet, repeats, quick):
     rng = np.random.default_rng(0)
     n, e = sheet.n_nodes, sheet.n_elements
-    h = sheet.spacing_m
-    # a strained, moving state far from any failure (strain ~1e-5, weak limit 1e-3)
-    x = sheet.positions_m + 1e-5 * h * rng.standard_normal((n, 2))
-    v = 1e-2 * rng.standard_normal((n, 2))
+    x, v = strained_state(sheet, rng)
     el, k, c, l0, dl = sheet.elements, sheet.k_N_m, sheet.c_N_s_m, sheet.l0_m, sheet.dl_lim_m
     alive = np.ones(e, np.uint8)
     bf = np.zeros(e, np.uint8)

@@ -50,7 +50,7 @@ import _benchutil as bu  # noqa: E402  (sets single-thread env before numpy)
 import numpy as np  # noqa: E402
 
 from bench_kernels import (plain_forces, repeat_ours, repeat_plain,  # noqa: E402,F401
-                           repeat_plain_signed)
+                           repeat_plain_signed, strained_state)
 from numba import njit  # noqa: E402
 
 from icelattice import forces  # noqa: E402
@@ -151,8 +151,7 @@ def main(argv=None):
 
     rng = np.random.default_rng(0)
     n, e = sheet.n_nodes, sheet.n_elements
-    x = sheet.positions_m + 1e-5 * sheet.spacing_m * rng.standard_normal((n, 2))
-    v = 1e-2 * rng.standard_normal((n, 2))
+    x, v = strained_state(sheet, rng)
     alive = np.ones(e, np.uint8)
     bf = np.zeros(e, np.uint8)
     f = np.zeros((n, 2))

@@ -35,7 +35,7 @@ import _benchutil as bu  # noqa: E402  (sets single-thread env before numpy)
 import numpy as np  # noqa: E402
 
 from _cycles import compile_instrumented  # noqa: E402
-from bench_kernels import repeat_plain  # noqa: E402
+from bench_kernels import repeat_plain, strained_state  # noqa: E402
 from icelattice.integrators import explicit_loop as el  # noqa: E402
 
 
@@ -141,8 +141,7 @@ def main(argv=None):
 
     rng = np.random.default_rng(0)
     n, e = sheet.n_nodes, sheet.n_elements
-    x = sheet.positions_m + 1e-5 * sheet.spacing_m * rng.standard_normal((n, 2))
-    v = 1e-2 * rng.standard_normal((n, 2))
+    x, v = strained_state(sheet, rng)
     alive = np.ones(e, np.uint8)
     f = np.zeros((n, 2))
     inner = 400
