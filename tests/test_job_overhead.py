@@ -93,3 +93,18 @@ def test_building_the_parser_loads_no_solver():
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[]", proc.stdout
+
+
+def test_a_sample_job_loads_neither_scipy_stats_nor_the_solver():
+    # `icelattice sample` imports these modules and nothing else of the package; scipy.stats
+    # (0.3 s, for study.mean_ci95 only) and the solver would cost each of the study's
+    # sample jobs that much again
+    code = ("import sys; from icelattice.cli import build_parser; build_parser(); "
+            "import icelattice.sampling, icelattice.sheet_io, icelattice.study; "
+            "heavy = ('scipy.stats', 'scipy.signal', 'numba', 'icelattice.simulate', "
+            "'icelattice.integrators'); "
+            "print(sorted(m for m in sys.modules if m.startswith(heavy)))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]", proc.stdout

@@ -23,7 +23,6 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
-from scipy import stats as _st
 
 from icelattice.parquet_io import read_parquet_checked
 
@@ -197,7 +196,9 @@ def mean_ci95(values) -> tuple[float, float, float]:
     mean = float(x.mean())
     if n < 2:
         return mean, math.nan, math.nan
-    half = float(_st.t.ppf(0.975, n - 1) * x.std(ddof=1) / math.sqrt(n))
+    from scipy import stats  # here: a sample job imports this module, and scipy.stats costs it 0.3 s
+
+    half = float(stats.t.ppf(0.975, n - 1) * x.std(ddof=1) / math.sqrt(n))
     return mean, mean - half, mean + half
 
 
