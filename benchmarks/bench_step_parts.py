@@ -18,6 +18,12 @@ per block: cycles a step and us a step (min over the runs; the cycle counter's r
 taken against ``time.perf_counter`` over each run), its share of the step, and the whole
 step and the plain loop (thread-CPU us, min) for the ratio.
 
+Then the element pass and the cache: ``forces.element_forces`` alone on the benchmark state,
+repeated with :data:`STREAM_KB` kB of a buffer streamed (read and written) between calls,
+minus the streaming alone, against its block inside the loop; and the bytes of the arrays
+the loop is given (what a step may touch). The pass slows where the bytes between two of
+its calls approach the 2 MB L2 of a core of this machine: the loop's own passes do that.
+
 Run:  python benchmarks/bench_step_parts.py [--steps 300] [--repeats 5]
 """
 from __future__ import annotations
@@ -35,8 +41,33 @@ import _benchutil as bu  # noqa: E402  (sets single-thread env before numpy)
 import numpy as np  # noqa: E402
 
 from _cycles import compile_instrumented  # noqa: E402
+from numba import njit  # noqa: E402
+
 from bench_kernels import repeat_plain, strained_state  # noqa: E402
+from icelattice import forces  # noqa: E402
 from icelattice.integrators import explicit_loop as el  # noqa: E402
+
+#: kB streamed between two element passes in the cache rows (0: the pass alone, hot cache)
+STREAM_KB = (0, 512, 1024, 1536, 2048)
+
+
+@njit(cache=True)
+def _stream(buf):
+    """Read and write every value of ``buf`` (1-D float64) once."""
+    for i in range(buf.size):
+        buf[i] = buf[i] * 0.999 + 1e-9
+    return buf[0]
+
+
+@njit(cache=True)
+def repeat_pass_streamed(n, with_pass, buf, x, v, elements, k, c, l0, dl_lim, alive, f, bf):
+    """``n`` times: ``forces.element_forces`` (if ``with_pass``), then ``buf`` streamed."""
+    s = 0.0
+    for _ in range(n):
+        if with_pass:
+            s += forces.element_forces(x, v, elements, k, c, l0, dl_lim, alive, f, bf)[0]
+        s += _stream(buf)
+    return s
 
 
 #: (block name, the first statement of the block in the loop body, stripped), in the order
@@ -152,8 +183,39 @@ def main(argv=None):
                          alive, f)
         return sw.cpu / inner
 
-    res = bu.interleave({"plain": plain, "production": loop_task("production"),
-                         "timed": loop_task("timed")}, args.repeats)
+    bf = np.zeros(e, np.uint8)
+    f_pass = np.zeros((n, 2))
+
+    def streamed(kb, with_pass):
+        buf = np.ones(max(1, kb * 1024 // 8))
+        el_args = (x, v, sheet.elements, sheet.k_N_m, sheet.c_N_s_m, sheet.l0_m,
+                   sheet.dl_lim_m, alive, f_pass, bf)
+
+        def task():
+            with bu.Stopwatch() as sw:
+                repeat_pass_streamed(inner // 2, with_pass, buf, *el_args)
+            return sw.cpu / (inner // 2)
+        return task
+
+    given = {}
+    prod_steps = el.run_steps
+
+    def spy(*a):  # the bytes of the arrays the loop is given, once
+        if not given:
+            given["bytes"] = sum(v.nbytes for v in a if isinstance(v, np.ndarray))
+        return prod_steps(*a)
+
+    tasks = {"plain": plain, "production": loop_task("production"), "timed": loop_task("timed")}
+    for kb in STREAM_KB:
+        tasks[f"pass + {kb} kB"] = streamed(kb, True)
+        tasks[f"{kb} kB"] = streamed(kb, False)
+    el.run_steps = spy
+    try:
+        bu.run_simulation(sc, n_steps=2, compiled=True)
+    finally:
+        el.run_steps = prod_steps
+    res = bu.interleave(tasks, args.repeats)
+    assert alive.all(), "the benchmark state must not break elements"
     ra, rb = results["production"], results["timed"]
     same = (ra.history.equals(rb.history) and ra.breaks.equals(rb.breaks))
     plain_min = min(res["plain"])
@@ -183,6 +245,15 @@ def main(argv=None):
     rows.append(["sum of the blocks", total, total / ghz / 1e3, "100 %"])
     rows.append(["whole steps (per-step minima)", whole, whole / ghz / 1e3, ""])
     print(bu.table(rows, ["block (per step: min over runs)", "cycles/step", "us/step", "share"]))
+    q = BLOCKS.index("element pass (forces.element_forces)")
+    rows = [[f"alone, {kb} kB streamed between calls" if kb else "alone, hot cache",
+             1e6 * (min(res[f"pass + {kb} kB"]) - min(res[f"{kb} kB"])), 1e6 * min(res[f"{kb} kB"])]
+            for kb in STREAM_KB]
+    rows.append(["inside the loop (its block above)", blocks[q] / ghz / 1e3, ""])
+    print(f"\nthe element pass and the cache: the arrays the loop is given hold "
+          f"{given['bytes'] / 1024:.0f} kB; this core's L2 is 2 MB")
+    print(bu.table(rows, ["element pass (benchmark state)", "us/call (min)",
+                          "streaming alone, us"]))
 
 
 if __name__ == "__main__":
