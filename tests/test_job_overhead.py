@@ -12,6 +12,7 @@
 """
 from __future__ import annotations
 
+import ast
 import os
 import re
 import shutil
@@ -81,30 +82,30 @@ def test_default_study_jobs_and_their_priorities(tmp_path):
     assert warm and int(warm.group(1)) > max(int(p) for _, _, p in jobs), text
 
 
-def test_building_the_parser_loads_no_solver():
-    # every workflow job builds the whole parser; a subcommand's module that imports the
-    # solver (or scipy.signal, scikit-learn) at import time costs every job that start-up
-    code = ("import sys; from icelattice.cli import build_parser; build_parser(); "
-            "heavy = ('icelattice.simulate', 'icelattice.run', 'icelattice.integrators', "
-            "'scipy.signal', 'sklearn', 'matplotlib', 'seaborn', 'numba'); "
-            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('icelattice', 'scipy', "
-            "'sklearn', 'matplotlib', 'seaborn', 'numba') and m.startswith(heavy)))")
+def _heavy_modules_loaded(imports: str, heavy: tuple[str, ...]) -> list[str]:
+    """The modules starting with one of ``heavy`` that a fresh Python has loaded after
+    building the command line's parser and running ``imports`` (Python statements)."""
+    code = (f"import sys; from icelattice.cli import build_parser; build_parser(); {imports}; "
+            f"print(sorted(m for m in sys.modules if m.startswith({heavy!r})))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "[]", proc.stdout
+    return ast.literal_eval(proc.stdout.strip())
+
+
+def test_building_the_parser_loads_no_solver():
+    # every workflow job builds the whole parser; a subcommand's module that imports the
+    # solver (or scipy.signal, scikit-learn) at import time costs every job that start-up
+    heavy = ("icelattice.simulate", "icelattice.run", "icelattice.integrators", "scipy.signal",
+             "sklearn", "matplotlib", "seaborn", "numba")
+    assert _heavy_modules_loaded("pass", heavy) == []
 
 
 def test_a_sample_job_loads_neither_scipy_stats_nor_the_solver():
     # `icelattice sample` imports these modules and nothing else of the package; scipy.stats
     # (0.3 s, for study.mean_ci95 only) and the solver would cost each of the study's
     # sample jobs that much again
-    code = ("import sys; from icelattice.cli import build_parser; build_parser(); "
-            "import icelattice.sampling, icelattice.sheet_io, icelattice.study; "
-            "heavy = ('scipy.stats', 'scipy.signal', 'numba', 'icelattice.simulate', "
-            "'icelattice.integrators'); "
-            "print(sorted(m for m in sys.modules if m.startswith(heavy)))")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "[]", proc.stdout
+    heavy = ("scipy.stats", "scipy.signal", "numba", "icelattice.simulate",
+             "icelattice.integrators")
+    assert _heavy_modules_loaded("import icelattice.sampling, icelattice.sheet_io, "
+                                 "icelattice.study", heavy) == []
