@@ -155,3 +155,28 @@ def test_structure_faces_the_sheet(kind, extra, gap_m):
         assert angle == pytest.approx(cfg["structure"]["angle_deg"])
         # long enough to cover the whole face
         assert on[sh.role == ROLE_FACE].all()
+
+
+@pytest.mark.parametrize("orientation", ["y", "x"])
+def test_indenter_between_face_nodes_is_refused(orientation):
+    """Structure contact is node-to-segment, so an indenter narrower than the gap between
+    two face nodes and centred between them touches no node: the ice passed through it and
+    the run ended "ok" with zero force (the audit of issue 9). build_scene refuses it,
+    naming the key and the width needed there; that width builds, with a face node in
+    front of the indenter."""
+    cfg = cfg_mod.resolve_config({}, SMALL + [f"sheet.orientation={orientation}"])
+    sh = small_sheet(cfg)
+    face = sh.positions_m[sh.role == ROLE_FACE]
+    ys = np.sort(face[:, 1])
+    k = int(np.argmax(np.diff(ys)))  # the widest gap between neighbouring face nodes
+    yc, gap = float(0.5 * (ys[k] + ys[k + 1])), float(ys[k + 1] - ys[k])
+    narrow = ["structure.kind=indenter", f"structure.center_y_m={yc!r}",
+              f"structure.width_m={0.5 * gap!r}"]
+    with pytest.raises(ValueError, match=r"structure\.width_m = .* no face node .* at least"):
+        build_scene(cfg_mod.resolve_config(cfg, narrow), sh, 0.3)
+    need = float(2.0 * np.min(np.abs(face[:, 1] - yc)))
+    assert need == pytest.approx(gap, rel=1e-9)  # midway: half the gap on each side
+    ok = cfg_mod.resolve_config(cfg, narrow[:2] + [f"structure.width_m={need!r}"])
+    st = build_scene(ok, sh, 0.3).structure
+    g, on = gaps(st, face)
+    assert on.any() and g[on].min() == pytest.approx(0.0, abs=1e-9)  # a face node touches it

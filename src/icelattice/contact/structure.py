@@ -64,11 +64,13 @@ def make_structure(kind: str, *, face_x_m: float, width_m: float, gap_m: float =
       paper's plane rigid structure);
     - ``indenter``: a vertical segment of ``structure_width_m`` centred at
       ``center_y_m`` (default the sheet centre); only the face nodes in front
-      of it set its position;
+      of it set its position (ValueError if ``face_points_m`` has none in front of it:
+      node-to-segment contact would let the ice pass through the indenter);
     - ``inclined``: a plane wall turned by ``angle_deg`` from the y axis about
       ``center_y_m`` (positive: its top leans away from the sheet).
     """
     yc = 0.5 * width_m if center_y_m is None else center_y_m
+    face_nodes_given = face_points_m is not None
     if face_points_m is None:
         face_points_m = np.array([[face_x_m, 0.0], [face_x_m, width_m]])
     face = np.asarray(face_points_m, dtype=float).reshape(-1, 2)
@@ -82,6 +84,15 @@ def make_structure(kind: str, *, face_x_m: float, width_m: float, gap_m: float =
         span = 0.5 * structure_width_m
         d = np.array([0.0, 1.0])
         front = face[np.abs(face[:, 1] - yc) <= span]
+        if not front.size and face_nodes_given:
+            # contact is node-to-segment: an indenter between two face nodes touches no
+            # node, the ice passes through it and the run ends "ok" with zero force
+            need = 2.0 * float(np.min(np.abs(face[:, 1] - yc)))
+            raise ValueError(
+                f"structure.width_m = {structure_width_m:g} m: no face node of the sheet is in "
+                f"front of the indenter (y in [{yc - span:g}, {yc + span:g}] m), so the ice would "
+                f"pass through it; allowed a width of at least {need:.4g} m at this "
+                f"structure.center_y_m = {yc:g} m (the face nodes are about a spacing apart)")
         if front.size:
             face = front
     elif kind == "inclined":
