@@ -61,6 +61,10 @@ BAD_CONFIGS = [
     ("negative-gap", ["loading.gap_m=-1"], ["'loading.gap_m' = -1", "[0, 1000]"]),
     ("negative-seed", ["study.seed=-1"], ["'study.seed' = -1", "an integer in [0, inf)"]),
     ("zero-realisations", ["study.realisations=0"], ["'study.realisations' = 0", "[1, 1e+06]"]),
+    ("nullable-integer", ["study.max_realisations=0"],
+     ["'study.max_realisations' = 0", "allowed an integer or null in [1, 1e+06]"]),
+    ("nullable-number", ["structure.kind=indenter", "structure.width_m=-1"],
+     ["'structure.width_m' = -1", "allowed a number or null in (0, inf)"]),
     ("nan", ["solver.alpha=.nan"], ["'solver.alpha' = nan", "a finite number"]),
     ("infinity", ["study.history_grid_s=.inf"], ["'study.history_grid_s' = inf", "a finite number"]),
     # friction and HHT ranges
@@ -104,6 +108,15 @@ def test_bad_config_message(overrides, fragments):
     msg = str(exc.value)
     for frag in fragments:
         assert frag in msg, (frag, msg)
+
+
+def test_a_value_breaking_two_rules_is_one_line():
+    """An infinite integer breaks the type and the maximum, which word the same line: it is
+    said once (the audit of issue 9 found it twice)."""
+    with pytest.raises(ConfigError) as exc:
+        resolve_config({}, ["study.batch_size=.inf"])
+    lines = str(exc.value).splitlines()[1:]
+    assert len(lines) == 1 and "'study.batch_size' = inf" in lines[0], lines
 
 
 def test_every_bad_key_is_named_at_once():

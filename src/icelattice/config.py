@@ -117,6 +117,7 @@ def _allowed(err) -> str:
         lo_s = "-inf" if lo is None else f"{lo:g}"
         hi_s = "inf" if hi is None else f"{hi:g}"
         kind = s.get("type", "number")
+        kind = " or ".join(kind) if isinstance(kind, list) else kind  # ['number', 'null']
         return f"{'an' if str(kind)[0] in 'aeiou' else 'a'} {kind} in {left}{lo_s}, {hi_s}{right}"
     if "type" in s:
         t = s["type"]
@@ -143,7 +144,9 @@ def validate(config: Mapping) -> None:
     """Raise :class:`ConfigError` listing every schema violation, key by key."""
     validator = Draft202012Validator(schema())
     errors = sorted(validator.iter_errors(config), key=lambda e: list(map(str, e.absolute_path)))
-    messages = [_format_error(e) for e in errors]
+    # one line per distinct message (a value can break two rules, e.g. type and maximum,
+    # that word the same line)
+    messages = list(dict.fromkeys(_format_error(e) for e in errors))
     bad_keys = {".".join(str(p) for p in e.absolute_path) for e in errors}
     messages += [m for key, m in _non_finite(config) if key not in bad_keys]
     if messages:
