@@ -102,13 +102,9 @@ def _momentum_mismatch(h, rows, m0):
 # from them by the linearisation error at the face even when the step is linearised about the
 # right state (measured 2.3e-5 with the redo after the catch): 1e-4.
 MOMENTUM_TOL = {"explicit": 1e-5, "hht-newton": 1e-5, "hht": 1e-4}
-STALE_AFTER_CATCH = pytest.mark.xfail(
-    strict=True, reason="one-solve HHT: the step after a catch is linearised about the pre-catch "
-                        "state (momentum mismatch -1.0e-3)")
 
 
-@pytest.mark.parametrize("integrator", ["explicit", pytest.param("hht", marks=STALE_AFTER_CATCH),
-                                        "hht-newton"])
+@pytest.mark.parametrize("integrator", ["explicit", "hht", "hht-newton"])
 def test_momentum_lost_is_the_contact_impulse(integrator):
     """Velocity Verlet and Newton-HHT (alpha = 0, gamma = 1/2) change the momentum by the
     trapezoid of the forces they applied, the internal forces sum to zero and the pushed edge
@@ -118,13 +114,11 @@ def test_momentum_lost_is_the_contact_impulse(integrator):
     precursor; orientation y: 5e-11). Tolerance 1e-5 (one-solve HHT: 1e-4, see
     MOMENTUM_TOL).
 
-    The one-solve HHT misses it by -1.0e-3 (-182 kg m/s of 4,600 kg m/s of catches, all in
-    the steps of the catch): its next step is linearised about the state before the contact
-    update (``HHT.after_contact`` does nothing; the catch moved the face nodes back onto the
-    wall and removed their normal velocity and acceleration), so the forces it applies at the
-    face differ from the exact ones its multipliers ``m a - f`` are computed from. Redoing
-    the exact and the linearised force after the contact update (a monkeypatched
-    ``after_contact``, Python loop) brings it to 2.3e-5 (audit of issue 9): a known defect,
-    strict xfail until that is done in both loops."""
+    The one-solve HHT: +2.3e-5. Its next step used to be linearised about the state
+    before the contact update (the catch moves the face nodes back onto the wall and
+    removes their normal velocity and acceleration), which missed by -1.0e-3 (-182 kg m/s
+    of 4,600 kg m/s of catches); ``HHT.after_contact`` and the compiled loop now redo the
+    matrix and the linearised force about the post-catch state
+    (:func:`icelattice.forces.reassemble_local`, tests/test_hht_catch.py)."""
     h, rows, _, m0 = impact_run(integrator)
     assert abs(_momentum_mismatch(h, rows, m0)) < MOMENTUM_TOL[integrator]

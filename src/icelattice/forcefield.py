@@ -32,7 +32,7 @@ from .contact import mount as cmount
 from .contact import structure as cs
 from .contact.lips import LipContacts, lip_friction_at
 from .forces import (broken_element_forces, element_forces, element_forces_assemble,
-                     node_elements, predicted_forces_local)
+                     node_elements, predicted_forces_local, reassemble_local)
 
 _NO_PREDICT = np.zeros(2)
 
@@ -156,6 +156,25 @@ class Bonds:
                                a, np.ascontiguousarray(c_x, dtype=np.float64), float(c_v),
                                self.g, self.ne_mark, self.ne_buf)
         return self.g
+
+    def reassemble_at(self, x, v, a, matrix, predictor, changed):
+        """The last assembly's matrix values, element directions and lengths and ``g``
+        redone at (x, v, a) after they changed at the nodes ``changed`` (int array; a
+        superset will do): around them only, by the assembly's rule, so the same bits as a
+        full assembly at the new state (:func:`icelattice.forces.reassemble_local`; the
+        forces ``f`` are left). ``matrix``, ``predictor`` as :meth:`forces` takes them. The
+        one-solve HHT step's redo after the contact update caught nodes. Returns the
+        number of nodes redone."""
+        a_k, a_c, geometric = matrix
+        c_x, c_v = predictor
+        changed = np.ascontiguousarray(changed, dtype=np.int64)
+        mat = self.matrix
+        return reassemble_local(changed, changed.size, self.ne_ptr, self.ne_idx, x, v,
+                                self.elements, self.k, self.c, self.l0, self.alive, self.u,
+                                self.length, mat.diag, mat.off, self.mass, float(a_k),
+                                float(a_c), bool(geometric), a,
+                                np.ascontiguousarray(c_x, dtype=np.float64), float(c_v),
+                                self.g, self.ne_mark, self.ne_buf)
 
     @property
     def n_broken(self) -> int:

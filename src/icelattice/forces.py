@@ -305,6 +305,83 @@ def predicted_forces_local(changed, n_changed, ne_ptr, ne_idx, elements, k, c, l
     return nr
 
 
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def reassemble_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l0, alive,
+                     u, length, diag, off, mass, a_k, a_c, geometric, a, c_x, c_v, g,
+                     mark, rbuf):
+    """:func:`element_forces_assemble`'s matrix and linearised-force parts redone where a
+    change of x, v and a at the nodes ``changed[:n_changed]`` (int64; repeats and nodes
+    that did not change allowed) can reach: every element touching one of them gets its
+    direction ``u``, length, and off-diagonal block ``off`` at (x, v) by the assembly's own
+    expressions, and every node of those elements its ``diag`` (``mass`` plus its intact
+    elements' blocks, ascending, the scatter loop's sum order at that node) and its ``g``
+    (as :func:`predicted_forces_local`); kept elsewhere. So the result is the assembly's at
+    the new state, bit for bit, in these arrays (the forces ``f`` are not touched; no
+    failure rule: ``alive`` is read only). ``geometric`` as there (the one-solve HHT:
+    False). ``mark`` (N,) uint8 all zero (left so), ``rbuf`` (N,) int64 scratch. The HHT
+    step's redo after a contact update moved and stopped caught nodes. Returns the number
+    of nodes redone."""
+    cx0 = c_x[0]
+    cx1 = c_x[1]
+    nr = 0
+    for q in range(n_changed):
+        ic = changed[q]
+        for pe in range(ne_ptr[ic], ne_ptr[ic + 1]):
+            e = ne_idx[pe]
+            i = np.uint64(elements[e, 0])
+            j = np.uint64(elements[e, 1])
+            l, ux, uy, dl, dvn = bond(x, v, i, j, l0[e])
+            u[e, 0] = ux
+            u[e, 1] = uy
+            length[e] = l
+            if alive[e] == 0:
+                off[e, 0] = 0.0
+                off[e, 1] = 0.0
+                off[e, 2] = 0.0
+            else:
+                w = a_k * k[e] + a_c * c[e]
+                bxx = w * ux * ux
+                bxy = w * ux * uy
+                byy = w * uy * uy
+                if geometric:
+                    gk = a_k * k[e] * dl / l
+                    bxx += gk * (1.0 - ux * ux)
+                    bxy -= gk * ux * uy
+                    byy += gk * (1.0 - uy * uy)
+                off[e, 0] = bxx
+                off[e, 1] = bxy
+                off[e, 2] = byy
+            for s in range(2):
+                nd = elements[e, s]
+                if mark[nd] == 0:
+                    mark[nd] = 1
+                    rbuf[nr] = nd
+                    nr += 1
+    for q in range(nr):
+        nd = rbuf[q]
+        mark[nd] = 0
+        diag[nd, 0] = mass[nd]
+        diag[nd, 1] = 0.0
+        diag[nd, 2] = mass[nd]
+        g[nd, 0] = 0.0
+        g[nd, 1] = 0.0
+        for pe in range(ne_ptr[nd], ne_ptr[nd + 1]):
+            e = ne_idx[pe]
+            if alive[e] == 0:
+                continue
+            diag[nd, 0] += off[e, 0]
+            diag[nd, 1] += off[e, 1]
+            diag[nd, 2] += off[e, 2]
+            gx, gy = _predicted_term(e, elements, k, c, l0, u, length, v, a, cx0, cx1, c_v)
+            if elements[e, 0] == nd:
+                g[nd, 0] += gx
+                g[nd, 1] += gy
+            else:
+                g[nd, 0] -= gx
+                g[nd, 1] -= gy
+    return nr
+
 def node_elements(n_nodes, elements):
     """The node->element CSR (``ne_ptr`` (N + 1,), ``ne_idx`` (2E,), int64): the elements
     of node i, ascending, are ``ne_idx[ne_ptr[i]:ne_ptr[i + 1]]``."""

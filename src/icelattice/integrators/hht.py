@@ -326,7 +326,23 @@ class HHT:
         return terms
 
     def after_contact(self, s):
-        """Nothing to do: the matrix was assembled with the exact forces of the new state."""
+        """The next step's matrix and linearised force ``g`` redone about the state the
+        contact update left (one-solve scheme): that update puts the nodes found behind
+        the structure back on it and removes their normal velocity and acceleration (and
+        stops nodes that stick), after the step's exact evaluation assembled both about
+        the state before it. Redone around the contact candidates (a superset of the nodes
+        it changed) on the updates that changed a node, i.e. moved one back
+        (``contact_out`` penetration > 0) or stopped one by an impulse (stick loss != 0):
+        :meth:`~icelattice.forcefield.Bonds.reassemble_at`, the assembly's bits at the new
+        state. The exact force F_n (its alpha share in the next step) stays the one before
+        the update. Newton iterates to the exact state: nothing to do."""
+        cons = self.cons
+        if self.predictor is None or not cons.n_cand:
+            return
+        out = cons.contact_out
+        if out[2] > 0.0 or out[4] != 0.0:
+            self.ff.bonds.reassemble_at(s.x, s.v, s.a, self.matrix_coefficients,
+                                        self.predictor, cons.cand[:cons.n_cand])
 
     def compiled_loop(self, s, terms, books):
         """The compiled time loop of this run (:class:`~icelattice.integrators.hht_loop.

@@ -74,7 +74,7 @@ from ..constants import FULLY_FIXED, UNCONSTRAINED
 from ..contact import lips as cl
 from ..contact import mount as cmount
 from ..contact import structure as cs
-from ..forces import element_forces_assemble, predicted_forces_local
+from ..forces import element_forces_assemble, predicted_forces_local, reassemble_local
 from ..linsolve import pair_order, pcg, pcg_pairs, project_row
 from .kernels import add_friction_and_applied, hht_rhs, max_displacement2, step_books
 from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC,
@@ -435,6 +435,14 @@ def run_steps(stop_step,
                                sum_vals, hist, fpar, ipar, fs, ist)
         if code != REACHED:
             return code, pairs, pair_d, pblk, pfr, porder
+        # -- the contact update moved or stopped nodes: the next step's matrix and g redone
+        # about the state it left, around the candidates (HHT.after_contact) -------------
+        n_cand = ist[I_N_CAND]
+        if (not newton_on and n_cand
+                and (contact_out[2] > 0.0 or contact_out[4] != 0.0)):
+            reassemble_local(cand, n_cand, ne_ptr, ne_idx, x, v, elements, k, c, l0, alive,
+                             u, length, diag, off, mass, a_k, a_c, False, a, c_x, c_v, g,
+                             ne_mark, ne_buf)
     return REACHED, pairs, pair_d, pblk, pfr, porder
 
 
