@@ -178,3 +178,31 @@ def test_bouncing_sheet_creates_no_energy_beyond_the_reference_integrators(compi
     assert imp_h > 300.0 and imp > 300.0  # the catches happened (J)
     assert abs(res_h) <= ref
     assert ref < 0.05 * imp  # the reference itself stays a small share of the impact loss
+
+
+@functools.lru_cache(maxsize=None)
+def bounce_mounted(integrator, mount):
+    m, k, z = mount
+    cfg = resolve_config({}, BOUNCE + [f"solver.integrator={integrator}", "structure.mount=spring",
+                                       f"structure.mass_kg={m!r}", f"structure.stiffness_N_m={k!r}",
+                                       f"structure.damping_ratio={z!r}"])
+    res = simulate(build_scene(cfg, sample_sheet(cfg, 5), 0.5), raise_on_divergence=False)
+    assert res.status == "ok"
+    h = res.history
+    return float(h["energy_residual_J"].iloc[-1]), float(h["impact_dissipated_J"].iloc[-1])
+
+
+@pytest.mark.parametrize("mount", [(2.0e4, 5.0e6, 0.05), (5.0e3, 2.0e6, 0.02)],
+                         ids=["20t", "5t"])
+def test_bouncing_sheet_on_a_spring_mount_creates_no_energy_beyond_explicit(mount):
+    """The same bounce against a spring-mounted structure (hht-newton refuses a mount): a
+    catch there is an inelastic impact of the node with the body (structure and contact
+    nodes), which changes the velocity of every contact node, so the same redo around the
+    candidates applies. Velocity Verlet leaves +10.7 J (20 t mount) and +19.6 J (5 t) of
+    residual (the catches' position correction); one-solve HHT linearised about the
+    pre-catch state created +25.8 J and +40.0 J, redone -2.0 J and +11.9 J. Bound:
+    |residual| within velocity Verlet's."""
+    res_ex, imp = bounce_mounted("explicit", mount)
+    res_h, imp_h = bounce_mounted("hht", mount)
+    assert imp_h > 250.0 and imp > 250.0  # the catches happened (J)
+    assert abs(res_h) <= abs(res_ex)

@@ -8,7 +8,9 @@
   ``F0_n - K_n X_{n+1} - C_n V_{n+1}`` (eq. 19 *with* the ``(1-alpha) F0``
   term that eq. 18 carries), and the system matrix
   ``M + (1-alpha)(beta dt^2 K_n + gamma dt C_n)`` is the one assembled with
-  the exact forces at the end of the previous step.
+  the exact forces at the end of the previous step and redone, around the contact
+  candidates, about the state the contact update left when it caught or stopped nodes
+  (:meth:`HHT.after_contact`).
 - ``newton=True``: Newton iterations on the nonlinear HHT residual with the
   consistent tangent (geometric stiffness included) to ``newton_tol``.
 

@@ -29,7 +29,11 @@ kernels, same order, so the same bits):
   constrained rows, g around the changed nodes; HHT.step calls the same g kernel);
 - the energy books (trapezoidal damping, :func:`~icelattice.integrators.kernels.step_books`)
   and :func:`~icelattice.integrators.loop_parts.end_of_step` (structure contact and
-  candidates, peak, stops, history row with the CG iterations so far).
+  candidates, peak, stops, history row with the CG iterations so far);
+- if that contact update moved a node back onto the structure or stopped one (penetration
+  > 0 or a stick loss in ``contact_out``; one-solve only), the next step's matrix and
+  linearised force redone about the state it left, around the candidates
+  (:func:`icelattice.forces.reassemble_local`, as ``HHT.after_contact``).
 
 A spring-mounted structure (:mod:`icelattice.contact.mount`, ``ipar[Q_MOUNT]``) adds, in
 the order of ``HHT._solve_spring`` and the Python loop: the structure's predictors and
