@@ -29,7 +29,11 @@ kernels, same order, so the same bits):
   constrained rows, g around the changed nodes; HHT.step calls the same g kernel);
 - the energy books (trapezoidal damping, :func:`~icelattice.integrators.kernels.step_books`)
   and :func:`~icelattice.integrators.loop_parts.end_of_step` (structure contact and
-  candidates, peak, stops, history row with the CG iterations so far).
+  candidates, peak, stops, history row with the CG iterations so far);
+- if that contact update moved a node back onto the structure or stopped one (penetration
+  > 0 or a stick loss in ``contact_out``; one-solve only), the next step's matrix and
+  linearised force redone about the state it left, around the candidates
+  (:func:`icelattice.forces.reassemble_local`, as ``HHT.after_contact``).
 
 A spring-mounted structure (:mod:`icelattice.contact.mount`, ``ipar[Q_MOUNT]``) adds, in
 the order of ``HHT._solve_spring`` and the Python loop: the structure's predictors and
@@ -74,7 +78,7 @@ from ..constants import FULLY_FIXED, UNCONSTRAINED
 from ..contact import lips as cl
 from ..contact import mount as cmount
 from ..contact import structure as cs
-from ..forces import element_forces_assemble, predicted_forces_local
+from ..forces import element_forces_assemble, predicted_forces_local, reassemble_local
 from ..linsolve import pair_order, pcg, pcg_pairs, project_row
 from .kernels import add_friction_and_applied, hht_rhs, max_displacement2, step_books
 from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC,
@@ -435,6 +439,14 @@ def run_steps(stop_step,
                                sum_vals, hist, fpar, ipar, fs, ist)
         if code != REACHED:
             return code, pairs, pair_d, pblk, pfr, porder
+        # -- the contact update moved or stopped nodes: the next step's matrix and g redone
+        # about the state it left, around the candidates (HHT.after_contact) -------------
+        n_cand = ist[I_N_CAND]
+        if (not newton_on and n_cand
+                and (contact_out[2] > 0.0 or contact_out[4] != 0.0)):
+            reassemble_local(cand, n_cand, ne_ptr, ne_idx, x, v, elements, k, c, l0, alive,
+                             u, length, diag, off, mass, a_k, a_c, False, a, c_x, c_v, g,
+                             ne_mark, ne_buf)
     return REACHED, pairs, pair_d, pblk, pfr, porder
 
 
