@@ -305,7 +305,6 @@ def predicted_forces_local(changed, n_changed, ne_ptr, ne_idx, elements, k, c, l
     return nr
 
 
-
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def reassemble_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l0, alive,
                      u, length, diag, off, mass, a_k, a_c, geometric, a, c_x, c_v, g,
@@ -381,6 +380,7 @@ def reassemble_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l
                 g[nd, 0] -= gx
                 g[nd, 1] -= gy
     return nr
+
 
 def node_elements(n_nodes, elements):
     """The node->element CSR (``ne_ptr`` (N + 1,), ``ne_idx`` (2E,), int64): the elements
