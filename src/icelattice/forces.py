@@ -52,6 +52,24 @@ def bond_tension(k_e, c_e, dl, dvn):
     return kd + cd, kd, cd
 
 
+@njit(cache=True, inline="always")
+def matrix_block(k_e, c_e, a_k, a_c, geometric, l, ux, uy, dl):
+    """Element e's 2x2 block of ``a_k K + a_c C`` (the units of ``a_k k``: kg with HHT's
+    coefficients), as (xx, xy, yy): ``(a_k k + a_c c) u u^T``, plus, if ``geometric``, the geometric
+    stiffness ``a_k k (dl / l)(I - u u^T)``; l, dl its length and elongation (m), (ux, uy)
+    its unit direction. Written once for the assembly and its local redo."""
+    w = a_k * k_e + a_c * c_e
+    bxx = w * ux * ux
+    bxy = w * ux * uy
+    byy = w * uy * uy
+    if geometric:
+        gk = a_k * k_e * dl / l
+        bxx += gk * (1.0 - ux * ux)
+        bxy -= gk * ux * uy
+        byy += gk * (1.0 - uy * uy)
+    return bxx, bxy, byy
+
+
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def element_forces(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags):
     """Internal forces with the failure rule applied, plus energy terms.
@@ -180,15 +198,7 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
             g[i, 1] += sp * uy
             g[j, 0] -= sp * ux
             g[j, 1] -= sp * uy
-        w = a_k * k[e] + a_c * c[e]
-        bxx = w * ux * ux
-        bxy = w * ux * uy
-        byy = w * uy * uy
-        if geometric:
-            gk = a_k * k[e] * dl / l
-            bxx += gk * (1.0 - ux * ux)
-            bxy -= gk * ux * uy
-            byy += gk * (1.0 - uy * uy)
+        bxx, bxy, byy = matrix_block(k[e], c[e], a_k, a_c, geometric, l, ux, uy, dl)
         off[e, 0] = bxx
         off[e, 1] = bxy
         off[e, 2] = byy
@@ -315,9 +325,9 @@ def reassemble_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l
     direction ``u``, length, and off-diagonal block ``off`` at (x, v) by the assembly's own
     expressions, and every node of those elements its ``diag`` (``mass`` plus its intact
     elements' blocks, ascending, the scatter loop's sum order at that node) and its ``g``
-    (as :func:`predicted_forces_local`); kept elsewhere. So the result is the assembly's at
-    the new state, bit for bit, in these arrays (the forces ``f`` are not touched; no
-    failure rule: ``alive`` is read only). ``geometric`` as there (the one-solve HHT:
+    (as :func:`predicted_forces_local`, but with the assembly's fastmath); kept elsewhere.
+    So the result is the assembly's at the new state, bit for bit, in these arrays (the
+    forces ``f`` are not touched; no failure rule: ``alive`` is read only). ``geometric`` as there (the one-solve HHT:
     False). ``mark`` (N,) uint8 all zero (left so), ``rbuf`` (N,) int64 scratch. The HHT
     step's redo after a contact update moved and stopped caught nodes. Returns the number
     of nodes redone."""
@@ -339,15 +349,7 @@ def reassemble_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l
                 off[e, 1] = 0.0
                 off[e, 2] = 0.0
             else:
-                w = a_k * k[e] + a_c * c[e]
-                bxx = w * ux * ux
-                bxy = w * ux * uy
-                byy = w * uy * uy
-                if geometric:
-                    gk = a_k * k[e] * dl / l
-                    bxx += gk * (1.0 - ux * ux)
-                    bxy -= gk * ux * uy
-                    byy += gk * (1.0 - uy * uy)
+                bxx, bxy, byy = matrix_block(k[e], c[e], a_k, a_c, geometric, l, ux, uy, dl)
                 off[e, 0] = bxx
                 off[e, 1] = bxy
                 off[e, 2] = byy
