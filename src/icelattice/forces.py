@@ -272,6 +272,40 @@ def predicted_forces(elements, k, c, l0, alive, u, length, v, a, c_x, c_v, g):
         g[j, 1] -= gy
 
 
+@njit(cache=True, inline="always")
+def _mark_element_nodes(e, elements, mark, rbuf, nr):
+    """Each node of element e not yet set in ``mark`` (N,) uint8: set there and appended to
+    ``rbuf`` (N,) int64 at ``nr``. Returns the new count."""
+    for s in range(2):
+        nd = elements[e, s]
+        if mark[nd] == 0:
+            mark[nd] = 1
+            rbuf[nr] = nd
+            nr += 1
+    return nr
+
+
+@njit(cache=True, inline="always")
+def _node_predicted_force(nd, ne_ptr, ne_idx, elements, k, c, l0, alive, u, length, v, a,
+                          cx0, cx1, c_v, g):
+    """g[nd] (N) rewritten from node nd's intact elements in ascending order (the node->
+    element CSR ``ne_ptr``, ``ne_idx``): the scatter loop's sum at that node. Inlined, so
+    it compiles with its caller's fastmath flags (the callers' bits differ by them)."""
+    g[nd, 0] = 0.0
+    g[nd, 1] = 0.0
+    for pe in range(ne_ptr[nd], ne_ptr[nd + 1]):
+        e = ne_idx[pe]
+        if alive[e] == 0:
+            continue
+        gx, gy = _predicted_term(e, elements, k, c, l0, u, length, v, a, cx0, cx1, c_v)
+        if elements[e, 0] == nd:
+            g[nd, 0] += gx
+            g[nd, 1] += gy
+        else:
+            g[nd, 0] -= gx
+            g[nd, 1] -= gy
+
+
 @njit(cache=True, boundscheck=False)
 def predicted_forces_local(changed, n_changed, ne_ptr, ne_idx, elements, k, c, l0, alive,
                            u, length, v, a, c_x, c_v, g, mark, rbuf):
@@ -290,28 +324,12 @@ def predicted_forces_local(changed, n_changed, ne_ptr, ne_idx, elements, k, c, l
         ic = changed[q]
         for pe in range(ne_ptr[ic], ne_ptr[ic + 1]):
             e = ne_idx[pe]
-            for s in range(2):
-                nd = elements[e, s]
-                if mark[nd] == 0:
-                    mark[nd] = 1
-                    rbuf[nr] = nd
-                    nr += 1
+            nr = _mark_element_nodes(e, elements, mark, rbuf, nr)
     for q in range(nr):
         nd = rbuf[q]
         mark[nd] = 0
-        g[nd, 0] = 0.0
-        g[nd, 1] = 0.0
-        for pe in range(ne_ptr[nd], ne_ptr[nd + 1]):
-            e = ne_idx[pe]
-            if alive[e] == 0:
-                continue
-            gx, gy = _predicted_term(e, elements, k, c, l0, u, length, v, a, cx0, cx1, c_v)
-            if elements[e, 0] == nd:
-                g[nd, 0] += gx
-                g[nd, 1] += gy
-            else:
-                g[nd, 0] -= gx
-                g[nd, 1] -= gy
+        _node_predicted_force(nd, ne_ptr, ne_idx, elements, k, c, l0, alive, u, length, v, a,
+                              cx0, cx1, c_v, g)
     return nr
 
 
@@ -327,10 +345,10 @@ def reassemble_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l
     elements' blocks, ascending, the scatter loop's sum order at that node) and its ``g``
     (as :func:`predicted_forces_local`, but with the assembly's fastmath); kept elsewhere.
     So the result is the assembly's at the new state, bit for bit, in these arrays (the
-    forces ``f`` are not touched; no failure rule: ``alive`` is read only). ``geometric`` as there (the one-solve HHT:
-    False). ``mark`` (N,) uint8 all zero (left so), ``rbuf`` (N,) int64 scratch. The HHT
-    step's redo after a contact update moved and stopped caught nodes. Returns the number
-    of nodes redone."""
+    forces ``f`` are not touched; no failure rule: ``alive`` is read only). ``geometric``
+    as there (the one-solve HHT: False). ``mark`` (N,) uint8 all zero (left so), ``rbuf``
+    (N,) int64 scratch. The HHT step's redo after a contact update moved and stopped caught
+    nodes. Returns the number of nodes redone."""
     cx0 = c_x[0]
     cx1 = c_x[1]
     nr = 0
@@ -353,34 +371,21 @@ def reassemble_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l
                 off[e, 0] = bxx
                 off[e, 1] = bxy
                 off[e, 2] = byy
-            for s in range(2):
-                nd = elements[e, s]
-                if mark[nd] == 0:
-                    mark[nd] = 1
-                    rbuf[nr] = nd
-                    nr += 1
+            nr = _mark_element_nodes(e, elements, mark, rbuf, nr)
     for q in range(nr):
         nd = rbuf[q]
         mark[nd] = 0
         diag[nd, 0] = mass[nd]
         diag[nd, 1] = 0.0
         diag[nd, 2] = mass[nd]
-        g[nd, 0] = 0.0
-        g[nd, 1] = 0.0
         for pe in range(ne_ptr[nd], ne_ptr[nd + 1]):
             e = ne_idx[pe]
-            if alive[e] == 0:
-                continue
-            diag[nd, 0] += off[e, 0]
-            diag[nd, 1] += off[e, 1]
-            diag[nd, 2] += off[e, 2]
-            gx, gy = _predicted_term(e, elements, k, c, l0, u, length, v, a, cx0, cx1, c_v)
-            if elements[e, 0] == nd:
-                g[nd, 0] += gx
-                g[nd, 1] += gy
-            else:
-                g[nd, 0] -= gx
-                g[nd, 1] -= gy
+            if alive[e] != 0:
+                diag[nd, 0] += off[e, 0]
+                diag[nd, 1] += off[e, 1]
+                diag[nd, 2] += off[e, 2]
+        _node_predicted_force(nd, ne_ptr, ne_idx, elements, k, c, l0, alive, u, length, v, a,
+                              cx0, cx1, c_v, g)
     return nr
 
 
