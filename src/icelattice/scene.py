@@ -78,7 +78,9 @@ def critical_time(spacing_m: float, density_kg_m3: float, youngs_modulus_Pa: flo
 
 
 def structure_for_sheet(config: dict, sheet: Sheet) -> Structure:
-    """The configured structure, placed ``loading.gap_m`` from the sheet's nearest face node."""
+    """The configured structure, placed ``loading.gap_m`` from the sheet's nearest face node
+    (an indenter's sides as long as the sheet plus 10 m: a node beside it would reach their
+    ends only after the pushed edge has passed the front)."""
     st, lo = config["structure"], config["loading"]
     face = sheet.positions_m[sheet.role == ROLE_FACE]
     if face.size == 0:  # a sheet without a face role: its right-most nodes
@@ -86,7 +88,7 @@ def structure_for_sheet(config: dict, sheet: Sheet) -> Structure:
     return make_structure(st["kind"], face_x_m=float(face[:, 0].max()), width_m=sheet.width_m,
                           gap_m=lo["gap_m"], structure_width_m=st["width_m"],
                           center_y_m=st["center_y_m"], angle_deg=st["angle_deg"],
-                          face_points_m=face)
+                          face_points_m=face, side_length_m=float(sheet.length_m) + 10.0)
 
 
 def end_time(config: dict, velocity_m_s: float) -> float:

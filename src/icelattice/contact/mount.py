@@ -44,7 +44,7 @@ from .._numba import FASTMATH
 from ..assembly import matvec
 from ..constants import FREE, SLIP, STICK
 from ..linsolve import _pair_matvec, _pair_sweeps, block_jacobi, cg_update, project, project_row
-from .structure import contact_multipliers, gap_to_segments
+from .structure import contact_multipliers, front_frame, gap_to_segments, off_segment
 
 U, W, A, W_DAMP, DU = 0, 1, 2, 3, 4
 
@@ -317,24 +317,36 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
         i = cand[k]
         if state[i] == FREE:
             continue
-        nx, ny, tx, ty, ln, lt = contact_multipliers(i, seg[i], normals, mass, a, f)
+        si = seg[i]
+        nx, ny, tx, ty, ln, lt = contact_multipliers(i, si, normals, mass, a, f)
         if state[i] == SLIP:
             lt = -mu * max(ln, 0.0) * slip_sign[i]
-        if ln < 0.0:
+        if ln < 0.0 or off_segment(x[i, 0], x[i, 1], si, segments):
+            # tension, or slid past the segment's end (an indenter's corner): released
             state[i] = FREE
             lam_n[i] = 0.0
             changes += 1
             continue
         lam_n[i] = ln
-        fn_tot += ln
-        ft_tot -= lt
+        if si == 0:
+            fn_tot += ln
+            ft_tot -= lt
+        else:  # the front face's frame (structure.front_frame)
+            dfn, dft = front_frame(normals, si, ln, lt)
+            fn_tot += dfn
+            ft_tot += dft
         nc += 1
         if state[i] == STICK:
             if abs(lt) > mu * ln:
                 changes += 1
                 state[i] = SLIP
                 slip_sign[i] = 1.0 if lt < 0.0 else -1.0
-                ft_tot += lt + mu * ln * slip_sign[i]
+                if si == 0:
+                    ft_tot += lt + mu * ln * slip_sign[i]
+                else:
+                    dfn, dft = front_frame(normals, si, 0.0, -mu * ln * slip_sign[i] - lt)
+                    fn_tot += dfn
+                    ft_tot += dft
                 m_body += mass[i] * nx * nx
             else:
                 m_body += mass[i]
@@ -394,7 +406,12 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
             acc = _merge_accel(a, i, tx, ty, mass[i], m_body, acc)
             m_body += mass[i] * tx * tx
         lam_n[i] = max(mass[i] * acc * nx - (f[i, 0] * nx + f[i, 1] * ny), 0.0)
-        fn_tot += lam_n[i]
+        if s == 0:
+            fn_tot += lam_n[i]
+        else:
+            dfn, dft = front_frame(normals, s, lam_n[i], 0.0)
+            fn_tot += dfn
+            ft_tot += dft
         nc += 1
     # pass 3: the contact nodes move with the structure
     q[1] = w

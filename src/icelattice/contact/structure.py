@@ -11,6 +11,13 @@ slip when ``|lambda_t| > mu lambda_n``, slip to stick when the tangential
 velocity reverses. A free node found behind a segment is put back on it and
 its normal velocity removed (the energy lost is the impact loss).
 
+Several segments (the ``indenter``: a front face and two sides, a body) are handled node by
+node: a free node is caught on the segment it is nearest to among those it is behind
+(:func:`gap_to_segments`), and a node in contact is released when it slides past its
+segment's end (:func:`off_segment`). Segment 0 is the structure's front face: the forces
+reported (``out`` of :func:`update_contacts`) are the components of the ice's force on the
+structure along its normal (the push direction) and its tangent (:func:`front_frame`).
+
 Per-node contact state (plain arrays, numba kernels):
 ``state`` (N,) int8: 0 free, 1 slipping, 2 sticking; ``seg`` (N,) int32 the
 segment; ``slip_sign`` (N,) float64 the direction of slip along ``t``;
@@ -30,7 +37,8 @@ from ..constants import FREE, FULLY_FIXED, NORMAL_FIXED, SLIP, STICK, UNCONSTRAI
 class Structure:
     """A rigid structure as straight segments.
 
-    segments_m : (S, 2, 2) float64 — end points of each segment, m.
+    segments_m : (S, 2, 2) float64 — end points of each segment, m; segment 0 is the
+    front face (the reported forces are in its frame).
     normals : (S, 2) float64 — unit normals pointing into the ice.
     kind : str — "wall", "indenter", "inclined" (for pictures and logs).
     """
@@ -52,7 +60,8 @@ def _segment(p0, p1, ice_side_point) -> tuple[np.ndarray, np.ndarray]:
 
 def make_structure(kind: str, *, face_x_m: float, width_m: float, gap_m: float = 0.0,
                    structure_width_m: float | None = None, center_y_m: float | None = None,
-                   angle_deg: float = 0.0, face_points_m: np.ndarray | None = None) -> Structure:
+                   angle_deg: float = 0.0, face_points_m: np.ndarray | None = None,
+                   side_length_m: float | None = None) -> Structure:
     """The paper's plane wall, a narrow indenter or an inclined wall.
 
     The sheet occupies ``x <= face_x_m``, ``0 <= y <= width_m``; its face
@@ -62,10 +71,15 @@ def make_structure(kind: str, *, face_x_m: float, width_m: float, gap_m: float =
 
     - ``wall``: a vertical line spanning the sheet's width with margins (the
       paper's plane rigid structure);
-    - ``indenter``: a vertical segment of ``structure_width_m`` centred at
-      ``center_y_m`` (default the sheet centre); only the face nodes in front
-      of it set its position (ValueError if ``face_points_m`` has none in front of it:
-      node-to-segment contact would let the ice pass through the indenter);
+    - ``indenter``: a rigid body, its flat front face a vertical segment of
+      ``structure_width_m`` centred at ``center_y_m`` (default the sheet centre), and two
+      sides running from the front's ends along +x for ``side_length_m`` (default
+      ``1.5 width_m + 10`` m, the wall's span; the scene passes the sheet's length plus
+      10 m, more than any node beside it can travel in a run whose pushed edge stays
+      behind the front), normals -y (the lower side) and +y (the upper side); segment 0
+      is the front. Only the face nodes in front of it set its position (ValueError if
+      ``face_points_m`` has none in front of it: node-to-segment contact would let the
+      ice pass through the indenter);
     - ``inclined``: a plane wall turned by ``angle_deg`` from the y axis about
       ``center_y_m`` (positive: its top leans away from the sheet).
     """
@@ -109,7 +123,19 @@ def make_structure(kind: str, *, face_x_m: float, width_m: float, gap_m: float =
     shift = float(np.min((face - c0) @ n)) - gap_m * (-n[0])
     c = c0 + shift * n
     seg, n = _segment(c - span * d, c + span * d, inside)
-    return Structure(seg[None, :, :].copy(), n[None, :].copy(), kind)
+    if kind != "indenter":
+        return Structure(seg[None, :, :].copy(), n[None, :].copy(), kind)
+    # the indenter's sides: from the front's ends along the push direction +x (-n), their
+    # normals pointing away from the body (the front's end with the smaller y: -y)
+    length = 1.5 * width_m + 10.0 if side_length_m is None else float(side_length_m)
+    if not length > 0.0:
+        raise ValueError(f"the indenter's side length must be > 0 m, got {length!r}")
+    # (the front is vertical, n = (-1, 0))
+    lo, hi = (seg[0], seg[1]) if seg[0, 1] < seg[1, 1] else (seg[1], seg[0])
+    back = np.array([length, 0.0])
+    segs = np.stack([seg, np.stack([lo, lo + back]), np.stack([hi, hi + back])])
+    normals = np.stack([n, np.array([0.0, -1.0]), np.array([0.0, 1.0])])
+    return Structure(segs, normals, kind)
 
 
 @njit(cache=True)
@@ -140,15 +166,67 @@ def gap_to_segments(px, py, segments, normals, depth):
     return best, best_s
 
 
+@njit(inline="always")
+def off_segment(px, py, s, segments):
+    """Whether point (px, py) projects outside segment s (past one of its ends): a node in
+    contact that slid there has left the face (an indenter's corner) and is released."""
+    x0 = segments[s, 0, 0]
+    y0 = segments[s, 0, 1]
+    dx = segments[s, 1, 0] - x0
+    dy = segments[s, 1, 1] - y0
+    tpar = ((px - x0) * dx + (py - y0) * dy) / (dx * dx + dy * dy)
+    return tpar < 0.0 or tpar > 1.0
+
+
+@njit(inline="always")
+def front_frame(normals, s, ln, lt):
+    """The ice's force on the structure at a node on segment s, ``-(ln n_s + lt t_s)``
+    (``ln``, ``lt`` the structure's force on the node along the segment's normal and
+    tangent ``t = (-n_y, n_x)``, N), as ``(along -n_0, along t_0)``: its components along
+    the front face's (segment 0's) push direction and tangent, the frame of
+    ``force_normal_N`` / ``force_tangential_N``. On segment 0 itself ``(ln, -lt)``; an
+    indenter's side (n_s = +-y) gives its friction to the first and its lateral push to the
+    second."""
+    n0x = normals[0, 0]
+    n0y = normals[0, 1]
+    nx = normals[s, 0]
+    ny = normals[s, 1]
+    fx = -(ln * nx - lt * ny)
+    fy = -(ln * ny + lt * nx)
+    return -(fx * n0x + fy * n0y), -fx * n0y + fy * n0x
+
+
+@njit(inline="always")
+def distance_to_segments(px, py, segments):
+    """Euclidean distance (m) of point (px, py) to the nearest point of any segment (its
+    ends included, on either side)."""
+    best = np.inf
+    for s in range(segments.shape[0]):
+        x0 = segments[s, 0, 0]
+        y0 = segments[s, 0, 1]
+        dx = segments[s, 1, 0] - x0
+        dy = segments[s, 1, 1] - y0
+        tpar = ((px - x0) * dx + (py - y0) * dy) / (dx * dx + dy * dy)
+        tpar = min(max(tpar, 0.0), 1.0)
+        ex = px - x0 - tpar * dx
+        ey = py - y0 - tpar * dy
+        d2 = ex * ex + ey * ey
+        if d2 < best:
+            best = d2
+    return np.sqrt(best)
+
+
 @njit(cache=True)
 def find_candidates(x, movable, segments, normals, margin, out):
-    """Indices of movable nodes within ``margin`` of the structure; returns count."""
+    """Indices of movable nodes within ``margin`` (m) of the structure (the distance to
+    its segments, ends included: a node beside an indenter's corner, which projects onto
+    no face, is within reach of it); returns count. A node farther than ``margin`` cannot
+    touch the structure before it has moved ``margin``/2 (the callers' refresh rule)."""
     m = 0
     for i in range(x.shape[0]):
         if not movable[i]:
             continue
-        g, s = gap_to_segments(x[i, 0], x[i, 1], segments, normals, margin)
-        if s >= 0 and g < margin:
+        if distance_to_segments(x[i, 0], x[i, 1], segments) < margin:
             out[m] = i
             m += 1
     return m
@@ -266,21 +344,34 @@ def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n
             v[i, 1] -= (vt - new_vt) * nx
             # its multiplier is unknown until the next step: estimate from f
             lam_n[i] = max(-(f[i, 0] * nx + f[i, 1] * ny), 0.0)
-            fn_tot += lam_n[i]
+            if s == 0:
+                fn_tot += lam_n[i]
+            else:
+                dfn, dft = front_frame(normals, s, lam_n[i], 0.0)
+                fn_tot += dfn
+                ft_tot += dft
             nc += 1
             continue
-        nx, ny, tx, ty, ln, lt = contact_multipliers(i, seg[i], normals, mass, a, f)
+        si = seg[i]
+        nx, ny, tx, ty, ln, lt = contact_multipliers(i, si, normals, mass, a, f)
         if state[i] == SLIP:
             # Coulomb (12): |lambda_t| = mu lambda_n with the new multiplier; this is
             # also the friction applied during the next step
             lt = -mu * max(ln, 0.0) * slip_sign[i]
-        if ln < 0.0:
-            state[i] = FREE  # the structure would have to pull: release (9)
+        if ln < 0.0 or off_segment(x[i, 0], x[i, 1], si, segments):
+            # the structure would have to pull: release (9); or the node slid past the
+            # segment's end (an indenter's corner): it has left the face
+            state[i] = FREE
             lam_n[i] = 0.0
             continue
         lam_n[i] = ln
-        fn_tot += ln
-        ft_tot -= lt
+        if si == 0:
+            fn_tot += ln
+            ft_tot -= lt
+        else:
+            dfn, dft = front_frame(normals, si, ln, lt)
+            fn_tot += dfn
+            ft_tot += dft
         nc += 1
         if state[i] == STICK:
             if abs(lt) > mu * ln:
@@ -288,7 +379,12 @@ def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n
                 # and the force transmitted is the Coulomb force on the cone
                 state[i] = SLIP
                 slip_sign[i] = 1.0 if lt < 0.0 else -1.0
-                ft_tot += lt + mu * ln * slip_sign[i]
+                if si == 0:
+                    ft_tot += lt + mu * ln * slip_sign[i]
+                else:
+                    dfn, dft = front_frame(normals, si, 0.0, -mu * ln * slip_sign[i] - lt)
+                    fn_tot += dfn
+                    ft_tot += dft
         else:
             vt = v[i, 0] * tx + v[i, 1] * ty
             if mu > 0.0 and vt * slip_sign[i] < 0.0:
