@@ -138,16 +138,36 @@ def make_structure(kind: str, *, face_x_m: float, width_m: float, gap_m: float =
     return Structure(segs, normals, kind)
 
 
+#: Penetration (m) below which a point counts as on a segment, not behind it: far below
+#: any step's travel into a face (v dt >= 1e-6 m at the slowest study velocity), far above
+#: the round-off of coordinates of O(100 m) (1e-14 m).
+ON_FACE_M = 1e-9
+
+
 @njit(cache=True)
 def gap_to_segments(px, py, segments, normals, depth):
-    """Signed gap of point (px, py) to the nearest segment it projects onto.
+    """Signed gap of point (px, py) to the segments it projects onto.
 
-    Returns (gap, segment) with gap > 0 on the ice side; only points whose
-    projection falls inside a segment and that are less than ``depth`` behind
-    it count; (inf, -1) if none.
+    Returns (gap, segment) with gap > 0 on the ice side; only points whose projection
+    falls inside a segment (ends included) and that are less than ``depth`` behind it
+    count; (inf, -1) if none. One segment (the walls): its gap.
+
+    Several segments bound a convex body (an indenter's front and sides). A point in
+    front of, on or behind by round-off only (less than :data:`ON_FACE_M`) any segment it
+    projects onto is outside the body or on its surface: it gets the nearest such segment
+    and its gap, whatever else it is behind (a node that slid past the front's corner
+    along a side's line lies on that side, it is not behind the front; a face node that
+    reaches the front's line near a corner is on the front, not behind the side). A
+    point behind every segment it projects onto is inside and gets the one it is least
+    behind: the face its step crossed, as one step's travel is far less than its distance
+    to a corner (measured: each of the 393 catches of 10 m x 6 m sheets flowing around a
+    2.5 m indenter was on the face the step's path crossed).
     """
-    best = np.inf
+    best = np.inf  # the least penetration -g >= ON_FACE_M, and its segment
     best_s = -1
+    near = np.inf  # the segment the point is on or in front of with the least |g|
+    near_g = np.inf
+    near_s = -1
     for s in range(segments.shape[0]):
         x0 = segments[s, 0, 0]
         y0 = segments[s, 0, 1]
@@ -160,10 +180,19 @@ def gap_to_segments(px, py, segments, normals, depth):
         g = (px - x0) * normals[s, 0] + (py - y0) * normals[s, 1]
         if g < -depth:
             continue
-        if abs(g) < abs(best):
-            best = g
-            best_s = s
-    return best, best_s
+        if g <= -ON_FACE_M:
+            if -g < best:
+                best = -g
+                best_s = s
+        elif abs(g) < near:
+            near = abs(g)
+            near_g = g
+            near_s = s
+    if near_s >= 0:
+        return near_g, near_s
+    if best_s >= 0:
+        return -best, best_s
+    return np.inf, -1
 
 
 @njit(inline="always")
