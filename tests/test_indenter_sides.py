@@ -147,6 +147,28 @@ def test_candidates_include_nodes_beside_a_corner():
     assert out[:n].tolist() == [0, 1, 4]
 
 
+def test_friction_on_a_side_is_along_x():
+    """A node slipping along the upper side (+x, slip_sign -1 along t = (-1, 0)) feels
+    Coulomb friction mu lambda_n against its slip, along -x; on the lower side (t = (1, 0),
+    slip_sign +1) the same."""
+    st = indenter()
+    f = np.zeros((2, 2))
+    cs.friction_forces(np.array([0, 1]), 2, np.array([cs.SLIP, cs.SLIP], np.int8),
+                       np.array([2, 1], np.int32), st.normals, np.array([-1.0, 1.0]),
+                       np.array([100.0, 100.0]), 0.3, f)
+    np.testing.assert_allclose(f, [[-30.0, 0.0], [-30.0, 0.0]], rtol=0, atol=1e-12)
+
+
+def test_pictures_draw_the_three_faces():
+    from icelattice.plotting import structure_segments_for_sheet
+
+    cfg = cfg_for("indenter", "explicit", 1.0)
+    segs = structure_segments_for_sheet(cfg, sample_sheet(cfg, 1))
+    assert segs.shape == (3, 2, 2)
+    np.testing.assert_allclose(segs[0, :, 1], [1.75, 4.25])  # the front, uncut
+    np.testing.assert_allclose(segs[1:, :, 1], [[1.75, 1.75], [4.25, 4.25]])
+
+
 @pytest.mark.parametrize("s, ln, lt, expect", [
     (0, 5.0, 2.0, (5.0, -2.0)),    # the front: (lambda_n, -lambda_t) as before
     (2, 5.0, 2.0, (2.0, 5.0)),     # upper side: its friction pushes along x, its
