@@ -167,3 +167,15 @@ def test_map_scene_refuses_what_wall_gran_cannot_be(ld):
     sheet = sampling.sample_sheet(cfg, 1)
     with pytest.raises(ValueError, match="structure.kind must be 'wall'"):
         ld.map_scene(scene.build_scene(cfg, sheet, 0.3))
+
+
+def test_without_lammps_the_benchmark_says_so_and_exits_2():
+    """No LAMMPS: one line naming why, exit code 2 (nothing measured), no traceback."""
+    import subprocess
+    code = ("import runpy, sys; sys.modules['lammps'] = None; sys.argv = ['bench_lammps.py'];"
+            f"runpy.run_path({str(BENCH / 'bench_lammps.py')!r}, run_name='__main__')")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert p.stdout.count("\n") == 1 and "not run, nothing measured" in p.stdout
+    assert "'lammps' is not importable" in p.stdout and p.stderr == ""
