@@ -59,7 +59,7 @@ the normal velocity at once, the impact loss), tangential linear_nohistory with 
 (dt eta_n0)``: ``min(mu_structure F_n, m_i |v_t| / dt)``, the force that stops the slip in one
 step, in place of our stick constraint (eq. 14), Coulomb ``mu_structure F_n`` when slipping
 (eq. 15). What the penalty changes, derived: each face atom sinks ``F_i / k_w`` into the wall;
-in the quasi-static elastic phase the sheet (axial stiffness ``K_s ~ C W / L``, C = eq. 3's
+under a quasi-static load (many wave transits) the sheet (axial stiffness ``K_s ~ C W / L``, C = eq. 3's
 modulus) and the wall (``n_face k_w``) act in series, so the wall force is lower by the
 fraction :func:`penalty_force_deficit` ``~ K_s / (n_face k_w)`` (paper scene: about 0.1 %).
 
