@@ -61,7 +61,7 @@ step, in place of our stick constraint (eq. 14), Coulomb ``mu_structure F_n`` wh
 (eq. 15). What the penalty changes, derived: each face atom sinks ``F_i / k_w`` into the wall;
 under a quasi-static load (many wave transits) the sheet (axial stiffness ``K_s ~ C W / L``, C = eq. 3's
 modulus) and the wall (``n_face k_w``) act in series, so the wall force is lower by the
-fraction :func:`penalty_force_deficit` ``~ K_s / (n_face k_w)`` (paper scene: about 0.1 %).
+fraction :func:`penalty_force_deficit` ``~ K_s / (n_face k_w)`` (paper scene: 1.7e-3).
 
 Loading: the pushed edge (role pushed) moves at ``(v, 0)`` (``fix move linear v 0 0``, x
 and y prescribed as our FULLY_FIXED edge), the others start at rest (``loading.initial_motion:
