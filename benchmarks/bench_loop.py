@@ -60,13 +60,13 @@ from icelattice.linsolve import pcg  # noqa: E402
 
 @njit(cache=True)
 def repeat_assemble(n, x, v, elements, k, c, l0, dl_lim, alive, f, bf, u, length, diag, off,
-                    mass, a_k, a_c, a, c_x, c_v, g):
+                    mass, a_k, a_c, a, c_x, c_v, g, bstart):
     """``forces.element_forces_assemble`` n times, as the HHT step calls it."""
     s = 0.0
     for _ in range(n):
         r = forces.element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, bf, u,
                                            length, diag, off, mass, a_k, a_c, False, a, c_x,
-                                           c_v, g, True)
+                                           c_v, g, True, bstart, True, 0.1, 0.6)
         s += r[0]
     return s
 
@@ -203,7 +203,8 @@ def main(argv=None):
         def assemble():
             with bu.Stopwatch() as sw:
                 repeat_assemble(inner, x, v, el, k, c, l0, dl, alive, f, bf, u, length,
-                                mat.diag, mat.off, mass, a_k, a_c, acc, c_x, c_v, g)
+                                mat.diag, mat.off, mass, a_k, a_c, acc, c_x, c_v, g,
+                                np.zeros((el.shape[0], 3)))
             return sw.cpu / inner
 
         ctype, cnorm = np.zeros(n, np.int8), np.zeros((n, 2))

@@ -10,6 +10,61 @@ run gives the same bits; the compiled loops
 (:mod:`icelattice.integrators.explicit_loop`, :mod:`icelattice.integrators.hht_loop`,
 their shared books in :mod:`icelattice.integrators.loop_parts`) keep the same books
 inside numba and are seeded from :meth:`EnergyBooks.compiled_books`.
+
+The dashpots' books
+-------------------
+HHT (alpha >= 0 here, Hilber's -alpha; ``gamma = 1/2 + alpha``, ``beta = (1 + alpha)^2/4``):
+``M a_{k} = (1 - alpha) F_k + alpha F_{k-1} =: Ft_k`` and Newmark's
+``dx = dt v_n + dt^2 ((1/2 - beta) a_n + beta a_{n+1})``, ``dv = dt ((1 - gamma) a_n + gamma
+a_{n+1})``. So the kinetic energy changes by ``vbar^T M dv = dt vbar^T F_s`` (``vbar = (v_n +
+v_{n+1})/2``) with ``F_s = (1 - gamma) Ft_n + gamma Ft_{n+1}``, the force the step applies.
+Its dashpot part is ``-C ((1 - gamma) vt_n + gamma vt_{n+1})``, ``vt_k = (1 - alpha) v_k +
+alpha v_{k-1}`` the velocity the equilibrium k sees (``vt_0 = v_0``: ``M a_0 = F_0``), and the
+books take its work over the step's displacement,
+``W_d = dx^T C ((1 - gamma) vt_n + gamma vt_{n+1})``; per element
+``c dl ((1 - gamma) dvt_n + gamma dvt_{n+1})`` (:func:`icelattice.forces.dashpot_step_work`,
+in the assembly's element pass), ``dl = l_{n+1} - l_n`` the elongation increment and
+``dvt`` the alpha-shifted elongation rates.
+
+- alpha = 0 (gamma = 1/2, beta = 1/4): ``dx = dt vbar``, so ``W_d = dt vbar^T C vbar = dt/4
+  (v_n + v_{n+1})^T C (v_n + v_{n+1})``, the midpoint form; with ``M a_k = F_k`` and the
+  strain energy changing by ``dx^T K xbar`` the books close exactly for linear springs and
+  dashpots (``tests/test_hht_damping_books.py``: 1e-9 of E0, round-off). The trapezoid of the
+  power booked before, ``dt/2 (P(v_n) + P(v_{n+1}))``, exceeds it by ``dt/4 dv^T C dv``:
+  energy the residual showed as created (9 % of the work at damping ratio 5, step 1).
+- alpha > 0: ``dx = dt vbar + (beta - gamma/2) dt^2 da = dt vbar + alpha^2 dt^2 da / 4 != dt
+  vbar``. The displacement form is the consistent one: work is force times the displacement
+  it acts along, and the springs' books (a function of x) change by their forces' work
+  over that same dx; a velocity form ``dt vbar^T f`` would book the dashpot along a path the
+  nodes did not take. The residual of a step is then ``(dt vbar - dx)^T F_s + dx^T (F_s^K -
+  Fbar^K)`` (``F^K`` the spring forces, ``Fbar^K = -K xbar``): no dashpot term but through
+  the shared kinematics, i.e. the scheme's numerical dissipation. Measured on one damped
+  element at alpha = 0.1, damping ratio 0.01, omega dt = 0.5: negative throughout, the
+  undamped amplification matrix's ``-sum (1 - |lambda|^2) E_k`` to 1.2 % (the test). At
+  heavy damping (ratio >= 0.3, where the scheme's damping is negligible next to the
+  dashpot's) a small positive part remains: at alpha = 0.1 <= 3e-4 E0 for damping ratio <= 2
+  and omega dt <= 0.5 (a one-degree-of-freedom replica; there the old trapezoid gave up to
+  7e-2 and the unshifted ``dx^T C vbar`` 5e-3; at alpha = 1/3 up to 4e-3, the trapezoid 7e-2).
+- The lattice turns: ``dl`` is the element's exact elongation increment, ``dd . (d_n +
+  d_{n+1}) / (l_n + l_{n+1})`` (``d`` the element vector), i.e. the relative displacement
+  along the mean chord, and each elongation rate is taken at its own state's direction; the
+  strain energy changes by ``k dl (dl_n + dl_{n+1})/2`` over the same increment, so spring
+  and dashpot are booked over the elongation the spring's energy sees. Frozen directions
+  (the state n's, as the linearised step uses) miss the turn to first order: 3.8e-5 of the
+  dissipation on the heavily damped test sheet, where this rule and the midpoint-state
+  form agree to 1.5e-6. The start state (``Bonds.bstart``: length, elongation rate,
+  shifted rate) is that of the step's exact evaluation at n, its length redone where the
+  contact update moved nodes (the rates stay: the alpha share is F_n before the update).
+- Not changed: the crack lips' dashpots keep the trapezoid of their power (pairs come and
+  go between steps); a spring-mounted structure's dashpot books ``C du (w_n + w_{n+1})/2``
+  (the alpha = 0 form).
+
+Explicit (velocity Verlet) has no such excess: its dashpot acts at the half-step velocity
+``v_{n+1/2} = dx/dt``, so ``dt v_{n+1/2}^T C v_{n+1/2} = dx^T C v_{n+1/2}`` (the midpoint book,
+``damping_W dt``) is already the work of the step's dashpot force over its displacement; no
+average of two end velocities enters. Its residual is velocity Verlet's bounded
+shadow-energy oscillation (``(omega dt)^2/4`` of the strain energy), measured <= 0 on the
+heavily damped test sheet (damping ratio 5: -20 J of 7 kJ dissipated).
 """
 from __future__ import annotations
 
@@ -70,7 +125,7 @@ class EnergyBooks:
         self.scene, self.model, self.integ = scene, model, integ
         self.mount = model.mount
         self.dt = scene.dt_s
-        self.midpoint = scene.integrator == "explicit"  # damping: midpoint, else trapezoid
+        self.midpoint = scene.integrator == "explicit"  # damping: see the module docstring
         ke = kinetic_energy(s.v, model.mass)
         e0 = ke + terms.strain_J
         if self.mount is not None:
@@ -79,7 +134,7 @@ class EnergyBooks:
         self.floor = energy_floor(scene)
         self.damp, self.fric, self.frac = 0.0, 0.0, terms.fracture_J
         self.impact, self.work = 0.0, 0.0
-        self.p_damp_old = terms.damping_W
+        self.p_damp_old = terms.lip_damping_W  # HHT: the lip dashpots' power (trapezoid)
         self.reaction_old = -s.f  # only the pushed rows are used
         self.x_old = s.x.copy()
         self.has_applied = model.f_applied is not None
@@ -98,8 +153,11 @@ class EnergyBooks:
     def on_step(self, s, terms):
         """Book the step just taken: damping, fracture, edge-reaction and applied-force
         work, friction as the integrator applied it."""
-        self.damp += (0.5 * (self.p_damp_old + terms.damping_W) * self.dt
-                      if not self.midpoint else terms.damping_W * self.dt)
+        if self.midpoint:  # explicit: the dashpot power at the half-step velocity
+            self.damp += terms.damping_W * self.dt
+        else:  # HHT: the element dashpots' work over the step, the lips' by the trapezoid
+            self.damp += (terms.damping_step_J
+                          + 0.5 * (self.p_damp_old + terms.lip_damping_W) * self.dt)
         self.frac += terms.fracture_J
         # edge reactions (a = 0 there) and applied forces; friction as applied
         m = self.model
@@ -108,7 +166,7 @@ class EnergyBooks:
                                 m.has_broken_force, self.applied, self.has_applied)
         self.work += work
         self.fric += fric
-        self.p_damp_old = terms.damping_W
+        self.p_damp_old = terms.lip_damping_W
 
     def on_contact(self, s, pen, imp, stick):
         """Book the structure-contact update: impact and stick losses (J), the

@@ -31,8 +31,9 @@ from .assembly import SystemMatrix
 from .contact import mount as cmount
 from .contact import structure as cs
 from .contact.lips import LipContacts, lip_friction_at
-from .forces import (broken_element_forces, element_forces, element_forces_assemble,
-                     node_elements, predicted_forces_local, reassemble_local)
+from .forces import (bond_start_local, broken_element_forces, element_forces,
+                     element_forces_assemble, node_elements, predicted_forces_local,
+                     reassemble_local)
 
 _NO_PREDICT = np.zeros(2)
 
@@ -43,6 +44,10 @@ class ForceTerms:
 
     strain_J: float = 0.0  # elements + lip springs
     damping_W: float = 0.0  # element and lip dashpots
+    lip_damping_W: float = 0.0  # the lip dashpots' share of damping_W
+    # the element dashpots' work over the step that ended at this evaluation (J; implicit
+    # exact evaluations only, forces.element_forces_assemble's ``books``)
+    damping_step_J: float = 0.0
     lip_friction_W: float = 0.0
     fracture_J: float = 0.0  # energy of elements broken in this evaluation
     n_new_breaks: int = 0
@@ -57,7 +62,11 @@ class Bonds:
 
     Implicit (``implicit=True``): ``matrix`` (:class:`~icelattice.assembly.SystemMatrix`),
     the element directions ``u`` (E, 2) and lengths ``length`` (E,) of the last assembly
-    and ``g`` (N, 2), the force linearised about it at the next predictor (N).
+    and ``g`` (N, 2), the force linearised about it at the next predictor (N), and
+    ``bstart`` (E, 3), each element's length (m), elongation rate and alpha-shifted
+    elongation rate (m/s) at the start of the step (of the last exact evaluation; the
+    length redone by :meth:`restart_books_at`), from which the next exact evaluation books
+    the dashpots' work of its step.
     """
 
     def __init__(self, sheet, mass, implicit):
@@ -72,6 +81,8 @@ class Bonds:
         self.alive = np.ones(e, dtype=np.uint8)
         self.u = np.zeros((e, 2))
         self.length = sheet.l0_m.copy()
+        self.bstart = np.zeros((e, 3))
+        self.bstart[:, 0] = sheet.l0_m
         self.break_flags = np.zeros(e, dtype=np.uint8)
         self.matrix = SystemMatrix.for_sheet(sheet.n_nodes, sheet.elements) if implicit else None
         self.g = np.zeros((sheet.n_nodes, 2))
@@ -94,14 +105,17 @@ class Bonds:
                               np.zeros(0, dtype=np.int64), np.zeros_like(x))
 
     def forces(self, x, v, f, ff, terms, step=-1, t=0.0, allow_break=True, matrix=None,
-               predictor=None, a=None):
+               predictor=None, a=None, books=None):
         """f = the element forces at (x, v) (set, not added: the first part); the failure
         rule applied with ``allow_break`` (trial states see an infinite limit: nothing
         breaks and ``alive`` is untouched). ``matrix = (a_k, a_c, geometric)`` (s^2, s,
         bool) assembles ``M + a_k K + a_c C`` at (x, v) in the same pass; with
         ``predictor = ((dt, dt^2 (1-2 beta)/2), dt (1-gamma))`` and ``a`` (N, 2) also the
         linearised force ``g`` at the next Newmark predictor built from ``a``
-        (:func:`icelattice.forces.element_forces_assemble`).
+        (:func:`icelattice.forces.element_forces_assemble`); an assembling evaluation with
+        ``allow_break`` (the step's exact one) and ``books = (alpha, gamma)`` (the HHT
+        scheme's) also books the element dashpots' work over the step into
+        ``terms.damping_step_J`` (J) and restarts ``bstart`` at (x, v).
 
         Returns None, or (ids, l0, length) of the elements broken here (for the lips);
         their force just before the break is then in ``f_broken`` (``has_broken_force``).
@@ -110,20 +124,25 @@ class Bonds:
         if matrix is None:
             se, dp, fe, nb = element_forces(x, v, self.elements, self.k, self.c, self.l0, limit,
                                             self.alive, f, self.break_flags)
+            dw = 0.0
         else:
             a_k, a_c, geometric = matrix
+            b_al, b_gam = books if books is not None else (0.0, 0.5)
             mat = self.matrix
             if predictor is not None and a is not None:
                 c_x, c_v = predictor
                 predict = True
             else:
                 c_x, c_v, predict, a = _NO_PREDICT, 0.0, False, self._zero_a
-            se, dp, fe, nb = element_forces_assemble(
+            se, dp, fe, nb, dw = element_forces_assemble(
                 x, v, self.elements, self.k, self.c, self.l0, limit, self.alive, f,
                 self.break_flags, self.u, self.length, mat.diag, mat.off,
-                self.mass, a_k, a_c, geometric, a, c_x, c_v, self.g, predict)
+                self.mass, a_k, a_c, geometric, a, c_x, c_v, self.g, predict,
+                self.bstart, bool(allow_break and books is not None), b_al, b_gam)
+        terms.damping_step_J = dw
         terms.strain_J = se
         terms.damping_W = dp
+        terms.lip_damping_W = 0.0
         terms.fracture_J = fe
         terms.n_new_breaks = nb
         self.has_broken_force = False
@@ -176,6 +195,15 @@ class Bonds:
                                 np.ascontiguousarray(c_x, dtype=np.float64), float(c_v),
                                 self.g, self.ne_mark, self.ne_buf)
 
+    def restart_books_at(self, x, v, changed):
+        """``bstart`` redone at (x, v) around the nodes ``changed`` (int array; a superset
+        will do; :func:`icelattice.forces.bond_start_local`): the HHT step's redo after the
+        contact update moved or stopped nodes, so the next step books its dashpots' work
+        from the state that update left."""
+        changed = np.ascontiguousarray(changed, dtype=np.int64)
+        bond_start_local(changed, changed.size, self.ne_ptr, self.ne_idx, x, v,
+                         self.elements, self.l0, self.bstart)
+
     @property
     def n_broken(self) -> int:
         return int(self.alive.size - np.count_nonzero(self.alive))
@@ -205,6 +233,7 @@ class CrackLips:
         pot, ldp, lfp, nact = self.contacts.forces(x, v, self.alive, f, ff)
         terms.strain_J += pot
         terms.damping_W += ldp
+        terms.lip_damping_W = ldp
         terms.lip_friction_W = lfp
         terms.n_lip_contacts = nact
 
@@ -296,19 +325,20 @@ class ForceField:
         self.friction_state = np.zeros((mass.shape[0], 2))
 
     def forces(self, x, v, f, step=-1, t=0.0, allow_break=True, terms=None, a=None,
-               lips=True, matrix=None, predictor=None):
+               lips=True, matrix=None, predictor=None, books=None):
         """f = the sum of the parts at (x, v); returns the :class:`ForceTerms`.
 
         ``allow_break``: the failure rule applied (and recorded); Newton iterates
         evaluate trial states without it. ``lips`` False: without the crack lips (an
         implicit step adds their linearisation itself). ``matrix``, ``predictor``, ``a``:
         the implicit integrator's coefficients (:meth:`Bonds.forces`), passed on every
-        call; None: forces only.
+        call; None: forces only. ``books``: HHT's (alpha, gamma), for the dashpot books
+        (:meth:`Bonds.forces`).
         """
         terms = terms or ForceTerms()
         broken = self.bonds.forces(x, v, f, None, terms, step=step, t=t,
                                    allow_break=allow_break, matrix=matrix,
-                                   predictor=predictor, a=a)
+                                   predictor=predictor, a=a, books=books)
         if broken is not None:
             self.lips.register_breaks(*broken)
         ff = self.friction_state

@@ -53,6 +53,18 @@ def bond_tension(k_e, c_e, dl, dvn):
 
 
 @njit(cache=True, inline="always")
+def dashpot_step_work(c_e, l_start, dvt_start, l, dvt, gamma):
+    """The work (J) element e's dashpot (c_e, N s/m) did over an HHT step from length
+    ``l_start`` to ``l`` (m): ``c (l - l_start)((1 - gamma) dvt_start + gamma dvt)``, the
+    step's dashpot force (the Newmark gamma-weighting of the two equilibria's, each at its
+    alpha-shifted elongation rate ``dvt`` (m/s), ``(1 - alpha) dvn_{n+1} + alpha dvn_n``)
+    over the elongation increment. At alpha = 0, gamma = 1/2: ``c dl (dvn_n + dvn_{n+1})/2``,
+    for a non-rotating element ``c (dx_rel.u)(vbar_rel.u)``, the midpoint form
+    (:mod:`icelattice.books` derives it)."""
+    return c_e * (l - l_start) * ((1.0 - gamma) * dvt_start + gamma * dvt)
+
+
+@njit(cache=True, inline="always")
 def matrix_block(k_e, c_e, a_k, a_c, geometric, l, ux, uy, dl):
     """Element e's 2x2 block of ``a_k K + a_c C`` (the units of ``a_k k``: kg with HHT's
     coefficients), as (xx, xy, yy): ``(a_k k + a_c c) u u^T``, plus, if ``geometric``, the geometric
@@ -128,7 +140,7 @@ def element_forces(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags):
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags,
                             u, length, diag, off, mass, a_k, a_c, geometric,
-                            a, c_x, c_v, g, predict):
+                            a, c_x, c_v, g, predict, bstart, books, b_alpha, b_gamma):
     """:func:`element_forces` fused with the implicit step's other element passes.
 
     One pass over the elements
@@ -144,9 +156,19 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
       with ``dx = c_x[0] v + c_x[1] a`` and ``vt = v + c_v a`` (eq. 19's
       right-hand side; ``a`` (N, 2) is this state's acceleration).
 
+    - if ``books`` (the step's exact evaluation, not a Newton iterate): the element
+      dashpots' work over the step that ends at (x, v) (J), :func:`dashpot_step_work`
+      with the scheme's ``b_alpha``, ``b_gamma`` (HHT's alpha, gamma), summed over the
+      elements intact at the step's start (those that break here included: the step was
+      integrated with them), from ``bstart`` (E, 3), each element's length (m),
+      elongation rate and alpha-shifted elongation rate (m/s) at the step's start, which
+      are then overwritten with this state's (see :mod:`icelattice.books` for why this is
+      the work the HHT scheme's dashpots do).
+
     Broken elements contribute nothing (their block is written as zero).
 
-    Returns the same tuple as :func:`element_forces`.
+    Returns the tuple of :func:`element_forces` plus the dashpots' work of the step (J;
+    0 without ``books``).
     """
     for i in range(diag.shape[0]):  # f = 0, g = 0 (if predict), diag = M: one pass
         f[i, 0] = 0.0
@@ -160,6 +182,7 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
     se = 0.0
     dp = 0.0
     fe = 0.0
+    dw = 0.0
     nb = 0
     cx0 = c_x[0]
     cx1 = c_x[1]
@@ -170,6 +193,13 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
         u[e, 0] = ux
         u[e, 1] = uy
         length[e] = l
+        if books:
+            dvt = (1.0 - b_alpha) * dvn + b_alpha * bstart[e, 1]
+            if alive[e] != 0:
+                dw += dashpot_step_work(c[e], bstart[e, 0], bstart[e, 2], l, dvt, b_gamma)
+            bstart[e, 0] = l
+            bstart[e, 1] = dvn
+            bstart[e, 2] = dvt
         if alive[e] != 0 and bond_breaks(dl, dl_lim[e]):
             alive[e] = 0
             break_flags[e] = 1
@@ -208,7 +238,27 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
         diag[j, 0] += bxx
         diag[j, 1] += bxy
         diag[j, 2] += byy
-    return 0.5 * se, dp, fe, nb
+    return 0.5 * se, dp, fe, nb, dw
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def bond_start_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, l0, bstart):
+    """The length (m) the dashpot books of the next step start from (``bstart[:, 0]``,
+    :func:`element_forces_assemble`) redone at x for every element touching a node
+    ``changed[:n_changed]`` (int64; repeats allowed), by the assembly's expressions and
+    flags, so the bits of a full assembly at (x, v): the HHT step's redo after the contact
+    update moved or stopped nodes (both variants), whose displacement the next step starts
+    from. The elongation rates (``bstart[:, 1:]``) stay those of the exact evaluation
+    before the update: the next step's alpha share is the force F_n of that evaluation
+    (:meth:`icelattice.integrators.hht.HHT.after_contact`)."""
+    for q in range(n_changed):
+        ic = changed[q]
+        for pe in range(ne_ptr[ic], ne_ptr[ic + 1]):
+            e = ne_idx[pe]
+            i = np.uint64(elements[e, 0])
+            j = np.uint64(elements[e, 1])
+            l, ux, uy, dl, dvn = bond(x, v, i, j, l0[e])
+            bstart[e, 0] = l
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)

@@ -126,7 +126,7 @@ class HHT:
         and predictor coefficients (same keywords); every force evaluation of an HHT run
         goes through here, so the matrix of the step is assembled with the exact forces."""
         return self.ff.forces(x, v, f, matrix=self.matrix_coefficients,
-                              predictor=self.predictor, **kw)
+                              predictor=self.predictor, books=(self.alpha, self.gamma), **kw)
 
     def init(self, s, terms):
         """Initial acceleration from ``M a0 = F0`` (constraints applied).
@@ -142,7 +142,12 @@ class HHT:
         self.a_prev[:] = s.a
         if cons.mount is not None:
             self._mount_init(s)
-        return self.forces(s.x, s.v, s.f, step=0, t=s.t, terms=terms, a=s.a)
+        terms = self.forces(s.x, s.v, s.f, step=0, t=s.t, terms=terms, a=s.a)
+        # the dashpot books' start: M a_0 = F_0 has no alpha share, so the first step's
+        # alpha-shifted elongation rate at state 0 is the elongation rate there
+        bst = self.ff.bonds.bstart
+        bst[:, 2] = bst[:, 1]
+        return terms
 
     # -- spring-mounted structure ---------------------------------------------------------
     def _mount_init(self, s):
@@ -194,9 +199,10 @@ class HHT:
         newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
         u_new = ut + self.beta * dt * dt * a_new
         w_new = wt + self.gamma * dt * a_new
-        # books: dashpot power by the trapezoid, as the lattice's; friction relative motion
+        # books: the dashpot's work over the step's displacement (the scheme's, as the
+        # lattice's: icelattice.books); friction relative motion
         p_new = c_s * w_new * w_new
-        ms.books[0] += 0.5 * (ms.books[3] + p_new) * dt
+        ms.books[0] += c_s * (u_new - u_n) * (0.5 * (w_n + w_new))
         ms.books[2] += (al * fx_old + (1.0 - al) * fx_new) * (u_new - u_n)
         ms.books[1] = fx_new
         ms.books[3] = p_new
@@ -337,14 +343,19 @@ class HHT:
         (``contact_out`` penetration > 0) or stopped one by an impulse (stick loss != 0):
         :meth:`~icelattice.forcefield.Bonds.reassemble_at`, the assembly's bits at the new
         state. The exact force F_n (its alpha share in the next step) stays the one before
-        the update. Newton iterates to the exact state: nothing to do."""
+        the update. Newton iterates to the exact state: nothing to do there. In both
+        variants the elements' start state of the next step's dashpot books is redone
+        around the candidates (:meth:`~icelattice.forcefield.Bonds.restart_books_at`)."""
         cons = self.cons
-        if self.predictor is None or not cons.n_cand:
+        if not cons.n_cand:
             return
         out = cons.contact_out
         if out[2] > 0.0 or out[4] != 0.0:
-            self.ff.bonds.reassemble_at(s.x, s.v, s.a, self.matrix_coefficients,
-                                        self.predictor, cons.cand[:cons.n_cand])
+            cand = cons.cand[:cons.n_cand]
+            self.ff.bonds.restart_books_at(s.x, s.v, cand)
+            if self.predictor is not None:
+                self.ff.bonds.reassemble_at(s.x, s.v, s.a, self.matrix_coefficients,
+                                            self.predictor, cand)
 
     def compiled_loop(self, s, terms, books):
         """The compiled time loop of this run (:class:`~icelattice.integrators.hht_loop.

@@ -27,7 +27,8 @@ kernels, same order, so the same bits):
   change something (:func:`correct_broken`, :func:`project_rows`,
   :func:`icelattice.forces.predicted_forces_local`: the broken elements' nodes, the
   constrained rows, g around the changed nodes; HHT.step calls the same g kernel);
-- the energy books (trapezoidal damping, :func:`~icelattice.integrators.kernels.step_books`)
+- the energy books (the element dashpots' work of the step from the exact evaluation, the
+  lip dashpots' by the trapezoid; :func:`~icelattice.integrators.kernels.step_books`)
   and :func:`~icelattice.integrators.loop_parts.end_of_step` (structure contact and
   candidates, peak, stops, history row with the CG iterations so far);
 - if that contact update moved a node back onto the structure or stopped one (penetration
@@ -78,7 +79,8 @@ from ..constants import FULLY_FIXED, UNCONSTRAINED
 from ..contact import lips as cl
 from ..contact import mount as cmount
 from ..contact import structure as cs
-from ..forces import element_forces_assemble, predicted_forces_local, reassemble_local
+from ..forces import (bond_start_local, element_forces_assemble, predicted_forces_local,
+                      reassemble_local)
 from ..linsolve import pair_order, pcg, pcg_pairs, project_row
 from .kernels import add_friction_and_applied, hht_rhs, max_displacement2, step_books
 from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC,
@@ -150,7 +152,7 @@ def run_steps(stop_step,
               porder, known, is_new, new_nodes, both_a, both_b, brk_idx,
               x_old, reaction_old, peak_x, hist, brk_step, brk_t, brk_e, brk_mid,
               fpar, ipar, fs, ist, mq, mbooks, body_idx, body_c, segments0, xs,
-              no_limit, da, sq, npar, nist, ne_ptr, ne_idx, ne_mark, ne_buf, chg):
+              no_limit, da, sq, npar, nist, ne_ptr, ne_idx, ne_mark, ne_buf, chg, bstart):
     """Advance the run from step ``ist[I_STEP]`` to ``stop_step`` (or a stop).
 
     Arrays as in :class:`~icelattice.model.Model`, :class:`~icelattice.model.State`,
@@ -169,6 +171,8 @@ def run_steps(stop_step,
     consistent tangent (no linearised force). ``ne_ptr, ne_idx`` the node->element CSR
     (:func:`~icelattice.forces.node_elements`), ``ne_mark`` (N,) uint8 zeros, ``ne_buf``,
     ``chg`` (N,) int64 scratch: the broken elements' correction's local passes.
+    ``bstart`` (E, 3): the elements' length and (alpha-shifted) elongation rates at the
+    step's start, for the dashpot books (:class:`~icelattice.forcefield.Bonds`).
     Returns ``(code, pairs, pair_d, pblk, pfr, porder)``: REACHED, NON_FINITE, RESIDUAL, MECHANICAL, CG_FAILED
     (the step ``ist[I_STEP]`` stopped in its solve, ``fs[F_CG_RES]`` the relative
     residual; the state as the solve left it) or NEWTON_FAILED (Newton did not converge,
@@ -274,7 +278,7 @@ def run_steps(stop_step,
             fric_n = n_cand != 0 and mu_s > 0.0  # (not inline: numba's call bytecode)
             code = newton_solve(x, v, a, f, xt, vt, f_old, fl, b, a_prev, r, z, p, q, dinv,
                                 diag_w, da, sq, mass, elements, k, c, l0, no_limit, alive,
-                                break_flags, u, length, diag, off, mat_elements, g, c_x,
+                                break_flags, u, length, diag, off, mat_elements, g, bstart, c_x,
                                 ctype, cnorm, fric_n, f_fric, friction_state, has_applied,
                                 f_applied, pairs, pblk, porder, n_lip, ist[I_N_PORDER],
                                 sum_stack, sum_vals, dt, al, beta, gamma, a_k, a_c, cg_tol,
@@ -331,7 +335,7 @@ def run_steps(stop_step,
             u_new = ut + beta * dt * dt * a_new
             w_new = wt + gamma * dt * a_new
             p_new = c_s * w_new * w_new
-            mbooks[0] += 0.5 * (mbooks[3] + p_new) * dt
+            mbooks[0] += c_s * (u_new - u_n) * (0.5 * (w_n + w_new))
             mbooks[2] += (al * fx_old + (1.0 - al) * fx_new) * (u_new - u_n)
             mbooks[1] = fx_new
             mbooks[3] = p_new
@@ -363,11 +367,13 @@ def run_steps(stop_step,
         t = fs[F_T] + dt
         fs[F_T] = t
         # -- exact forces at the new state, failure rule; the next matrix (total_force) --
-        se, dp, fe, nb = element_forces_assemble(
+        se, dp, fe, nb, dw = element_forces_assemble(
             x, v, elements, k, c, l0, dl_lim, alive, f, break_flags, u, length, diag, off,
-            mass, a_k, a_c, newton_on, a, c_x, c_v, g, not newton_on)
+            mass, a_k, a_c, newton_on, a, c_x, c_v, g, not newton_on, bstart, True, al,
+            gamma)
         strain = se
         damping_w = dp
+        lip_dw = 0.0
         has_broken = False
         n_fresh = 0
         n_both = 0
@@ -392,6 +398,7 @@ def run_steps(stop_step,
                     fpar[P_MU_ICE], mass, dt, f, friction_state)
             strain += pot
             damping_w += ldp
+            lip_dw = ldp
             ist[I_N_LIP] = nact
         add_friction_and_applied(f, friction_state, f_fric, f_applied,
                                  n_cand != 0 and mu_s > 0.0, has_applied)
@@ -413,14 +420,15 @@ def run_steps(stop_step,
             if not newton_on:  # (Newton has no linearised force)
                 predicted_forces_local(chg, n_ch, ne_ptr, ne_idx, elements, k, c, l0, alive,
                                        u, length, v, a, c_x, c_v, g, ne_mark, ne_buf)
-        # -- energy books of the step (EnergyBooks.on_step, trapezoidal damping) ----------
-        fs[F_DAMP] += 0.5 * (fs[F_P_DAMP] + damping_w) * dt
+        # -- energy books of the step (EnergyBooks.on_step: the element dashpots' work of
+        # the step, the lip dashpots' by the trapezoid) ---------------------------------
+        fs[F_DAMP] += dw + 0.5 * (fs[F_P_DAMP] + lip_dw) * dt
         fs[F_FRAC] += fe
         work, fric = step_books(x, x_old, f, reaction_old, pushed, friction_applied,
                                 f_broken, has_broken, f_applied, has_applied)
         fs[F_WORK] += work
         fs[F_FRIC] += fric
-        fs[F_P_DAMP] = damping_w
+        fs[F_P_DAMP] = lip_dw
         # -- structure contact, peak, stops, history row ---------------------------------
         moved2 = max_displacement2(x, cand_x_ref) if contact_on else 0.0
         iters = float(ist[I_CG_ITERS] + nist[NI_ITERS])  # CG and Newton, as the history's
@@ -441,12 +449,14 @@ def run_steps(stop_step,
             return code, pairs, pair_d, pblk, pfr, porder
         # -- the contact update moved or stopped nodes: the next step's matrix and g redone
         # about the state it left, around the candidates (HHT.after_contact) -------------
+        # (both variants: the dashpot books' start state, Bonds.restart_books_at)
         n_cand = ist[I_N_CAND]
-        if (not newton_on and n_cand
-                and (contact_out[2] > 0.0 or contact_out[4] != 0.0)):
-            reassemble_local(cand, n_cand, ne_ptr, ne_idx, x, v, elements, k, c, l0, alive,
-                             u, length, diag, off, mass, a_k, a_c, False, a, c_x, c_v, g,
-                             ne_mark, ne_buf)
+        if n_cand and (contact_out[2] > 0.0 or contact_out[4] != 0.0):
+            bond_start_local(cand, n_cand, ne_ptr, ne_idx, x, v, elements, l0, bstart)
+            if not newton_on:
+                reassemble_local(cand, n_cand, ne_ptr, ne_idx, x, v, elements, k, c, l0,
+                                 alive, u, length, diag, off, mass, a_k, a_c, False, a, c_x,
+                                 c_v, g, ne_mark, ne_buf)
     return REACHED, pairs, pair_d, pblk, pfr, porder
 
 
@@ -538,7 +548,7 @@ class HhtLoop(CompiledLoop):
         code, self.pairs, self.pair_d, self.pblk, self.pfr, self.porder = run_steps(
             stop_step, *self._args, *self._lip_args, self.pairs, self.pair_d, self.pblk,
             self.pfr, self.porder, *self._lip_args2, *self._book_args, *self._mount_args,
-            *self._newton_args)
+            *self._newton_args, self.integ.ff.bonds.bstart)
         self.write_back()
         return int(code)
 

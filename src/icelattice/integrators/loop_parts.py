@@ -70,7 +70,7 @@ F_T, F_DAMP, F_FRIC, F_FRAC, F_IMPACT, F_WORK = 0, 1, 2, 3, 4, 5
 F_PEAK, F_PEAK_T, F_MAX_PEN, F_CUTOFF, F_STRAIN, F_DAMP_W = 6, 7, 8, 9, 10, 11
 F_FNORM, F_KE, F_RESID, F_E_IN, F_MECH = 12, 13, 14, 15, 16
 F_CG_RES = 17  # HHT: the relative residual of a CG that failed
-F_P_DAMP = 18  # HHT: the dashpot power of the last force evaluation (trapezoid books)
+F_P_DAMP = 18  # HHT: the lip dashpots' power of the last force evaluation (trapezoid books)
 # a spring-mounted structure: u at the last candidate refresh (m, MountState.u_ref), the
 # structure's acceleration of the step before (m/s^2, HHT.a_s_prev: the warm start), the
 # largest |u| (m) and |w| (m/s) so far (EnergyBooks.u_max, w_max)
@@ -607,8 +607,8 @@ class CompiledLoop:
     the write-back into the model and the scalars for the log, the summary and the stops.
 
     ``books`` holds the run's energy books as :func:`icelattice.simulate.simulate` keeps
-    them: ``acc`` (dict damp, fric, frac, impact, work; J), ``p_damp_old`` (W, the dashpot
-    power of the last force evaluation), ``e0`` (J), ``energy_floor`` (J), ``x_old``,
+    them: ``acc`` (dict damp, fric, frac, impact, work; J), ``p_damp_old`` (W, HHT: the lip
+    dashpots' power of the last force evaluation), ``e0`` (J), ``energy_floor`` (J), ``x_old``,
     ``reaction_old``, ``peak_x`` (N, 2), ``hist`` (rows, 24), ``row``, ``x_edge0`` (m),
     ``applied`` (N, 2), ``n_steps``, ``record_every``. A subclass calls :meth:`_setup`
     and defines ``advance(stop_step) -> code``."""
@@ -655,7 +655,7 @@ class CompiledLoop:
         fs[F_PEAK], fs[F_PEAK_T], fs[F_MAX_PEN] = 0.0, 0.0, 0.0
         fs[F_CUTOFF] = lp.cutoff
         fs[F_STRAIN], fs[F_DAMP_W] = terms.strain_J, terms.damping_W
-        fs[F_P_DAMP] = books.get("p_damp_old", terms.damping_W)
+        fs[F_P_DAMP] = books.get("p_damp_old", terms.lip_damping_W)
         ist = np.zeros(N_IST, dtype=np.int64)
         ist[I_STEP] = 0
         ist[I_ROW] = books["row"]

@@ -52,8 +52,8 @@ N_NIST = 3
 @njit(cache=True)
 def newton_solve(x, v, a, f, xt, vt, f_old, fl, b, a_prev, r, z, p, q, dinv, diag_w, da,
                  sq, mass, elements, k, c, l0, no_limit, alive, break_flags, u, length, diag,
-                 off, mat_elements, g, c_x, ctype, cnorm, fric_on, f_fric, friction_state,
-                 has_applied, f_applied, pairs, pblk, porder, n_lip, n_porder, sum_stack,
+                 off, mat_elements, g, bstart, c_x, ctype, cnorm, fric_on, f_fric,
+                 friction_state, has_applied, f_applied, pairs, pblk, porder, n_lip, n_porder, sum_stack,
                  sum_vals, dt, alpha, beta, gamma, a_k, a_c, cg_tol, cg_max, npar, nist, fs,
                  ist):
     """Newton iterations of one HHT step from the predictors ``xt, vt`` (N, 2), starting
@@ -62,7 +62,8 @@ def newton_solve(x, v, a, f, xt, vt, f_old, fl, b, a_prev, r, z, p, q, dinv, dia
 
     Arrays as :func:`icelattice.integrators.hht_loop.run_steps` takes them (``da`` (N, 2)
     the increment, ``sq`` (2N,) scratch for the squares of the residual, ``no_limit`` (E,)
-    infinite breaking elongations: trial states break nothing); ``fric_on``: the
+    infinite breaking elongations: trial states break nothing; ``bstart`` (E, 3), the
+    dashpot books' start state, passed on and left: trial states book nothing); ``fric_on``: the
     structure friction ``f_fric`` acts (contact nodes and mu > 0); ``n_lip`` pairs of
     ``pairs, pblk`` in the matrix, ``n_porder`` of them in ``porder`` for the
     preconditioner's sweeps. CG iterations into ``ist[I_CG_ITERS]``, Newton iterations
@@ -96,7 +97,7 @@ def newton_solve(x, v, a, f, xt, vt, f_old, fl, b, a_prev, r, z, p, q, dinv, dia
         # ForceField.forces(allow_break=False, lips=False) with the tangent assembled
         element_forces_assemble(x, v, elements, k, c, l0, no_limit, alive, f, break_flags,
                                 u, length, diag, off, mass, a_k, a_c, geometric, a, c_x, 0.0,
-                                g, no_predict)
+                                g, no_predict, bstart, False, 0.0, 0.5)
         for i in range(n_nodes):
             for d in range(2):
                 s_f = 0.0  # friction_state: zeroed, plus the friction (0.0 + f, as numpy)
