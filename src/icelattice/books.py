@@ -59,12 +59,17 @@ in the assembly's element pass), ``dl = l_{n+1} - l_n`` the elongation increment
   go between steps); a spring-mounted structure's dashpot books ``C du (w_n + w_{n+1})/2``
   (the alpha = 0 form).
 
-Explicit (velocity Verlet) has no such excess: its dashpot acts at the half-step velocity
-``v_{n+1/2} = dx/dt``, so ``dt v_{n+1/2}^T C v_{n+1/2} = dx^T C v_{n+1/2}`` (the midpoint book,
-``damping_W dt``) is already the work of the step's dashpot force over its displacement; no
-average of two end velocities enters. Its residual is velocity Verlet's bounded
-shadow-energy oscillation (``(omega dt)^2/4`` of the strain energy), measured <= 0 on the
-heavily damped test sheet (damping ratio 5: -20 J of 7 kJ dissipated).
+Explicit (velocity Verlet) books the midpoint power ``damping_W dt``: its dashpot acts at the
+half-step velocity ``v_{n+1/2} = dx/dt``, so ``dt v_{n+1/2}^T C v_{n+1/2} = dx^T C v_{n+1/2}`` is
+the work of the closing half-kick's dashpot force over the step's displacement. The opening
+half-kick's force (at ``v_{n-1/2}``) differs from it by ``C du``, ``du = v_{n+1/2} - v_{n-1/2}``:
+over a run that leaves a transient of order ``zeta omega dt`` of the energy and a systematic
+excess ``dt/4 du^T C du``, second order in the velocity change. An isolated element at damping
+ratio 0.5 and omega dt = 0.5 is flagged ``diverged`` at step 2 by it; on sheets, where the
+explicit stability limit (which counts the dashpots) bounds omega dt, the residual stays far
+below the energy tolerance (docs/model.md section 12: +8.2e-3 of the energy put in at damping
+ratio 0.5, -3.3e-4 at 5 with a smaller dt). The displacement form used for HHT above cost the
+explicit step 1.11x and was not better on those sheets; it is not used there.
 """
 from __future__ import annotations
 
