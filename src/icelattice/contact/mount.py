@@ -44,7 +44,8 @@ from .._numba import FASTMATH
 from ..assembly import matvec
 from ..constants import FREE, SLIP, STICK
 from ..linsolve import _pair_matvec, _pair_sweeps, block_jacobi, cg_update, project, project_row
-from .structure import contact_multipliers, front_frame, gap_to_segments, off_segment
+from .structure import (contact_multipliers, front_frame, gap_to_segments, off_segment,
+                        slip_on_cone)
 
 U, W, A, W_DAMP, DU = 0, 1, 2, 3, 4
 
@@ -339,14 +340,9 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
         if state[i] == STICK:
             if abs(lt) > mu * ln:
                 changes += 1
-                state[i] = SLIP
-                slip_sign[i] = 1.0 if lt < 0.0 else -1.0
-                if si == 0:
-                    ft_tot += lt + mu * ln * slip_sign[i]
-                else:
-                    dfn, dft = front_frame(normals, si, 0.0, -mu * ln * slip_sign[i] - lt)
-                    fn_tot += dfn
-                    ft_tot += dft
+                dfn, dft = slip_on_cone(i, si, ln, lt, mu, normals, state, slip_sign)
+                fn_tot += dfn  # + 0.0 on the front: fn_tot is never -0.0 (a sum from +0.0)
+                ft_tot += dft
                 m_body += mass[i] * nx * nx
             else:
                 m_body += mass[i]

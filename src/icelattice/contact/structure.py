@@ -226,6 +226,20 @@ def front_frame(normals, s, ln, lt):
 
 
 @njit(inline="always")
+def slip_on_cone(i, si, ln, lt, mu, normals, state, slip_sign):
+    """A sticking node i on segment si whose stick force (``ln``, ``lt``, N) would leave the
+    friction cone slips from now on (state, slip direction set); returns the change of the
+    transmitted force in the front face's frame (:func:`front_frame`), ``(d_normal,
+    d_tangential)``: the Coulomb force on the cone in place of ``lt``. Shared by the rigid and
+    the moving structure's contact update (eq. 11)."""
+    state[i] = SLIP
+    slip_sign[i] = 1.0 if lt < 0.0 else -1.0
+    if si == 0:
+        return 0.0, lt + mu * ln * slip_sign[i]
+    return front_frame(normals, si, 0.0, -mu * ln * slip_sign[i] - lt)
+
+
+@njit(inline="always")
 def distance_to_segments(px, py, segments):
     """Euclidean distance (m) of point (px, py) to the nearest point of any segment (its
     ends included, on either side)."""
@@ -406,14 +420,9 @@ def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n
             if abs(lt) > mu * ln:
                 # the stick force would leave the friction cone: slip from now on,
                 # and the force transmitted is the Coulomb force on the cone
-                state[i] = SLIP
-                slip_sign[i] = 1.0 if lt < 0.0 else -1.0
-                if si == 0:
-                    ft_tot += lt + mu * ln * slip_sign[i]
-                else:
-                    dfn, dft = front_frame(normals, si, 0.0, -mu * ln * slip_sign[i] - lt)
-                    fn_tot += dfn
-                    ft_tot += dft
+                dfn, dft = slip_on_cone(i, si, ln, lt, mu, normals, state, slip_sign)
+                fn_tot += dfn  # + 0.0 on the front: fn_tot is never -0.0 (a sum from +0.0)
+                ft_tot += dft
         else:
             vt = v[i, 0] * tx + v[i, 1] * ty
             if mu > 0.0 and vt * slip_sign[i] < 0.0:
