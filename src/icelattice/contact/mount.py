@@ -44,7 +44,7 @@ from .._numba import FASTMATH
 from ..assembly import matvec
 from ..constants import FREE, SLIP, STICK
 from ..linsolve import _pair_matvec, _pair_sweeps, block_jacobi, cg_update, project, project_row
-from .structure import (contact_multipliers, front_frame, gap_to_segments, off_segment,
+from .structure import (add_front_frame, contact_multipliers, gap_to_segments, off_segment,
                         slip_on_cone)
 
 U, W, A, W_DAMP, DU = 0, 1, 2, 3, 4
@@ -329,13 +329,7 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
             changes += 1
             continue
         lam_n[i] = ln
-        if si == 0:
-            fn_tot += ln
-            ft_tot -= lt
-        else:  # the front face's frame (structure.front_frame)
-            dfn, dft = front_frame(normals, si, ln, lt)
-            fn_tot += dfn
-            ft_tot += dft
+        fn_tot, ft_tot = add_front_frame(normals, si, ln, lt, fn_tot, ft_tot)
         nc += 1
         if state[i] == STICK:
             if abs(lt) > mu * ln:
@@ -402,12 +396,7 @@ def update_contacts_moving(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign
             acc = _merge_accel(a, i, tx, ty, mass[i], m_body, acc)
             m_body += mass[i] * tx * tx
         lam_n[i] = max(mass[i] * acc * nx - (f[i, 0] * nx + f[i, 1] * ny), 0.0)
-        if s == 0:
-            fn_tot += lam_n[i]
-        else:
-            dfn, dft = front_frame(normals, s, lam_n[i], 0.0)
-            fn_tot += dfn
-            ft_tot += dft
+        fn_tot, ft_tot = add_front_frame(normals, s, lam_n[i], 0.0, fn_tot, ft_tot)
         nc += 1
     # pass 3: the contact nodes move with the structure
     q[1] = w

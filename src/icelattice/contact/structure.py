@@ -226,6 +226,17 @@ def front_frame(normals, s, ln, lt):
 
 
 @njit(inline="always")
+def add_front_frame(normals, s, ln, lt, fn_tot, ft_tot):
+    """``(fn_tot, ft_tot)`` (N) with the ice's force at a node on segment s added in the front
+    face's frame (:func:`front_frame`; on the front itself ``+ln``, ``-lt``); ``ln``, ``lt``
+    the structure's force on the node along the segment's normal and tangent."""
+    if s == 0:
+        return fn_tot + ln, ft_tot - lt
+    dfn, dft = front_frame(normals, s, ln, lt)
+    return fn_tot + dfn, ft_tot + dft
+
+
+@njit(inline="always")
 def slip_on_cone(i, si, ln, lt, mu, normals, state, slip_sign):
     """A sticking node i on segment si whose stick force (``ln``, ``lt``, N) would leave the
     friction cone slips from now on (state, slip direction set); returns the change of the
@@ -387,12 +398,7 @@ def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n
             v[i, 1] -= (vt - new_vt) * nx
             # its multiplier is unknown until the next step: estimate from f
             lam_n[i] = max(-(f[i, 0] * nx + f[i, 1] * ny), 0.0)
-            if s == 0:
-                fn_tot += lam_n[i]
-            else:
-                dfn, dft = front_frame(normals, s, lam_n[i], 0.0)
-                fn_tot += dfn
-                ft_tot += dft
+            fn_tot, ft_tot = add_front_frame(normals, s, lam_n[i], 0.0, fn_tot, ft_tot)
             nc += 1
             continue
         si = seg[i]
@@ -408,13 +414,7 @@ def update_contacts(x, v, a, f, mass, cand, n_cand, state, seg, slip_sign, lam_n
             lam_n[i] = 0.0
             continue
         lam_n[i] = ln
-        if si == 0:
-            fn_tot += ln
-            ft_tot -= lt
-        else:
-            dfn, dft = front_frame(normals, si, ln, lt)
-            fn_tot += dfn
-            ft_tot += dft
+        fn_tot, ft_tot = add_front_frame(normals, si, ln, lt, fn_tot, ft_tot)
         nc += 1
         if state[i] == STICK:
             if abs(lt) > mu * ln:
