@@ -178,8 +178,10 @@ print(json.dumps({"measured": status()["VmHWM"] - before, "estimated": est.data_
 
 @pytest.mark.skipif(not Path("/proc/self/clear_refs").exists(), reason="needs Linux /proc peak-RSS reset")
 @pytest.mark.parametrize("overrides", [
-    # history-dominated: 36 nodes, 15,640 steps, a history row per step (~7 MB estimated)
-    ["sheet.length_m=6", "sheet.width_m=4", "solver.record_every=1", "loading.end_time_s=15"],
+    # history-dominated: 36 nodes, 15,640 steps, a history row per step (~7 MB estimated);
+    # the wall 2 m off, so that the 7.5 m push stays short of it (test_push_reach.py)
+    ["sheet.length_m=6", "sheet.width_m=4", "solver.record_every=1", "loading.end_time_s=15",
+     "loading.gap_m=2"],
     # node-dominated: 300 m x 200 m, 69k nodes, 6 steps (~145 MB estimated)
     ["sheet.length_m=300", "sheet.width_m=200", "loading.end_time_s=0.005"],
 ])

@@ -10,7 +10,10 @@ So a 10 km x 10 km sheet or a velocity of 1e-9 m/s is judged in microseconds.
 :func:`check` refuses (raises :class:`PreflightError`, a
 :class:`~icelattice.config.ConfigError`: one line, exit status 2 on the command
 line) a run that needs more than ``solver.max_steps`` time steps or more
-memory than the machine has available (:func:`available_memory_bytes`).
+memory than the machine has available (:func:`available_memory_bytes`), and a run whose
+pushed edge would be driven into the structure (:func:`check_push_reach`: its travel, v x
+the end time, at least ``sheet.length_m + loading.gap_m``; :func:`icelattice.scene.build_scene`
+checks the exact room of the sampled sheet).
 
 The model (calibration in the constants below, each with its source):
 
@@ -242,7 +245,8 @@ def available_memory_bytes() -> int | None:
 
 def check(estimate: Estimate, config: Mapping, *, available_bytes: int | None = None,
           memory_fraction: float = MEMORY_FRACTION) -> None:
-    """Raise :class:`PreflightError` if the run needs more than ``solver.max_steps`` steps or the memory.
+    """Raise :class:`PreflightError` if the run needs more than ``solver.max_steps`` steps or the
+    memory, or would drive the pushed edge into the structure (:func:`check_push_reach`).
 
     ``available_bytes`` defaults to :func:`available_memory_bytes` (no memory
     check if that is unknown); the run may use ``memory_fraction`` of it.
@@ -270,6 +274,33 @@ def check(estimate: Estimate, config: Mapping, *, available_bytes: int | None = 
         raise PreflightError(
             f"run refused: it needs ~{format_bytes(estimate.memory_bytes)} of memory (most for "
             f"{big}), more than {memory_fraction:.0%} of the {format_bytes(avail)} available")
+    # from the config: the flat faces' room, sheet.length_m + gap (the exact room of a
+    # sampled sheet and its structure: icelattice.scene.build_scene)
+    room = float(config["sheet"]["length_m"]) + float(config["loading"]["gap_m"])
+    check_push_reach(config, estimate.velocity_m_s, estimate.end_time_s, room,
+                     "sheet.length_m + loading.gap_m, from the config")
+
+
+def check_push_reach(config: Mapping, velocity_m_s: float, end_time_s: float,
+                     clearance_m: float, where: str) -> None:
+    """Raise :class:`PreflightError` if the pushed edge, prescribed at ``velocity_m_s`` for
+    ``end_time_s``, would travel ``clearance_m`` (the room in front of it, m) or more: it
+    would be driven into the structure (the edge moves whatever the force, and the contact
+    does not act on prescribed nodes). ``where`` says how the clearance was found."""
+    lo = config["loading"]
+    travel = float(velocity_m_s) * float(end_time_s)
+    if travel < clearance_m:
+        return
+    if lo["end_time_s"] is not None:
+        key = (f"config key 'loading.end_time_s' = {lo['end_time_s']!r} at v = {velocity_m_s:g} m/s "
+               f"moves the pushed edge {travel:.4g} m")
+        allowed = f"allowed < {clearance_m / float(velocity_m_s):.4g} s"
+    else:
+        key = (f"config key 'loading.displacement_m' = {lo['displacement_m']!r} moves the pushed "
+               f"edge {travel:.4g} m")
+        allowed = f"allowed < {clearance_m:.4g} m"
+    raise PreflightError(f"run refused: {key}, but the structure is {clearance_m:.4g} m ahead of "
+                         f"it ({where}): the edge would be driven into the structure; {allowed}")
 
 
 def preflight(config: Mapping, velocity_m_s: float, sheet=None, **kw) -> Estimate:

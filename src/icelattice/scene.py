@@ -12,7 +12,7 @@ import numpy as np
 
 from .contact.structure import Structure, make_structure
 from .material import regular_stiffness
-from .sheet import ROLE_FACE, Sheet
+from .sheet import ROLE_FACE, ROLE_PUSHED, Sheet
 
 
 @dataclass
@@ -91,6 +91,25 @@ def structure_for_sheet(config: dict, sheet: Sheet) -> Structure:
                           face_points_m=face, side_length_m=float(sheet.length_m) + 10.0)
 
 
+def pushed_edge_clearance_m(sheet: Sheet, structure: Structure) -> float:
+    """How far (m) the pushed edge can move along +x before one of its nodes reaches the
+    structure: the least distance along +x from a pushed node to a face it runs into (a
+    face not parallel to the push whose span along y covers the node), at the structure's
+    initial position; inf if no pushed node runs into a face."""
+    pushed = sheet.positions_m[sheet.role == ROLE_PUSHED]
+    best = math.inf
+    for (p0, p1), n in zip(structure.segments_m, structure.normals):
+        dy = p1[1] - p0[1]
+        if abs(n[0]) < 1e-12 or dy == 0.0:  # parallel to the push (an indenter's sides)
+            continue
+        t = (pushed[:, 1] - p0[1]) / dy
+        hit = (t >= 0.0) & (t <= 1.0)
+        if hit.any():
+            x_face = p0[0] + t[hit] * (p1[0] - p0[0])
+            best = min(best, float(np.min(x_face - pushed[hit, 0])))
+    return best
+
+
 def end_time(config: dict, velocity_m_s: float) -> float:
     """Simulated time of a run, s: ``loading.end_time_s``, or ``loading.displacement_m / v``."""
     lo = config["loading"]
@@ -123,6 +142,11 @@ def build_scene(config: dict, sheet: Sheet, velocity_m_s: float) -> Scene:
         n_snapshots=so["n_snapshots"], psd_segment_s=config["study"]["psd_segment_s"],
         **_mount_fields(st),
     )
+    from .preflight import check_push_reach
+
+    check_push_reach(config, velocity_m_s, scene.end_time_s,
+                     pushed_edge_clearance_m(sheet, structure),
+                     "from the sheet's pushed nodes to the structure's faces")
     return capped_explicit_step(scene, so.get("explicit_dt_cap"))
 
 
