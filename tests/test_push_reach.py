@@ -9,10 +9,11 @@ residual stayed < 1e-3) and a peak force of 3.5 MN from the ice crushed to nothi
 
 Now a run whose edge travel (``loading.displacement_m``, or ``v x loading.end_time_s``) is
 not less than the edge's clearance to the structure is refused before anything runs, with
-one line naming the key and the allowed range: exactly by :func:`build_scene` (the
-sheet's pushed nodes against the structure's faces: every kind, orientation and face
-shape), and from the config alone by the pre-flight (``sheet.length_m + loading.gap_m``,
-the workflow refuses such a study when it is read).
+one line naming the keys and the allowed range: exactly by :func:`simulate` (the steps it
+would run; the sheet's pushed nodes against the structure's faces: every kind,
+orientation and face shape; scenes without structure contact, such as the bare-lattice
+tests', are not checked), and from the config alone by the pre-flight (``sheet.length_m +
+loading.gap_m``: ``icelattice run``/``run-batch`` and the workflow, when it is read).
 """
 from __future__ import annotations
 
@@ -24,8 +25,10 @@ import pytest
 from icelattice.config import ConfigError, resolve_config
 from icelattice.preflight import PreflightError, estimate_run, check, study_estimate
 from icelattice.sampling import sample_sheet
-from icelattice.scene import build_scene, pushed_edge_clearance_m, structure_for_sheet
+from icelattice.scene import (build_scene, pushed_edge_clearance_m, refuse_push_into_structure,
+                             structure_for_sheet)
 from icelattice.sheet import ROLE_PUSHED
+from icelattice.simulate import simulate
 
 
 def cfg_of(*ov):
@@ -33,21 +36,36 @@ def cfg_of(*ov):
 
 
 def test_a_push_longer_than_the_sheet_is_refused():
-    """Main: built and ran ``ok`` with the edge 0.5 m inside the wall."""
+    """Main: ran ``ok`` with pushed nodes 0.50 m inside the wall (every integrator)."""
     cfg = cfg_of("sheet.length_m=2", "sheet.width_m=2")
-    with pytest.raises(ConfigError, match=r"loading\.displacement_m' = 2\.5.*allowed < 2 m") as exc:
-        build_scene(cfg, sample_sheet(cfg, 1), 0.5)
+    sc = build_scene(cfg, sample_sheet(cfg, 1), 0.5)
+    with pytest.raises(ConfigError, match=r"pushed edge would move 2\.5 m .*allowed < 2 m of "
+                                          r"travel \(an end time < 4 s at v = 0\.5 m/s\)") as exc:
+        simulate(sc)
     assert "\n" not in str(exc.value)
+    # a run of fewer steps that stop short of the wall goes ahead (3,000 steps: 1.44 m)
+    assert simulate(sc, n_steps=3000).status == "ok"
 
 
 def test_an_end_time_driving_the_edge_into_the_structure_is_refused():
-    """4 m sheet, 0.5 m/s for 9 s: 4.5 m of travel; the message names end_time_s and its
-    limit at this velocity (4 m / 0.5 m/s = 8 s)."""
+    """4 m sheet, 0.5 m/s for 9 s: 4.5 m of travel against 4 m of room (allowed: an end time
+    below 8 s); at 0.4 m/s the same 9 s move the edge 3.6 m, short of the wall."""
     cfg = cfg_of("sheet.length_m=4", "sheet.width_m=3", "loading.end_time_s=9")
-    with pytest.raises(ConfigError, match=r"loading\.end_time_s' = 9.*allowed < 8 s"):
-        build_scene(cfg, sample_sheet(cfg, 1), 0.5)
-    # at 0.4 m/s the same 9 s move the edge 3.6 m: it stays 0.4 m short, the run is built
-    build_scene(cfg, sample_sheet(cfg, 1), 0.4)
+    with pytest.raises(ConfigError, match=r"move 4\.5 m .*allowed < 4 m of travel \(an end "
+                                          r"time < 8 s"):
+        simulate(build_scene(cfg, sample_sheet(cfg, 1), 0.5))
+    sc = build_scene(cfg, sample_sheet(cfg, 1), 0.4)
+    assert simulate(sc, n_steps=10).status == "ok"
+    refuse_push_into_structure(sc, int(math.ceil(sc.end_time_s / sc.dt_s - 1e-9)))  # no raise
+
+
+def test_scenes_without_structure_contact_are_not_checked():
+    """The bare-lattice scenes of the dynamics tests (contact off) keep running any length."""
+    cfg = cfg_of("sheet.length_m=2", "sheet.width_m=2")
+    sc = build_scene(cfg, sample_sheet(cfg, 1), 0.5)
+    sc.contact_enabled = False
+    sc.end_time_s = 0.01
+    refuse_push_into_structure(sc, 10**6)  # 480 m of travel, no structure: no raise
 
 
 @pytest.mark.parametrize("extra", [
@@ -89,13 +107,14 @@ def test_clearance_is_the_room_in_front_of_the_pushed_nodes(extra):
 
 
 def test_the_paper_scene_and_short_pushes_are_unchanged():
-    """The paper's 70 m sheet pushed 2.5 m (67.5 m of room left) is built as before, and a
-    push that stops 1 cm short of the wall too."""
-    cfg = resolve_config({})
-    sc = build_scene(cfg, sample_sheet(cfg, 1), 0.1)
-    assert sc.end_time_s == pytest.approx(25.0)
-    cfg = cfg_of("sheet.length_m=4", "sheet.width_m=3", "loading.displacement_m=3.99")
-    build_scene(cfg, sample_sheet(cfg, 1), 0.5)
+    """The paper's 70 m sheet pushed 2.5 m (67.5 m of room left) passes, and so does a push
+    that stops 1 cm short of the wall (plus the last step's v dt = 0.5 mm)."""
+    for ov, v in (((), 0.1), (("sheet.length_m=4", "sheet.width_m=3",
+                               "loading.displacement_m=3.99"), 0.5)):
+        cfg = cfg_of(*ov)
+        sc = build_scene(cfg, sample_sheet(cfg, 1), v)
+        refuse_push_into_structure(sc, int(math.ceil(sc.end_time_s / sc.dt_s - 1e-9)))
+        check(estimate_run(cfg, v), cfg)
 
 
 def test_the_preflight_refuses_it_from_the_config():
@@ -104,7 +123,8 @@ def test_the_preflight_refuses_it_from_the_config():
     cfg = cfg_of("sheet.length_m=2", "sheet.width_m=2", "loading.gap_m=0.2",
                  "loading.end_time_s=5", "study.velocities_m_s=[0.1, 0.5]")
     check(estimate_run(cfg, 0.1), cfg)  # 0.5 m of 2.2 m
-    with pytest.raises(PreflightError, match=r"loading\.end_time_s' = 5.*allowed < 4\.4 s"):
+    with pytest.raises(PreflightError, match=r"loading\.end_time_s' = 5 at v = 0\.5 m/s\).*"
+                                             r"allowed < 2\.2 m of travel \(an end time < 4\.4 s"):
         check(estimate_run(cfg, 0.5), cfg)  # 2.5 m of 2.2 m
     with pytest.raises(PreflightError, match="pushed edge"):
         study_estimate(cfg)

@@ -277,30 +277,28 @@ def check(estimate: Estimate, config: Mapping, *, available_bytes: int | None = 
     # from the config: the flat faces' room, sheet.length_m + gap (the exact room of a
     # sampled sheet and its structure: icelattice.scene.build_scene)
     room = float(config["sheet"]["length_m"]) + float(config["loading"]["gap_m"])
-    check_push_reach(config, estimate.velocity_m_s, estimate.end_time_s, room,
-                     "sheet.length_m + loading.gap_m, from the config")
-
-
-def check_push_reach(config: Mapping, velocity_m_s: float, end_time_s: float,
-                     clearance_m: float, where: str) -> None:
-    """Raise :class:`PreflightError` if the pushed edge, prescribed at ``velocity_m_s`` for
-    ``end_time_s``, would travel ``clearance_m`` (the room in front of it, m) or more: it
-    would be driven into the structure (the edge moves whatever the force, and the contact
-    does not act on prescribed nodes). ``where`` says how the clearance was found."""
     lo = config["loading"]
-    travel = float(velocity_m_s) * float(end_time_s)
-    if travel < clearance_m:
+    source = (f"config key 'loading.end_time_s' = {lo['end_time_s']!r} at v = "
+              f"{estimate.velocity_m_s:g} m/s" if lo["end_time_s"] is not None else
+              f"config key 'loading.displacement_m' = {lo['displacement_m']!r}")
+    check_push_reach(estimate.velocity_m_s * estimate.end_time_s, room, estimate.velocity_m_s,
+                     source, "sheet.length_m + loading.gap_m, from the config")
+
+
+def check_push_reach(travel_m: float, clearance_m: float, velocity_m_s: float, source: str,
+                     where: str) -> None:
+    """Raise :class:`PreflightError` if the pushed edge, prescribed at ``velocity_m_s`` (m/s),
+    would travel ``travel_m`` (m, from ``source``) while the structure is ``clearance_m``
+    (m, found as ``where`` says) ahead of it, or less: it would be driven into the structure
+    (the edge moves whatever the force; the contact does not act on prescribed nodes)."""
+    if travel_m < clearance_m:
         return
-    if lo["end_time_s"] is not None:
-        key = (f"config key 'loading.end_time_s' = {lo['end_time_s']!r} at v = {velocity_m_s:g} m/s "
-               f"moves the pushed edge {travel:.4g} m")
-        allowed = f"allowed < {clearance_m / float(velocity_m_s):.4g} s"
-    else:
-        key = (f"config key 'loading.displacement_m' = {lo['displacement_m']!r} moves the pushed "
-               f"edge {travel:.4g} m")
-        allowed = f"allowed < {clearance_m:.4g} m"
-    raise PreflightError(f"run refused: {key}, but the structure is {clearance_m:.4g} m ahead of "
-                         f"it ({where}): the edge would be driven into the structure; {allowed}")
+    v = float(velocity_m_s)
+    raise PreflightError(
+        f"run refused: the pushed edge would move {travel_m:.4g} m ({source}), but the structure "
+        f"is {clearance_m:.4g} m ahead of it ({where}), so the edge would be driven into it; "
+        f"allowed < {clearance_m:.4g} m of travel (an end time < {clearance_m / v:.4g} s at "
+        f"v = {v:g} m/s)")
 
 
 def preflight(config: Mapping, velocity_m_s: float, sheet=None, **kw) -> Estimate:

@@ -110,6 +110,23 @@ def pushed_edge_clearance_m(sheet: Sheet, structure: Structure) -> float:
     return best
 
 
+def refuse_push_into_structure(scene: Scene, n_steps: int) -> None:
+    """Raise :class:`~icelattice.preflight.PreflightError` (a ConfigError, one line) if
+    ``n_steps`` steps of ``scene`` would move its pushed edge :func:`pushed_edge_clearance_m`
+    or further: the edge is prescribed (it moves whatever the force) and the contact does
+    not act on it, so it would be driven into the structure. Scenes without structure
+    contact (``contact_enabled`` off) or without pushed nodes are not checked."""
+    if not scene.contact_enabled or not np.any(scene.sheet.role == ROLE_PUSHED):
+        return
+    from .preflight import check_push_reach
+
+    v = float(scene.velocity_m_s)
+    check_push_reach(v * n_steps * scene.dt_s, pushed_edge_clearance_m(scene.sheet, scene.structure),
+                     v, f"loading.displacement_m, or loading.end_time_s x v: {n_steps:,} steps of "
+                        f"{scene.dt_s:.4g} s at v = {v:g} m/s",
+                     "from the sheet's pushed nodes to the structure's faces")
+
+
 def end_time(config: dict, velocity_m_s: float) -> float:
     """Simulated time of a run, s: ``loading.end_time_s``, or ``loading.displacement_m / v``."""
     lo = config["loading"]
@@ -142,11 +159,6 @@ def build_scene(config: dict, sheet: Sheet, velocity_m_s: float) -> Scene:
         n_snapshots=so["n_snapshots"], psd_segment_s=config["study"]["psd_segment_s"],
         **_mount_fields(st),
     )
-    from .preflight import check_push_reach
-
-    check_push_reach(config, velocity_m_s, scene.end_time_s,
-                     pushed_edge_clearance_m(sheet, structure),
-                     "from the sheet's pushed nodes to the structure's faces")
     return capped_explicit_step(scene, so.get("explicit_dt_cap"))
 
 

@@ -40,7 +40,7 @@ from .integrators.explicit import Explicit
 from .integrators.hht import HHT, SolverDivergence
 from .model import ForceTerms, Model, State
 from .recording import HISTORY_COLUMNS, Recorder, thermo_line
-from .scene import Scene
+from .scene import Scene, refuse_push_into_structure
 from .spectra import dominant_frequency
 
 __all__ = ["HISTORY_COLUMNS", "Result", "SimulationDiverged", "initial_state",
@@ -141,12 +141,17 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     applies (every run without an ``observer``); False: the Python loop always (the
     reference); True: the compiled loop, or a ValueError where it does not apply.
 
+    A run whose pushed edge would reach the structure is refused before anything is set up
+    (:func:`icelattice.scene.refuse_push_into_structure`, a one-line ConfigError).
+
     The loop: the integrator's step, the structure contact, then the observers: the
     energy books (:class:`icelattice.books.EnergyBooks`, which also stop a diverging
     run) and the recorder (:class:`icelattice.recording.Recorder`: history rows,
     snapshots, the peak, the thermo log, the progress bar).
     """
     t_setup = time.perf_counter()
+    n_run = n_steps if n_steps is not None else int(math.ceil(scene.end_time_s / scene.dt_s - 1e-9))
+    refuse_push_into_structure(scene, n_run)  # the pushed edge must stop short of the structure
     model = Model(scene, implicit=scene.integrator != "explicit")
     integ = make_integrator(scene, model)
     s = initial_state(scene, model, x0, v0)
