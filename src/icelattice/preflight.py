@@ -12,8 +12,11 @@ So a 10 km x 10 km sheet or a velocity of 1e-9 m/s is judged in microseconds.
 line) a run that needs more than ``solver.max_steps`` time steps or more
 memory than the machine has available (:func:`available_memory_bytes`), and a run whose
 pushed edge would be driven into the structure (:func:`check_push_reach`: its travel, v x
-the end time, at least ``sheet.length_m + loading.gap_m``; :func:`icelattice.scene.build_scene`
-checks the exact room of the sampled sheet).
+the end time, at least ``sheet.length_m + loading.gap_m``; :func:`icelattice.simulate.simulate`
+checks the exact room of the sampled sheet, :func:`icelattice.scene.refuse_push_into_structure`),
+and a run whose push (``loading.displacement_m``) ends before the ice loads the structure
+(:func:`check_push_loads_structure`: at 5 m/s the default 2.5 m push ends at 0.5 s, before
+the compression wave has crossed the paper's 70 m sheet, 0.67 s).
 
 The model (calibration in the constants below, each with its source):
 
@@ -275,7 +278,7 @@ def check(estimate: Estimate, config: Mapping, *, available_bytes: int | None = 
             f"run refused: it needs ~{format_bytes(estimate.memory_bytes)} of memory (most for "
             f"{big}), more than {memory_fraction:.0%} of the {format_bytes(avail)} available")
     # from the config: the flat faces' room, sheet.length_m + gap (the exact room of a
-    # sampled sheet and its structure: icelattice.scene.build_scene)
+    # sampled sheet and its structure: icelattice.scene.refuse_push_into_structure)
     room = float(config["sheet"]["length_m"]) + float(config["loading"]["gap_m"])
     lo = config["loading"]
     source = (f"config key 'loading.end_time_s' = {lo['end_time_s']!r} at v = "
@@ -283,6 +286,55 @@ def check(estimate: Estimate, config: Mapping, *, available_bytes: int | None = 
               f"config key 'loading.displacement_m' = {lo['displacement_m']!r}")
     check_push_reach(estimate.velocity_m_s * estimate.end_time_s, room, estimate.velocity_m_s,
                      source, "sheet.length_m + loading.gap_m, from the config")
+    if lo["end_time_s"] is None:  # an end time the user set is theirs to choose
+        check_push_loads_structure(estimate, config)
+
+
+def structure_loaded_after_s(config: Mapping, velocity_m_s: float) -> float | None:
+    """When the ice first pushes on the structure, s, estimated from the config (None if the
+    estimate does not apply: an inclined wall crossing the sheet's width).
+
+    ``loading.initial_motion: sheet``: the whole sheet drifts at v, contact at ``gap / v``.
+    ``edge``: the sheet is at rest and the pushed edge starts moving; the structure feels the
+    push when the compression wave has crossed the sheet, ``L / c`` with the lattice's P-wave
+    speed ``c = sqrt(C11 / rho)`` (``C11 = 3 sqrt(3) k / (4 t)``; tests/test_dynamics.py
+    measures the front within 1 %), and the face then closes the gap at about v: ``L / c +
+    gap / v``. L is ``sheet.length_m``, for an inclined wall less its rise across the
+    width, ``width tan|angle|`` (the nearest corner of the face)."""
+    lo, sh, st, mat = config["loading"], config["sheet"], config["structure"], config["material"]
+    v = float(velocity_m_s)
+    gap = float(lo["gap_m"])
+    if lo["initial_motion"] == "sheet":
+        return gap / v
+    length = float(sh["length_m"])
+    if st["kind"] == "inclined":
+        length -= float(sh["width_m"]) * math.tan(math.radians(abs(float(st["angle_deg"]))))
+        if length <= 0.0:
+            return None
+    from .material import regular_stiffness
+
+    t = float(sh["thickness_m"])
+    k = regular_stiffness(float(mat["youngs_modulus_Pa"]), mat["calibration"], t)
+    c = math.sqrt(3.0 * math.sqrt(3.0) * k / (4.0 * t) / float(mat["density_kg_m3"]))
+    return length / c + gap / v
+
+
+def check_push_loads_structure(estimate: Estimate, config: Mapping) -> None:
+    """Raise :class:`PreflightError` if a run whose end is set by ``loading.displacement_m``
+    ends before the ice loads the structure (:func:`structure_loaded_after_s`): its peak
+    force would be about 0 (the lattice's dispersive precursor of the wave, under 10 % of the
+    front's force before L / c) and enter a study's statistics as a result. (A run with
+    ``loading.end_time_s`` set ends when the user chose.)"""
+    t_load = structure_loaded_after_s(config, estimate.velocity_m_s)
+    if t_load is None or estimate.end_time_s > t_load:
+        return
+    v = estimate.velocity_m_s
+    raise PreflightError(
+        f"run refused: it ends at t = {estimate.end_time_s:.4g} s (config key "
+        f"'loading.displacement_m' = {config['loading']['displacement_m']!r} at v = {v:g} m/s), "
+        f"before the ice loads the structure (about t = {t_load:.4g} s), so its peak force would "
+        f"be about 0; allowed: loading.displacement_m > {v * t_load:.4g} m at this velocity (or set "
+        f"loading.end_time_s)")
 
 
 def check_push_reach(travel_m: float, clearance_m: float, velocity_m_s: float, source: str,

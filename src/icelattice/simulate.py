@@ -150,8 +150,10 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     snapshots, the peak, the thermo log, the progress bar).
     """
     t_setup = time.perf_counter()
-    n_run = n_steps if n_steps is not None else int(math.ceil(scene.end_time_s / scene.dt_s - 1e-9))
-    refuse_push_into_structure(scene, n_run)  # the pushed edge must stop short of the structure
+    dt = scene.dt_s
+    if n_steps is None:
+        n_steps = int(math.ceil(scene.end_time_s / dt - 1e-9))
+    refuse_push_into_structure(scene, n_steps)  # the pushed edge must stop short of the structure
     model = Model(scene, implicit=scene.integrator != "explicit")
     integ = make_integrator(scene, model)
     s = initial_state(scene, model, x0, v0)
@@ -159,9 +161,6 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     if mnt is not None and mount0 is not None:
         mnt.q[0], mnt.q[1] = float(mount0[0]), float(mount0[1])
         mnt.place(model.segments)
-    dt = scene.dt_s
-    if n_steps is None:
-        n_steps = int(math.ceil(scene.end_time_s / dt - 1e-9))
     terms = ForceTerms()
     terms = integ.forces(s.x, s.v, s.f, step=0, t=0.0, terms=terms)
     model.refresh_candidates(s.x, force=True)
