@@ -43,6 +43,14 @@ class SolverDivergence(RuntimeError):
     """The linear or Newton solve failed to converge."""
 
 
+def cg_failure(max_iter: int, rel_res: float, tol: float) -> str:
+    """Why a step's CG stopped, naming the keys that bound it (``solver.cg_max_iter``,
+    ``solver.cg_tol``): the wording of the Python loop's SolverDivergence and of the compiled
+    loop's failure reason."""
+    return (f"CG did not converge in {max_iter} iterations (solver.cg_max_iter; relative "
+            f"residual {rel_res:.2e}, solver.cg_tol {tol:g})")
+
+
 class HHT:
     """HHT-alpha stepper over a :class:`~icelattice.model.Model`: it calls the model's
     force field (``ff``, :class:`~icelattice.forcefield.ForceField`) and constraint set
@@ -192,8 +200,7 @@ class HHT:
                                       self.dinv, ms.body_idx, ms.body_c, nb, self.s_ss, b_s,
                                       self.xs)
         if it < 0:
-            raise SolverDivergence(f"CG did not converge in {self.cg_max_iter} iterations "
-                                   f"(relative residual {res:.2e})")
+            raise SolverDivergence(cg_failure(self.cg_max_iter, res, self.cg_tol))
         self.cg_iterations += it
         a_new = float(self.xs[0])
         newmark_correct(self.xt, self.vt, s.a, dt, self.beta, self.gamma, s.x, s.v)
@@ -225,8 +232,7 @@ class HHT:
                           self.cg_tol, self.cg_max_iter, self.r, self.z, self.p, self.q,
                           self.dinv)
         if it < 0:
-            raise SolverDivergence(f"CG did not converge in {self.cg_max_iter} iterations "
-                                   f"(relative residual {res:.2e})")
+            raise SolverDivergence(cg_failure(self.cg_max_iter, res, self.cg_tol))
         self.cg_iterations += it
         return it
 

@@ -82,6 +82,7 @@ from ..contact import structure as cs
 from ..forces import (bond_start_local, element_forces_assemble, predicted_forces_local,
                       reassemble_local)
 from ..linsolve import pair_order, pcg, pcg_pairs, project_row
+from .hht import cg_failure
 from .kernels import add_friction_and_applied, hht_rhs, max_displacement2, step_books
 from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC,
                          F_P_DAMP, F_STRAIN, F_T, F_U_REF, F_WORK, I_CG_ITERS, I_L_ACTIVE,
@@ -586,6 +587,5 @@ class HhtLoop(CompiledLoop):
             return (f"the implicit solve failed: Newton did not converge in "
                     f"{self.integ.newton_max_iter} iterations (residual "
                     f"{float(self.npar[NP_RES]):.3e} N, scale {float(self.npar[NP_SCALE]):.3e} N)")
-        return (f"the implicit solve failed: CG did not converge in "
-                f"{self.integ.cg_max_iter} iterations (relative residual "
-                f"{self.value('cg_res'):.2e})")
+        return "the implicit solve failed: " + cg_failure(
+            self.integ.cg_max_iter, self.value("cg_res"), self.integ.cg_tol)
