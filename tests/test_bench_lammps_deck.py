@@ -3,25 +3,18 @@ LAMMPS: the data file holds the sheet (atoms, masses, bonds, rest lengths) and t
 coefficients and contact parameters are the mapping its docstring derives."""
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _benchmarks import BENCH, import_benchmark
 
 from icelattice import config, sampling, scene
 from icelattice.sheet import ROLE_FACE, ROLE_PUSHED
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
-
 
 @pytest.fixture(scope="module")
 def ld():
-    sys.path.insert(0, str(BENCH))
-    try:
-        import _lammps_deck
-    finally:
-        sys.path.remove(str(BENCH))
-    return _lammps_deck
+    return import_benchmark("_lammps_deck")
 
 
 @pytest.fixture(scope="module")

@@ -6,26 +6,22 @@ reciprocal-square-root loop to the round-off of two Newton steps from a 2^-14 es
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _benchmarks import import_benchmark
 
 from icelattice import assembly, config, forces, sampling
-
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
 @pytest.fixture(scope="module")
 def ld():
-    sys.path.insert(0, str(BENCH))
-    try:
-        import _loop_designs
-        from bench_kernels import plain_forces
-    finally:
-        sys.path.remove(str(BENCH))
-    _loop_designs.plain_forces = plain_forces
-    return _loop_designs
+    return import_benchmark("_loop_designs")
+
+
+@pytest.fixture(scope="module")
+def plain_forces():
+    return import_benchmark("bench_kernels").plain_forces
 
 
 @pytest.fixture(scope="module")
@@ -45,9 +41,9 @@ def _forces(fn, sh, x, v, alive, *extra):
     return f
 
 
-def test_blocked_and_flat_force_loops_are_the_plain_loop_bit_for_bit(ld, state):
+def test_blocked_and_flat_force_loops_are_the_plain_loop_bit_for_bit(ld, plain_forces, state):
     sh, x, v, alive = state
-    ref = _forces(ld.plain_forces, sh, x, v, alive)
+    ref = _forces(plain_forces, sh, x, v, alive)
     eptr = np.zeros(sh.n_nodes + 1, np.int64)
     np.add.at(eptr, sh.elements[:, 0].astype(np.int64) + 1, 1)
     assert np.array_equal(_forces(ld.forces_blocked, sh, x, v, alive, np.cumsum(eptr)), ref)
@@ -55,11 +51,11 @@ def test_blocked_and_flat_force_loops_are_the_plain_loop_bit_for_bit(ld, state):
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/cpuinfo")
-def test_rsqrt14_loop_matches_to_newton_round_off(ld, state):
+def test_rsqrt14_loop_matches_to_newton_round_off(ld, plain_forces, state):
     if not ld.HAS_AVX512:
         pytest.skip("no AVX-512 on this CPU")
     sh, x, v, alive = state
-    ref = _forces(ld.plain_forces, sh, x, v, alive)
+    ref = _forces(plain_forces, sh, x, v, alive)
     got = _forces(ld.forces_rsqrt14, sh, x, v, alive)
     # 1/l after two Newton steps: ~2^-52 relative, so l - l0 (strain ~1e-3) carries
     # ~1e-16 / 1e-3 relative: 1e-11 of the largest force bounds it with room
