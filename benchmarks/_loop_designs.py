@@ -21,6 +21,12 @@ kernel is checked in ``tests/test_loop_designs.py``.
   through a node -> element list, no scatter) instead of element by element.
 - :func:`matvec_live`, :func:`element_forces_live`: the product and ``forces.element_forces``
   over a list of the intact elements (no per-element ``alive`` test).
+- :func:`element_pass_simd` (stop 23): ``forces.element_forces`` in two phases, the first
+  (every element's force, the failure rule, the energies) branch-free and vectorised by
+  LLVM with gathers (``noalias`` and numpy's error model, :data:`SIMD`), the second the
+  forces onto the nodes: by elements (:func:`scatter_element_forces`) or by nodes
+  (:func:`gather_node_forces`, :func:`gather_node_forces_simd` over
+  :func:`node_incidence`'s slots).
 """
 from __future__ import annotations
 
@@ -255,3 +261,172 @@ def element_forces_live(x, v, elements, live, n_live, k, c, l0, dl_lim, alive, f
         f[j, 0] -= fx
         f[j, 1] -= fy
     return 0.5 * se, dp, fe, nb
+
+
+# -- (d) SIMD: the element pass in two phases, the first one vectorised ------------------
+
+def _register_noalias_option() -> bool:
+    """Let ``@njit`` take ``noalias=True``: numba has the compiler flag (its parfors set it,
+    and it marks every pointer argument ``noalias`` for LLVM) but no jit option for it. A
+    loop that gathers (``x[elements[e, 0]]``) and stores (``out[e]``) is vectorised by LLVM
+    only when it knows the two cannot overlap, which it cannot check at run time. A
+    benchmark experiment: numba's internals, not its API; False where they differ."""
+    try:
+        from numba.core import cpu
+        from numba.core.options import _mapping
+    except ImportError:
+        return False
+    cpu.CPUTargetOptions.noalias = _mapping("noalias")
+    return True
+
+
+#: ``@njit(noalias=True)`` is available (:func:`_register_noalias_option`)
+HAS_NOALIAS = _register_noalias_option()
+#: the jit options of a vectorisable gather loop: no aliasing between the arguments (every
+#: caller passes distinct arrays), numpy's error model (a division without the zero check,
+#: whose early exit stops the vectoriser)
+SIMD = dict(fastmath=FASTMATH, boundscheck=False, error_model="numpy",
+            **({"noalias": True} if HAS_NOALIAS else {}))
+
+#: the slots of a node in :func:`node_incidence` (a triangular lattice node has <= 6 elements)
+NODE_SLOTS = 8
+
+
+@njit(**SIMD)
+def element_pass_simd(x, v, first, second, k, c, l0, dl_lim, alive, fe_x, fe_y):
+    """Phase 1 of ``forces.element_forces`` without the scatter, branch-free so that LLVM
+    vectorises it (gathers of the nodes' x, v; ``first``, ``second`` (E,) int32 the columns
+    of ``elements``, contiguous: strided index loads cost the vector loop 1.7x): each
+    element's force on its first node
+    ``s u`` into ``fe_x[e], fe_y[e]`` ((E + 1,), N; the last entry is the padding's 0, not
+    written), the failure rule applied (``alive`` updated; the broken and the already
+    broken carry 0). Returns (strain J, damping W, fracture J, breaks) as element_forces
+    (the sums reassociated). ``max(l, 1e-300)``: a dead element's coincident nodes give a
+    zero direction, not 0 * inf = NaN, in the masked products; a live one breaks first."""
+    se = 0.0
+    dp = 0.0
+    fe = 0.0
+    nb = 0.0
+    for e in range(first.shape[0]):
+        i = first[e]
+        j = second[e]
+        dx = x[j, 0] - x[i, 0]
+        dy = x[j, 1] - x[i, 1]
+        l = np.sqrt(dx * dx + dy * dy)
+        inv = 1.0 / max(l, 1e-300)
+        ux = dx * inv
+        uy = dy * inv
+        dvn = (v[j, 0] - v[i, 0]) * ux + (v[j, 1] - v[i, 1]) * uy
+        dl = l - l0[e]
+        was = np.float64(alive[e])
+        brk = was if abs(dl) > dl_lim[e] else 0.0
+        keep = was - brk
+        kd = k[e] * dl
+        cd = c[e] * dvn
+        s = (kd + cd) * keep
+        fe_x[e] = s * ux
+        fe_y[e] = s * uy
+        se += kd * dl * keep
+        dp += cd * dvn * keep
+        fe += 0.5 * kd * dl * brk
+        nb += brk
+        alive[e] = np.uint8(keep)
+    return 0.5 * se, dp, fe, nb
+
+
+@njit(fastmath=FASTMATH, boundscheck=False)
+def scatter_element_forces(elements, alive, fe_x, fe_y, f):
+    """Phase 2 by elements: f = the scatter of :func:`element_pass_simd`'s forces, in
+    element order (element_forces' order)."""
+    f[:, :] = 0.0
+    for e in range(elements.shape[0]):
+        if alive[e] == 0:
+            continue
+        i = np.uint64(elements[e, 0])
+        j = np.uint64(elements[e, 1])
+        fx = fe_x[e]
+        fy = fe_y[e]
+        f[i, 0] += fx
+        f[i, 1] += fy
+        f[j, 0] -= fx
+        f[j, 1] -= fy
+
+
+def node_incidence(n_nodes: int, elements: np.ndarray):
+    """(inc (N * NODE_SLOTS,) int32, sign (N * NODE_SLOTS,) float64): node i's elements in
+    slots ``i * NODE_SLOTS + s``, ascending, +1 where i is the first node, -1 the second; the
+    free slots point at element E (the padding entry) with sign 0."""
+    e_count = elements.shape[0]
+    inc = np.full(n_nodes * NODE_SLOTS, e_count, np.int32)
+    sign = np.zeros(n_nodes * NODE_SLOTS)
+    used = np.zeros(n_nodes, np.int64)
+    for e, (i, j) in enumerate(elements):
+        for node, sg in ((i, 1.0), (j, -1.0)):
+            if used[node] == NODE_SLOTS:
+                raise ValueError(f"node {node} has more than {NODE_SLOTS} elements")
+            inc[node * NODE_SLOTS + used[node]] = e
+            sign[node * NODE_SLOTS + used[node]] = sg
+            used[node] += 1
+    return inc, sign
+
+
+def _gather_node_forces(inc, sign, fe_x, fe_y, ff):
+    """Phase 2 by nodes: each node sums its slots' signed element forces (no scatter) into
+    ``ff``, the flat (2N,) view of f (a run-time row stride stops the vectoriser)."""
+    for i in range(ff.shape[0] // 2):
+        sx = 0.0
+        sy = 0.0
+        for s in range(NODE_SLOTS):
+            q = inc[i * NODE_SLOTS + s]
+            w = sign[i * NODE_SLOTS + s]
+            sx += w * fe_x[q]
+            sy += w * fe_y[q]
+        ff[2 * i] = sx
+        ff[2 * i + 1] = sy
+
+
+#: :func:`_gather_node_forces` as LLVM compiles it without and with the aliasing guarantee
+#: (scalar; vectorised with gathers)
+gather_node_forces = njit(fastmath=FASTMATH, boundscheck=False)(_gather_node_forces)
+gather_node_forces_simd = njit(**SIMD)(_gather_node_forces)
+
+
+def vector_gathers(fn) -> int:
+    """The number of vector gather instructions in ``fn``'s compiled code (its first
+    signature; a ValueError before its first call): > 0 when LLVM vectorised its gather
+    loop."""
+    if not fn.signatures:
+        raise ValueError(f"{fn.__name__} is not compiled yet: call it once")
+    return sum(asm.count("vgather") for asm in fn.inspect_asm().values())
+
+
+def two_phase_element_forces(elements: np.ndarray, n_nodes: int):
+    """A stand-in for ``forces.element_forces`` (its signature) over this sheet's elements:
+    :func:`element_pass_simd`, then :func:`gather_node_forces`, then the break flags. For
+    compiling into a copy of the explicit loop (``bench_loop_designs --in-loop``): the
+    index columns and node slots are frozen into the compiled code as constants, and the
+    element forces and the intact flags before the pass are allocated per call (~1 us, a
+    cost production code would not pay)."""
+    first = np.ascontiguousarray(elements[:, 0])
+    second = np.ascontiguousarray(elements[:, 1])
+    inc, sign = node_incidence(n_nodes, elements)
+    n_el = elements.shape[0]
+
+    @njit
+    def element_forces(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags):
+        fe_x = np.empty(n_el + 1)
+        fe_y = np.empty(n_el + 1)
+        fe_x[n_el] = 0.0
+        fe_y[n_el] = 0.0
+        was = alive.copy()
+        se, dp, fe, nb = element_pass_simd(x, v, first, second, k, c, l0, dl_lim, alive,
+                                           fe_x, fe_y)
+        gather_node_forces(inc, sign, fe_x, fe_y, f.reshape(2 * f.shape[0]))
+        n_breaks = int(nb)
+        if n_breaks:
+            for e in range(n_el):
+                if was[e] != 0 and alive[e] == 0:
+                    break_flags[e] = 1
+        return se, dp, fe, n_breaks
+
+    return element_forces

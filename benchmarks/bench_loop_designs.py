@@ -15,9 +15,20 @@ designs are in :mod:`_loop_designs` (what each computes is checked by
     stores, the direction and length stores): what each costs inside the fused pass;
 (c) CG's product (``assembly.matvec``) row by row, and the product and
     ``forces.element_forces`` over a list of the intact elements, at 0 % and 30 % (random
-    and clustered) broken.
+    and clustered) broken;
+(d) ``forces.element_forces`` in two phases with its element phase vectorised by LLVM
+    (``_loop_designs.element_pass_simd``: gathers, ``noalias``), the nodes' forces then by a
+    scatter or by a gather over each node's element slots (scalar, or vectorised too); the
+    number of vector gathers in each compiled kernel is printed (0: not vectorised). Each
+    two-phase case is two calls from Python, the production kernel one (~0.3 us a call);
+(e) with ``--in-loop``: the whole explicit loop (a copy of
+    ``explicit_loop.run_steps`` compiled with ``_loop_designs.two_phase_element_forces`` for
+    its element pass) against the production loop on the paper's run at ``--velocity``
+    (0.1 m/s: the title run of issue 9, 26,065 steps), thread CPU per step, interleaved,
+    min of ``--loop-repeats``; the summaries of both (the forces differ at round-off, so
+    the breaks may).
 
-Run:  python benchmarks/bench_loop_designs.py [--repeats 5] [--calls 200]
+Run:  python benchmarks/bench_loop_designs.py [--repeats 5] [--calls 200] [--in-loop]
 """
 from __future__ import annotations
 
@@ -82,6 +93,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--calls", type=int, default=200)
+    ap.add_argument("--in-loop", action="store_true",
+                    help="(e): the explicit loop with the two-phase element pass")
+    ap.add_argument("--velocity", type=float, default=0.1, help="(e): ice velocity, m/s")
+    ap.add_argument("--loop-repeats", type=int, default=3, help="(e): interleaved runs")
     args = ap.parse_args(argv)
     bu.header("bench_loop_designs: alternative element-loop designs (single core)")
     cfg, sheet = bu.paper_sheet()
@@ -176,6 +191,96 @@ def main(argv=None):
     print("\n(c) CG's product and the force pass: by rows, over the intact elements")
     print(bu.table(rows, ["broken", "matvec us", "by rows x", "intact list x",
                           "element_forces us", "intact list x"]))
+    simd_designs(x, v, sheet, plain_args, args)
+    if args.in_loop:
+        in_loop(cfg, sheet, args)
+
+
+def in_loop(cfg, sheet, args):
+    """(e): the explicit loop with the two-phase element pass against production."""
+    from icelattice.integrators import explicit_loop as el
+    src = inspect.getsource(el.run_steps.py_func).split("\n", 1)[1]
+    ns = dict(vars(el))
+    ns["element_forces"] = ld.two_phase_element_forces(sheet.elements, sheet.n_nodes)
+    exec(src, ns)
+    variant = njit(ns["run_steps"])
+    production = el.run_steps
+    sc = bu.scene_for(cfg, sheet, args.velocity, integrator="explicit", contact=True)
+    summaries = {}
+
+    def task(name, steps):
+        def run():
+            el.run_steps = steps
+            try:
+                r, cpu = bu.run_simulation(sc, compiled=True)
+            finally:
+                el.run_steps = production
+            summaries[name] = r.summary
+            return cpu / r.summary["n_steps"]
+        return run
+
+    res = bu.interleave({"production loop": task("production loop", production),
+                         "two-phase element pass": task("two-phase element pass", variant)},
+                        args.loop_repeats)
+    base = min(res["production loop"])
+    print(f"\n(e) the explicit loop with the two-phase element pass, the paper's run at "
+          f"{args.velocity} m/s (min of {args.loop_repeats} interleaved runs, thread CPU)")
+    rows = []
+    for name, s in summaries.items():
+        us = min(res[name])
+        rows.append([name, f"{1e6 * us:.1f}", f"{us / base:.3f}",
+                     f"{s['peak_force_N'] / 1e6:.4f}", f"{s['time_of_peak_s']:.3f}",
+                     s["n_broken"], f"{s['energy_residual_rel']:.2e}", s["status"]])
+    print(bu.table(rows, ["loop", "us/step", "x production", "peak MN", "at s", "broken",
+                          "residual", "status"]))
+
+
+def simd_designs(x, v, sheet, plain_args, args):
+    """(d): the element pass in two phases, the first vectorised."""
+    n, e = sheet.n_nodes, sheet.n_elements
+    el, k, c, l0 = sheet.elements, sheet.k_N_m, sheet.c_N_s_m, sheet.l0_m
+    big = sheet.dl_lim_m * 1e6  # nothing breaks while timing
+    fe_x, fe_y = np.zeros(e + 1), np.zeros(e + 1)
+    alive = np.ones(e, np.uint8)
+    f = np.zeros((n, 2))
+    ff = f.reshape(2 * n)
+    inc, sign = ld.node_incidence(n, el)
+    p1 = (x, v, np.ascontiguousarray(el[:, 0]), np.ascontiguousarray(el[:, 1]), k, c, l0,
+          big, alive, fe_x, fe_y)
+
+    def two(phase2, p2):
+        def run():
+            ld.element_pass_simd(*p1)
+            phase2(*p2)
+        return run, ()
+
+    cases = {"element_forces (production)": (forces.element_forces,
+                                             (x, v, el, k, c, l0, big, alive.copy(),
+                                              np.zeros((n, 2)), np.zeros(e, np.uint8))),
+             "phase 1 alone (vectorised)": (ld.element_pass_simd, p1),
+             "phase 1 + scatter by elements": two(ld.scatter_element_forces,
+                                                  (el, alive, fe_x, fe_y, f)),
+             "phase 1 + gather by nodes": two(ld.gather_node_forces, (inc, sign, fe_x, fe_y, ff)),
+             "phase 1 + gather by nodes (vectorised)": two(ld.gather_node_forces_simd,
+                                                           (inc, sign, fe_x, fe_y, ff)),
+             "plain force loop": (plain_forces, plain_args)}
+    for fn, a in ((ld.element_pass_simd, p1), (ld.scatter_element_forces, (el, alive, fe_x, fe_y, f)),
+                  (ld.gather_node_forces, (inc, sign, fe_x, fe_y, ff)),
+                  (ld.gather_node_forces_simd, (inc, sign, fe_x, fe_y, ff))):
+        fn(*a)  # compile before the gathers are counted
+    gathers = {"phase 1 alone (vectorised)": ld.vector_gathers(ld.element_pass_simd),
+               "phase 1 + scatter by elements": ld.vector_gathers(ld.scatter_element_forces),
+               "phase 1 + gather by nodes": ld.vector_gathers(ld.gather_node_forces),
+               "phase 1 + gather by nodes (vectorised)":
+                   ld.vector_gathers(ld.gather_node_forces_simd)}
+    t = timed(cases, args.repeats, args.calls)
+    base = t["element_forces (production)"]
+    print(f"\n(d) the element pass in two phases, phase 1 vectorised (noalias option "
+          f"{'on' if ld.HAS_NOALIAS else 'UNAVAILABLE: nothing vectorised'}); gathers: "
+          "vector gather instructions in phase 2's kernel (phase 1's in its own row)")
+    print(bu.table([[name, f"{us:.2f}", f"{us / base:.3f}", gathers.get(name, "")]
+                    for name, us in t.items()],
+                   ["design", "us/call", "x element_forces", "gathers"]))
 
 
 if __name__ == "__main__":

@@ -2,13 +2,16 @@
 kernels they would replace compute (so the benchmark's ratios compare like with like): the
 blocked and flat force loops, the product and the force pass over the intact elements bit
 for bit; the row-wise product to the round-off of its other summation order; the AVX-512
-reciprocal-square-root loop to the round-off of two Newton steps from a 2^-14 estimate."""
+reciprocal-square-root loop to the round-off of two Newton steps from a 2^-14 estimate; the
+two-phase element pass (its first phase vectorised) to the round-off of other fused
+multiply-adds."""
 from __future__ import annotations
 
 import sys
 
 import numpy as np
 import pytest
+from numba import njit
 from _benchmarks import import_benchmark
 
 from icelattice import assembly, config, forces, sampling
@@ -86,3 +89,59 @@ def test_products_and_force_pass_over_the_intact_elements(ld, state):
     assert r1[3] > 0
     assert r1 == r2 and np.array_equal(f1, f2) and np.array_equal(a1, a2)
     assert np.array_equal(b1, b2)
+
+
+def test_two_phase_element_pass_is_element_forces_to_round_off(ld, state):
+    """The vectorised two-phase pass (stop 23's design (d)) against forces.element_forces on
+    a state where some elements break in the call: the same failure rule (intact and break
+    flags bit for bit, the number of breaks), forces and energies to round-off. Both phases
+    to the nodes (scatter by elements, gather by nodes, scalar and vectorised) add each
+    node's element forces in ascending element order, so they agree bit for bit."""
+    sh, x, v, alive = state
+    n, e = sh.n_nodes, sh.n_elements
+    dl = sh.dl_lim_m * 0.3
+    a1, f1, b1 = alive.copy(), np.zeros((n, 2)), np.zeros(e, np.uint8)
+    r1 = forces.element_forces(x, v, sh.elements, sh.k_N_m, sh.c_N_s_m, sh.l0_m, dl, a1, f1, b1)
+    assert r1[3] > 0
+    stand_in = ld.two_phase_element_forces(sh.elements, n)
+    a2, f2, b2 = alive.copy(), np.zeros((n, 2)), np.zeros(e, np.uint8)
+    r2 = stand_in(x, v, sh.elements, sh.k_N_m, sh.c_N_s_m, sh.l0_m, dl, a2, f2, b2)
+    assert np.array_equal(a1, a2) and np.array_equal(b1, b2) and r1[3] == r2[3]
+    # the vector code may fuse other multiply-adds than the scalar one (fastmath
+    # 'contract'): a few ulp of a term, summed over a node's <= 6 elements
+    scale = np.max(np.abs(f1))
+    assert np.max(np.abs(f2 - f1)) <= 1e-14 * scale
+    # the energies: reassociated sums of ~1e4 positive terms (strain), signed (fracture)
+    np.testing.assert_allclose(r2[:3], r1[:3], rtol=1e-12)
+    # the other phases 2 over the same element forces
+    first = np.ascontiguousarray(sh.elements[:, 0])
+    second = np.ascontiguousarray(sh.elements[:, 1])
+    fe_x, fe_y = np.zeros(e + 1), np.zeros(e + 1)
+    a3 = alive.copy()
+    ld.element_pass_simd(x, v, first, second, sh.k_N_m, sh.c_N_s_m, sh.l0_m, dl, a3, fe_x,
+                         fe_y)
+    f3, f4 = np.zeros((n, 2)), np.zeros((n, 2))
+    ld.scatter_element_forces(sh.elements, a3, fe_x, fe_y, f3)
+    inc, sign = ld.node_incidence(n, sh.elements)
+    ld.gather_node_forces_simd(inc, sign, fe_x, fe_y, f4.reshape(2 * n))
+    assert np.array_equal(f3, f2) and np.array_equal(f4, f2)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/cpuinfo")
+def test_two_phase_pass_is_vectorised_where_the_noalias_option_exists(ld, state):
+    """What design (d) times is a vectorised loop: with the noalias option, LLVM emits
+    vector gathers for phase 1 (on a CPU with AVX2's gathers)."""
+    if not ld.HAS_NOALIAS:
+        pytest.skip("this numba has no noalias flag to register")
+    with open("/proc/cpuinfo") as fh:
+        if not any(line.startswith("flags") and " avx2" in line for line in fh):
+            pytest.skip("no AVX2 gathers on this CPU")
+    sh, x, v, alive = state
+    e = sh.n_elements
+    fe_x, fe_y = np.zeros(e + 1), np.zeros(e + 1)
+    ld.element_pass_simd(x, v, np.ascontiguousarray(sh.elements[:, 0]),
+                         np.ascontiguousarray(sh.elements[:, 1]), sh.k_N_m, sh.c_N_s_m,
+                         sh.l0_m, sh.dl_lim_m, alive.copy(), fe_x, fe_y)
+    assert ld.vector_gathers(ld.element_pass_simd) > 0
+    with pytest.raises(ValueError, match="not compiled"):
+        ld.vector_gathers(njit(lambda a: a))
