@@ -61,7 +61,7 @@ solver:
   alpha: 0.1                     # HHT alpha in [0, 1/3]
   dt_factor: 0.1                 # dt = dt_factor x T_crit, T_crit = h sqrt(rho/E)
   record_every: 10               # history row every this many steps
-  cg_tol: 1.0e-8
+  cg_tol: 1.0e-6
   cg_max_iter: 500
   newton_tol: 1.0e-8
   newton_max_iter: 20

@@ -50,7 +50,7 @@ tradeoff:
       spacing_m: [1.0]
       integrator: ["hht", "hht-newton"]
       dt_factor: [0.1]
-      cg_tol: [1.0e-4, 1.0e-6, 1.0e-10]
+      cg_tol: [1.0e-4, 1.0e-8, 1.0e-10]
     newton_tolerance:            # hht-newton's residual tolerance; base: solver.newton_tol
       spacing_m: [1.0]
       integrator: ["hht-newton"]

@@ -32,7 +32,7 @@ from icelattice.sampling import sample_sheet
 from icelattice.scene import build_scene
 from icelattice.simulate import simulate
 
-TOL = 1e-8  # the default solver.cg_tol
+TOL = 1e-8  # solver.cg_tol's default until stop 23 (now 1e-6): the tighter solve
 MIN_PAIRS = 20
 
 

@@ -161,8 +161,14 @@ class Watch:
             self.worst_gap = max(self.worst_gap, float(np.abs(g).max()))
 
 
+#: the CG tolerance the HHT comparisons below derive their round-off bounds from (tighter than
+#: the default 1e-6, whose error, below the time step's, is not below these bounds)
+CG_TOL = 1e-8
+
+
 def striking_scene(integrator, M, K, v, end_time):
-    cfg = config(integrator, mount=(M, K, 0.0), gap=0.05, motion="sheet", end_time=end_time)
+    cfg = config(integrator, mount=(M, K, 0.0), gap=0.05, motion="sheet", end_time=end_time,
+                 extra={"solver.cg_tol": CG_TOL})
     sc = scene(cfg, v)
     role = sc.sheet.role.copy()
     role[role == ROLE_PUSHED] = ROLE_FREE  # a free block: nothing pushes it
@@ -520,10 +526,12 @@ def test_free_vibration_is_the_schemes_own_recursion(integrator, alpha):
     lattice's). Explicit: the same arithmetic, round-off only (~1e-16 x 4000 steps).
     HHT: A comes from the bordered CG; without contact the structure's row is decoupled
     from the lattice (at rest, right-hand side ~0) and its preconditioner 1/s_ss is its
-    exact inverse, so CG solves it in one iteration to round-off (measured 4e-16 of u0):
-    1e-12 for both."""
+    exact inverse, so CG at 1e-8 (``CG_TOL``) solves it in one iteration to round-off
+    (measured 4e-16 of u0): 1e-12 for both. (At the default 1e-6 a few steps pass on the
+    warm start alone, 0.999 iterations a step, which leaves 3e-10 of u0.)"""
     M, K, zeta = 2.0e4, 2.0e6, 0.05
-    cfg = config(integrator, mount=(M, K, zeta), end_time=4.0, alpha=alpha)
+    cfg = config(integrator, mount=(M, K, zeta), end_time=4.0, alpha=alpha,
+                 extra={"solver.cg_tol": CG_TOL})
     sc = scene(cfg, 0.0, contact_enabled=False)
     u0 = 0.01
     h = simulate(sc, mount0=(u0, 0.0)).history

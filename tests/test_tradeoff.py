@@ -63,7 +63,7 @@ def test_full_plan():
     assert {f"h0.5_hht_dt{f}" for f in ("0.5", "1", "2", "5")} <= set(by_id)
     assert not any(i.startswith("h1_explicit_dt1") for i in by_id)
     # tolerances: base values and axes the integrator does not use are not extra runs
-    assert "h1_hht_dt0.1_cg1e-06" in by_id and "h1_hht-newton_dt0.1_nt0.001" in by_id
+    assert "h1_hht_dt0.1_cg1e-08" in by_id and "h1_hht-newton_dt0.1_nt0.001" in by_id
     assert not any("explicit" in i and "_cg" in i for i in ids)
     for i in ids:  # no id carries its axis's base value
         for part in i.split("_")[3:]:

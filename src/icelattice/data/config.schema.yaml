@@ -96,7 +96,7 @@ properties:
       dt_factor: {type: number, exclusiveMinimum: 0, maximum: 100, default: 0.1, description: "dt = dt_factor * T_crit, T_crit = h sqrt(rho/E)"}
       explicit_dt_cap: {type: ["number", "null"], exclusiveMinimum: 0, maximum: 1, default: null, description: "explicit only: dt = min(dt_factor T_crit, explicit_dt_cap x the lattice's stability limit, crack-lip springs counted), for design studies whose parameters move the limit; null: a dt above the limit is refused"}
       record_every: {type: integer, minimum: 1, maximum: 1000000, default: 10}
-      cg_tol: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 1.0e-8, description: "relative residual of the linear solve (1e-6 already gives the same peak force to 5 digits)"}
+      cg_tol: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 1.0e-6, description: "relative residual of the linear solve; the default keeps its error below 1 % of the time step's (docs/model.md section 11)"}
       cg_max_iter: {type: integer, minimum: 1, maximum: 100000, default: 500}
       newton_tol: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 1.0e-8, description: "hht-newton: relative residual force"}
       newton_max_iter: {type: integer, minimum: 1, maximum: 1000, default: 20}
@@ -152,7 +152,7 @@ properties:
           time_step_finest: {spacing_m: [0.5], integrator: ["hht", "hht-newton", "explicit"], dt_factor: [0.2, 0.1, 0.05]}
           time_step_finest_small: {spacing_m: [0.5], integrator: ["hht", "explicit"], dt_factor: [0.025]}
           large_step: {spacing_m: [2.0, 1.0, 0.5], integrator: ["hht", "hht-newton"], dt_factor: [0.5, 1.0, 2.0, 5.0]}
-          cg_tolerance: {spacing_m: [1.0], integrator: ["hht", "hht-newton"], dt_factor: [0.1], cg_tol: [1.0e-4, 1.0e-6, 1.0e-10]}
+          cg_tolerance: {spacing_m: [1.0], integrator: ["hht", "hht-newton"], dt_factor: [0.1], cg_tol: [1.0e-4, 1.0e-8, 1.0e-10]}
           newton_tolerance: {spacing_m: [1.0], integrator: ["hht-newton"], dt_factor: [0.1], newton_tol: [1.0e-3, 1.0e-5]}
           lip_stiffness: {spacing_m: [1.0], integrator: ["hht", "explicit"], dt_factor: [0.1], lip_stiffness_factor: [0.3, 3.0]}
           search_skin: {spacing_m: [1.0], integrator: ["hht", "explicit"], dt_factor: [0.1], search_skin_factor: [0.1, 1.0]}
