@@ -180,3 +180,36 @@ def test_indenter_between_face_nodes_is_refused(orientation):
     st = build_scene(ok, sh, 0.3).structure
     g, on = gaps(st, face)
     assert on.any() and g[on].min() == pytest.approx(0.0, abs=1e-9)  # a face node touches it
+
+
+@pytest.mark.parametrize("kind,extra", [("wall", []), ("indenter", ["structure.width_m=3"])])
+def test_a_translated_sheet_meets_the_same_structure(kind, extra):
+    """The whole scene moved by (100 m, 50 m) (a sheet file of another code need not start at
+    the origin): the structure is placed from the sheet's own nodes, so the force history is
+    the untranslated one. Before the fix the wall (centred at y = W/2, spanning 1.5 W + 10 m)
+    missed a sheet at y in [50, 58] m: zero force, the ice passed through, status ok.
+    Tolerance: coordinates of O(100 m) round at ~1e-14 m, relative ~1e-13 of the element
+    deformations (~1e-2 m); measured 3e-11 of the peak after 417 steps of a breaking sheet
+    (93 breaks); 1e-8 of the peak leaves a wide margin and is far below any physical
+    difference. n_contacts is not compared: face nodes reach the wall's line to within
+    1e-15 m (round-off) at the first touch, caught or not with forces of 1e-5 N."""
+    import copy
+
+    from icelattice.simulate import simulate
+
+    cfg = cfg_mod.resolve_config({"sheet": {"length_m": 12.0, "width_m": 8.0},
+                                  "contact": {"mu_structure": 0.1},
+                                  "loading": {"end_time_s": 0.4},
+                                  "solver": {"integrator": "explicit", "record_every": 1,
+                                             "n_snapshots": 0}},
+                                 [f"structure.kind={kind}", *extra])
+    sheet = sampling.sample_sheet(cfg, 3)
+    moved = copy.deepcopy(sheet)
+    moved.positions_m = sheet.positions_m + np.array([100.0, 50.0])
+    a = simulate(build_scene(cfg, sheet, 0.5)).history
+    b = simulate(build_scene(cfg, moved, 0.5)).history
+    peak = a["force_normal_N"].max()
+    assert peak > 1e5 and a["n_broken"].iloc[-1] > 10
+    for col in ("force_normal_N", "force_tangential_N"):
+        assert np.abs(a[col] - b[col]).max() <= 1e-8 * peak, col
+    assert (a["n_broken"] == b["n_broken"]).all()

@@ -80,14 +80,21 @@ def critical_time(spacing_m: float, density_kg_m3: float, youngs_modulus_Pa: flo
 def structure_for_sheet(config: dict, sheet: Sheet) -> Structure:
     """The configured structure, placed ``loading.gap_m`` from the sheet's nearest face node
     (an indenter's sides as long as the sheet plus 10 m: a node beside it would reach their
-    ends only after the pushed edge has passed the front)."""
+    ends only after the pushed edge has passed the front).
+
+    ``structure.center_y_m`` (default ``sheet.width_m / 2``) is measured from the sheet's
+    lowest node, as the config checks it (in [0, width_m]): a sheet whose nodes do not start
+    at y = 0 (a sheet file of another code, a translated sheet) meets the same structure
+    (a sampled sheet's lowest node is at y = 0 exactly: the same numbers)."""
     st, lo = config["structure"], config["loading"]
     face = sheet.positions_m[sheet.role == ROLE_FACE]
     if face.size == 0:  # a sheet without a face role: its right-most nodes
         face = sheet.positions_m[sheet.positions_m[:, 0] >= sheet.positions_m[:, 0].max() - 1e-9]
+    y0 = float(sheet.positions_m[:, 1].min())
+    yc = 0.5 * sheet.width_m if st["center_y_m"] is None else st["center_y_m"]
     return make_structure(st["kind"], face_x_m=float(face[:, 0].max()), width_m=sheet.width_m,
                           gap_m=lo["gap_m"], structure_width_m=st["width_m"],
-                          center_y_m=st["center_y_m"], angle_deg=st["angle_deg"],
+                          center_y_m=y0 + yc, angle_deg=st["angle_deg"],
                           face_points_m=face, side_length_m=float(sheet.length_m) + 10.0)
 
 
