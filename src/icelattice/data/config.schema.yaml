@@ -71,7 +71,7 @@ properties:
     properties:
       kind: {enum: ["wall", "indenter", "inclined"], default: "wall"}
       width_m: {type: ["number", "null"], exclusiveMinimum: 0, default: null, description: "indenter: width of the flat wall, m"}
-      center_y_m: {type: ["number", "null"], default: null, description: "indenter/inclined: y of the wall centre, m (default: sheet centre)"}
+      center_y_m: {type: ["number", "null"], default: null, description: "indenter/inclined: y of the wall centre, m, measured from the sheet's lowest node (default: the sheet's centre)"}
       angle_deg: {type: number, minimum: -60, maximum: 60, default: 0.0, description: "inclined: angle of the wall from the y axis, degrees"}
       mount: {enum: ["rigid", "spring"], default: "rigid", description: "rigid: the structure does not move; spring: a one-degree-of-freedom oscillator along x (mass_kg, stiffness_N_m, damping_ratio required)"}
       mass_kg: {type: number, exclusiveMinimum: 0, maximum: 1.0e+15, description: "spring mount: mass of the structure (per unit thickness, as the sheet), kg"}
