@@ -180,3 +180,30 @@ def test_tradeoff_jobs_paths_resources_and_bad_wildcards(icejobs):
     with pytest.raises(WorkflowError, match="not one of the trade-off grids' spacings"):
         tj.spacing_m(SimpleNamespace(spacing="h123"))
     assert os.path.basename(icejobs.__file__) == "icelattice_jobs.py"
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o027])
+def test_atomic_files_and_sampled_folders_get_the_mode_the_umask_allows(tmp_path, umask):
+    """A plain open()/mkdir gives 0o666/0o777 less the umask; tempfile's 0o600/0o700 would make
+    every result (sheets, runs, tables, plots) unreadable to anyone but its owner on a shared
+    file system (the audit of issue 9: results/ was all 0o600 under umask 0o022)."""
+    import pandas as pd
+
+    from icelattice.cli import main
+    from icelattice.parquet_io import write_parquet_atomic
+
+    old = os.umask(umask)
+    try:
+        text = write_text_atomic("x\n", tmp_path / "a.txt")
+        table = write_parquet_atomic(pd.DataFrame({"a": [1]}), tmp_path / "t.parquet", {})
+        fig, ax = plt.subplots()
+        png = save_figure_atomic(fig, tmp_path / "f.png", dpi=20)
+        stamp_png(png, {"seed": 1})
+        sheets = tmp_path / "sheets" / "v0_b0"
+        assert main(["sample", "--set", "sheet.length_m=4", "--set", "sheet.width_m=3",
+                     "--velocity-index", "0", "--first", "0", "--count", "1", "--out", str(sheets)]) == 0
+    finally:
+        os.umask(old)
+    for p in (text, table, png, sheets / "r00000.parquet"):
+        assert p.stat().st_mode & 0o777 == 0o666 & ~umask, p
+    assert sheets.stat().st_mode & 0o777 == 0o777 & ~umask

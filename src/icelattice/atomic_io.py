@@ -7,6 +7,9 @@ folder (created if needed) and moves it into place with :func:`os.replace`; on a
 error, an interruption included, the temporary file is removed and the destination is
 left as it was. A writer killed with SIGKILL can leave a ``.NAME.*.tmp`` behind, never
 a half-written ``NAME``; :func:`icelattice.run.remove_stale_temp_files` clears those.
+The file gets the mode a plain ``open(NAME, "w")`` gives a new file (``0o666`` less the
+process's umask; ``tempfile.mkstemp`` alone would make it ``0o600``, readable by its
+owner only): results on a shared file system stay readable by whom the umask allows.
 
 - :func:`atomic_path`: the context manager all of them use (yields the temporary path);
 - :func:`write_text_atomic`: a text file (logs, YAML configs, Markdown tables);
@@ -27,6 +30,27 @@ from pathlib import Path
 from typing import Iterator, Mapping
 
 
+def process_umask() -> int:
+    """The process's umask (e.g. ``0o022``), read without changing it where the OS says it
+    (Linux: ``/proc/self/status``); elsewhere set and restored at once."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o077)
+    os.umask(mask)
+    return mask
+
+
+def default_mode(directory: bool = False) -> int:
+    """The mode ``open``/``mkdir`` give a new file (``0o666``) or folder (``0o777``) under
+    the process's umask; for files and folders made by ``tempfile``, which uses 0o600/0o700."""
+    return (0o777 if directory else 0o666) & ~process_umask()
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path next to ``path``; on success rename it onto ``path``.
@@ -39,9 +63,12 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
     tmp = Path(tmp)
     try:
+        try:
+            os.fchmod(fd, default_mode())  # mkstemp's 0o600 -> what the umask allows
+        finally:
+            os.close(fd)
         yield tmp
         os.replace(tmp, path)
     except BaseException:

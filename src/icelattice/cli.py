@@ -113,6 +113,10 @@ def cmd_sample(args) -> int:
         shutil.rmtree(stale, ignore_errors=True)
     fresh = not out.exists() or (out.is_dir() and not any(out.iterdir()))
     target = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-")) if fresh else out
+    if fresh:
+        from .atomic_io import default_mode
+
+        target.chmod(default_mode(directory=True))  # mkdtemp's 0o700 -> what the umask allows
     try:
         for ri in range(args.first, args.first + args.count):
             seed = realisation_seed(cfg["study"]["seed"], vi, ri)
