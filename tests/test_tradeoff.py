@@ -337,3 +337,45 @@ def test_second_call_has_nothing_to_do_and_a_new_grid_point_runs_alone(repo, smo
 def test_lint_is_clean_with_the_tradeoff_rules(repo, tmp_path):
     proc = snakemake(repo, tmp_path, "--lint")
     assert "Lints for" not in proc.stdout + proc.stderr, proc.stdout
+
+
+_WARM_UP_PROBE = """
+import sys, tempfile
+from pathlib import Path
+from icelattice import tradeoff as to
+from icelattice.config import resolve_config
+from icelattice.numba_cache import _dispatchers
+from icelattice.sampling import sample_sheet
+from icelattice.scene import build_scene
+from icelattice.sheet_io import read_sheet, write_sheet
+from icelattice.simulate import simulate
+
+cfg = resolve_config({"sheet": {"length_m": 8.0, "width_m": 5.0}, "loading": {"end_time_s": 0.3},
+                      "study": {"velocities_m_s": [0.5]},
+                      "solver": {"integrator": sys.argv[1], "dt_factor": 0.05}})
+def signatures():
+    return {(d.py_func.__qualname__, s) for d in _dispatchers() for s in d.signatures}
+to.warm_up(cfg)
+before = signatures()
+with tempfile.TemporaryDirectory() as tmp:  # a trade-off sheet is read from its Parquet file
+    write_sheet(sample_sheet(cfg, 3), Path(tmp) / "s.parquet")
+    sheet = read_sheet(Path(tmp) / "s.parquet")
+res = simulate(build_scene(cfg, sheet, 0.5))
+assert int(res.history["n_broken"].iloc[-1]) > 0  # failure and crack lips were called
+print(sorted({name for name, _ in signatures() - before}))
+"""
+
+
+@pytest.mark.parametrize("integrator", ["explicit", "hht"])
+def test_the_warm_up_before_a_measured_run_leaves_no_kernel_signature_to_its_set_up(integrator):
+    """tradeoff-run warms numba up before it measures: every kernel signature the run then
+    calls must already be in the process, else its loading (or, from a cold cache, its
+    compilation: 4.6-7.5 s against 0.07 s of set-up in the smoke trade-off) is booked as the
+    setting's cost. A fresh process, so that no other test has loaded them already."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", _WARM_UP_PROBE, integrator], capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip().splitlines()[-1] == "[]", proc.stdout

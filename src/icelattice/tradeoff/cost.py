@@ -12,7 +12,6 @@ import os
 import sys
 from typing import Mapping
 
-from ..config import apply_overrides, resolve_config
 from .plan import Setting, base_config, dt_s
 
 #: Rough cost of one step per node (s), measured on one core (2-core machine, numba):
@@ -56,19 +55,17 @@ def peak_rss_MB() -> float:
 
 
 def warm_up(cfg: Mapping) -> None:
-    """Step a 3 x 2 cell sheet of ``cfg``'s integrator a few times, so that loading the
-    compiled kernels (numba's cache) happens before a measured run, not in its set-up.
+    """Load (or compile) every kernel signature a run of ``cfg``'s integrator calls, so that
+    numba's cache loads before a measured run, not in its set-up: :func:`icelattice.numba_cache.warm_up`,
+    a small sheet read back from Parquet (read-only arrays are signatures of their own) and
+    pushed until elements break (failure, crack-lip search and lip contact). A 3 x 2 cell
+    in-memory sheet stepped 3 times left 7-8 of them (the compiled loop among them) to the
+    measured run, whose ``setup_s`` then held their loading, or their compilation (4.6 and
+    7.5 s against 0.07 s in the smoke trade-off from a cold cache; the audit of issue 9).
     Never raises: a warm-up that fails (e.g. an explicit dt above the limit) is skipped."""
-    from ..sampling import sample_sheet
-    from ..scene import build_scene
-    from ..simulate import simulate
+    from ..numba_cache import warm_up as warm_numba_cache
 
-    h = cfg["sheet"]["spacing_m"]
     try:
-        small = resolve_config(apply_overrides(dict(cfg), [
-            f"sheet.length_m={3 * h!r}", f"sheet.width_m={2 * h!r}", "solver.n_snapshots=0",
-            "solver.record_every=1"]))
-        scene = build_scene(small, sample_sheet(small, 0), float(cfg["study"]["velocities_m_s"][0]))
-        simulate(scene, n_steps=3, raise_on_divergence=False)
+        warm_numba_cache(dict(cfg))
     except Exception:  # noqa: BLE001 - only a warm-up
         pass
