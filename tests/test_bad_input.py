@@ -192,6 +192,7 @@ def test_cli_reports_bad_config_without_traceback(tmp_path, capsys, overrides, f
 BAD_ARGUMENTS = [
     (["run", "--velocity", "-1", "--out", "{tmp}/run"], ["--velocity = -1.0", "(0, 50]"]),
     (["run", "--seed", "-3", "--out", "{tmp}/run"], ["--seed = -3", ">= 0"]),
+    (["sample", "--seed", "-1", "--out", "{tmp}/s.parquet"], ["--seed = -1", ">= 0"]),
     (["sample", "--velocity-index", "7", "--out", "{tmp}/s"], ["--velocity-index = 7", "allowed 0..4"]),
     (["run-batch", "--velocity-index", "9", "--sheets", "{tmp}", "--out", "{tmp}/o"],
      ["--velocity-index = 9", "allowed 0..4"]),
@@ -214,6 +215,20 @@ def _exe() -> str:
     exe = shutil.which("icelattice", path=os.path.dirname(sys.executable) + os.pathsep + os.environ["PATH"])
     assert exe, "the icelattice console script is not installed"
     return exe
+
+
+def test_every_command_help_renders_its_text_as_written():
+    """argparse %-formats help strings, not descriptions (unless they name %(prog)s): a
+    description's "%%" is printed as is (aggregate printed "5-95 %% band")."""
+    import argparse
+
+    from icelattice.cli import build_parser
+
+    parser = build_parser()
+    subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    assert len(subs.choices) > 20
+    for name, sub in subs.choices.items():
+        assert "%%" not in sub.format_help(), name
 
 
 def test_console_script_version_and_debug(tmp_path):

@@ -95,6 +95,8 @@ def cmd_sample(args) -> int:
     h = config_hash(cfg)
     if args.velocity_index is None:
         seed = int(args.seed if args.seed is not None else cfg["study"]["seed"])
+        if seed < 0:  # as icelattice run says it (numpy's own words name no option)
+            raise ConfigError(f"--seed = {seed} is invalid: allowed an integer >= 0")
         write_sheet(sample_sheet(cfg, seed), args.out, {"seed": seed, "config_hash": h})
         return 0
     vi = args.velocity_index

@@ -31,7 +31,7 @@ def add_study_commands(subparsers) -> None:
         "aggregate", help="join batch summaries; per-velocity statistics and force-history bands",
         description="Join the batch run folders' summary.parquet into DIR/summary.parquet "
                     "(one row per realisation), and write DIR/statistics.parquet (per velocity) "
-                    "and DIR/history_bands.parquet (median and 5-95 %% band of the force "
+                    "and DIR/history_bands.parquet (median and 5-95 % band of the force "
                     "histories on the study.history_grid_s grid).")
     config_args(p, example="study.realisations=10")
     p.add_argument("--out-dir", required=True, metavar="DIR", help="folder of the study tables")
