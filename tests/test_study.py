@@ -319,6 +319,38 @@ def test_cli_aggregate_writes_the_study_tables(tmp_path, capsys):
     assert "study.seed" in capsys.readouterr().err
 
 
+def test_cli_aggregate_refuses_batches_run_with_other_physics(tmp_path, capsys):
+    """The study tables carry the given config as their provenance: batch summaries that
+    record another numbers-determining config (run-batch writes it in their metadata) are
+    refused in one line naming the keys; keys that only shape the tables may differ. Before,
+    runs at alpha 0.1 aggregated under --set solver.alpha=0 gave tables stamped alpha 0."""
+    from icelattice.cli_study import main
+    from icelattice.config import physics_config, resolve_config
+
+    sets = ["study.velocities_m_s=[0.2, 0.5]", "study.realisations=3", "study.batch_size=2"]
+    cfg = resolve_config({}, sets)
+    dirs = _fake_study(tmp_path, cfg)
+    ran = resolve_config(physics_config(cfg) | {"study": {"seed": cfg["study"]["seed"],
+                                                          "velocities_m_s": [0.2, 0.5]}})
+    for d in dirs:  # as run-batch writes them: the run config in the metadata
+        df = read_parquet_checked(d / "summary.parquet", ["velocity_m_s"])
+        write_parquet_atomic(df, d / "summary.parquet", {"config": ran})
+    out = tmp_path / "results"
+    args = ["aggregate", "--out-dir", str(out)] + [a for s in sets for a in ("--set", s)]
+    runs = [str(d) for d in dirs]
+    assert main(args + ["--set", "study.history_grid_s=0.05"] + runs) == 0
+    capsys.readouterr()
+    for extra, key in ((["solver.alpha=0"], "solver.alpha = 0.1 there, 0 here"),
+                       (["study.seed=9"], "study.seed = 2008 there, 9 here"),
+                       (["material.weak_fraction=0.2", "solver.alpha=0"], "material.weak_fraction")):
+        (out / "summary.parquet").unlink(missing_ok=True)
+        assert main(args + [a for s in extra for a in ("--set", s)] + runs) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+        assert "summary.parquet" in err and key in err, err
+        assert not (out / "summary.parquet").exists()  # nothing written
+
+
 def test_study_plots_write_every_png(tmp_path, monkeypatch):
     from icelattice import cli_study
     from icelattice.config import resolve_config

@@ -61,6 +61,49 @@ def _provenance(cfg: dict) -> dict:
             "config_hash": config_hash(cfg), "seed": cfg["study"]["seed"], "config": cfg}
 
 
+def _leaves(node, prefix=""):
+    """``{"section.key": value}`` of a nested mapping."""
+    if not isinstance(node, dict):
+        return {prefix: node}
+    out = {}
+    for k, v in node.items():
+        out.update(_leaves(v, f"{prefix}.{k}" if prefix else str(k)))
+    return out
+
+
+def _check_batches_ran_this_config(cfg: dict, paths) -> None:
+    """Refuse batch summaries whose runs had other physics than ``cfg``.
+
+    The study tables carry ``cfg`` (its hash and the config itself) as their provenance,
+    so the rows must come from runs of the same numbers-determining part of it
+    (:func:`icelattice.config.physics_config`: every section but the study's keys other
+    than its seed, and the analysis-only sections). A batch summary written without its
+    config in the metadata (older files, hand-made tables) is not checked. Raises
+    :class:`~icelattice.config.ConfigError` naming the file and the keys that differ.
+    """
+    import json
+
+    from icelattice.config import ConfigError, physics_config
+    from icelattice.parquet_io import read_parquet_metadata
+
+    want = json.loads(json.dumps(physics_config(cfg), default=float))
+    for path in paths:
+        if not Path(path).is_file():
+            continue  # study.aggregate names the missing file
+        ran = read_parquet_metadata(path).get("config")
+        if not isinstance(ran, dict) or "study" not in ran:
+            continue
+        got = json.loads(json.dumps(physics_config(ran), default=float))
+        if got == want:
+            continue
+        a, b = _leaves(got), _leaves(want)
+        keys = sorted(k for k in set(a) | set(b) if a.get(k, "(absent)") != b.get(k, "(absent)"))
+        diff = "; ".join(f"{k} = {a.get(k, '(absent)')!r} there, {b.get(k, '(absent)')!r} here"
+                         for k in keys[:5]) + (f" and {len(keys) - 5} more" if len(keys) > 5 else "")
+        raise ConfigError(f"batch summary {str(path)!r} was run with another config than this one "
+                          f"({diff}); aggregate it with the config it ran (its metadata 'config')")
+
+
 def cmd_aggregate(args: argparse.Namespace) -> int:
     """``icelattice aggregate``: write summary, statistics and history bands; return the exit code."""
     from icelattice import study
@@ -71,8 +114,10 @@ def cmd_aggregate(args: argparse.Namespace) -> int:
     out_dir = Path(args.out_dir)
     st = cfg["study"]
     adaptive = st["target_ci_halfwidth_N"] is not None  # each velocity ran its own number
-    summary = study.aggregate([Path(d) if Path(d).suffix == ".parquet" else Path(d) / "summary.parquet"
-                               for d in args.batch_dirs],
+    paths = [Path(d) if Path(d).suffix == ".parquet" else Path(d) / "summary.parquet"
+             for d in args.batch_dirs]
+    _check_batches_ran_this_config(cfg, paths)
+    summary = study.aggregate(paths,
                               expected_realisations=None if adaptive else st["realisations"],
                               velocities_m_s=st["velocities_m_s"])
     stats = study.statistics(summary)
