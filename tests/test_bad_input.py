@@ -369,12 +369,26 @@ def _drop_column(df):
     del df["dl_lim_m"]
 
 
+def _duplicate_element(df):
+    """A second spring between the nodes of element 0, as its own element E (indices in
+    order): read before as a doubled spring, the run 'ok'. Appended in place (RangeIndex)."""
+    extra = df.loc[df.index[df.table == "element"][0]].copy()
+    extra["index"] = int((df.table == "element").sum())
+    df.loc[len(df)] = extra
+
+
+def _element_index_gap(df):
+    df.loc[df.index[df.table == "element"][-1], "index"] = 10 ** 6
+
+
 SHEET_DAMAGE = [
     ("nan-position", _nan_position, "column x_m/y_m has non-finite values"),
     ("element-index", _bad_index, "element node indices must be distinct and in [0,"),
     ("zero-mass", _zero_mass, "masses, rest lengths and limits must be positive"),
     ("unknown-role", _bad_role, "unknown node role(s) ['floating']"),
     ("missing-column", _drop_column, "lacks required column(s) dl_lim_m"),
+    ("duplicate-element", _duplicate_element, "1 element(s) join a pair of nodes another element joins"),
+    ("element-index-gap", _element_index_gap, "element indices must be 0..E-1 in order"),
 ]
 
 

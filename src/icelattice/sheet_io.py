@@ -91,6 +91,13 @@ def read_sheet(path: str | os.PathLike) -> Sheet:
     if ij.min() < 0 or ij.max() >= n or np.any(ij[:, 0] == ij[:, 1]):
         raise ValueError(f"sheet file {str(path)!r}: element node indices must be distinct "
                          f"and in [0, {n - 1}]")
+    if not np.array_equal(elems["index"].to_numpy(), np.arange(len(elems))):
+        raise ValueError(f"sheet file {str(path)!r}: element indices must be 0..E-1 in order")
+    pairs = np.sort(ij, axis=1)
+    n_pairs = np.unique(pairs[:, 0] * np.int64(n) + pairs[:, 1]).size  # one key per node pair
+    if n_pairs < len(pairs):  # a second spring between two nodes: the model has one at most
+        raise ValueError(f"sheet file {str(path)!r}: {len(pairs) - n_pairs} element(s) join a pair "
+                         f"of nodes another element joins already")
     pos = nodes[["x_m", "y_m"]].to_numpy(dtype=np.float64)
     mass = nodes["mass_kg"].to_numpy(dtype=np.float64)
     for name, arr in (("x_m/y_m", pos), ("mass_kg", mass), *values.items()):
