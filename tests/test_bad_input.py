@@ -40,6 +40,9 @@ BAD_CONFIGS = [
      ["unknown config key(s) 'foo' at the top level", "allowed keys: ", "contact, loading"]),
     ("unknown-key", ["solver.alpfa=0.1"],
      ["unknown config key(s) 'alpfa' under 'solver'", "alpha"]),
+    # a velocity twice: every job ran, then aggregate stopped on "duplicate realisations"
+    ("repeated-velocity", ["study.velocities_m_s=[0.2, 0.3, 0.2]"],
+     ["study.velocities_m_s", "repeats 0.2 m/s", "allowed distinct velocities"]),
     # wrong types
     ("number-is-text", ["solver.alpha=abc"], ["'solver.alpha' = 'abc'", "a number in [0, 0.333333]"]),
     ("integer-is-fraction", ["study.realisations=2.5"],

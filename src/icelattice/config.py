@@ -197,6 +197,11 @@ def _check_consistency(cfg: Mapping) -> None:
                           f"loading.displacement_m = {lo['displacement_m']!r} m, so the ice never "
                           f"reaches the structure; allowed [0, {lo['displacement_m']:g})")
     study = cfg["study"]
+    vs = [float(v) for v in study["velocities_m_s"]]
+    repeated = sorted({v for v in vs if vs.count(v) > 1})
+    if repeated:  # the study's tables are per velocity: two indices of one velocity collide
+        raise ConfigError(f"config key 'study.velocities_m_s' = {study['velocities_m_s']!r} repeats "
+                          f"{', '.join(f'{v:g}' for v in repeated)} m/s: allowed distinct velocities")
     n_max = study["max_realisations"]
     if study["target_ci_halfwidth_N"] is not None and n_max is None:
         raise ConfigError(f"config key 'study.max_realisations' is required with "
