@@ -379,3 +379,27 @@ def test_the_warm_up_before_a_measured_run_leaves_no_kernel_signature_to_its_set
                           text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip().splitlines()[-1] == "[]", proc.stdout
+
+
+def test_a_run_labelled_with_one_setting_but_run_with_another_is_refused(tmp_path):
+    """tradeoff-run --setting only labels a run: a folder labelled h2_hht_dt0.2 that ran the
+    base config (h1, explicit at T_crit/20) entered the table as h2/hht/0.2 with a 24 %
+    'error' (the audit of issue 9). The config hash its summary records must be the
+    setting's; synthetic summaries without one stay unchecked."""
+    cfg = to.resolve_tradeoff_config({"tradeoff": {
+        "sheets": 1, "end_time_s": 1.0, "record_interval_s": 0.005, "smoothing_s": 0.0,
+        "reference": {"integrator": "explicit", "dt_factor": 0.05},
+        "grids": {"g": {"spacing_m": [2.0], "integrator": ["hht"], "dt_factor": [0.2]}}}})
+    dirs = _fake_runs(tmp_path, cfg, {})
+    planned = {p.id: p.setting for p in to.plan(cfg)}
+    for d in dirs:  # as tradeoff-run writes them: the run's config hash in the metadata
+        s = planned[d.parent.name]
+        df = read_parquet_checked(d / "summary.parquet", ["status"])
+        write_parquet_atomic(df, d / "summary.parquet", {"config_hash": config_hash(to.run_config(cfg, s))})
+    assert len(to.tradeoff_table(cfg, dirs)) == len(dirs)
+    wrong = next(d for d in dirs if d.parent.name == "h2_hht_dt0.2")
+    df = read_parquet_checked(wrong / "summary.parquet", ["status"])
+    write_parquet_atomic(df, wrong / "summary.parquet",
+                         {"config_hash": config_hash(to.run_config(cfg, planned["h2_explicit_dt0.05"]))})
+    with pytest.raises(ValueError, match=r"h2_hht_dt0.2.*labelled setting 'h2_hht_dt0.2' but ran another config"):
+        to.tradeoff_table(cfg, dirs)

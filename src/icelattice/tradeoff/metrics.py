@@ -118,6 +118,28 @@ def read_run(run_dir: str | os.PathLike) -> tuple[dict, pd.DataFrame | None]:
     return row, history
 
 
+def _check_run_config(cfg: Mapping, setting, run_dir) -> None:
+    """Raise ``ValueError`` if the run in ``run_dir`` ran another config than ``setting``'s.
+
+    ``tradeoff-run --setting ID`` only labels the run; the setting is made by the ``--set``
+    arguments (:func:`~icelattice.tradeoff.plan.run_overrides`). A run labelled with one
+    setting but run with another's keys would enter the table under the wrong integrator,
+    time step and spacing, so the config hash its summary records must be the setting's
+    (:func:`~icelattice.tradeoff.plan.run_config`). Summaries without one are not checked.
+    """
+    from ..config import config_hash
+    from ..parquet_io import read_parquet_metadata
+    from .plan import run_config
+
+    got = read_parquet_metadata(Path(run_dir) / "summary.parquet").get("config_hash")
+    want = config_hash(run_config(cfg, setting))
+    if got is not None and str(got) != want:
+        raise ValueError(f"run folder {str(run_dir)!r} is labelled setting {setting.id!r} but ran "
+                         f"another config (hash {got}, the setting's is {want}): run it with the "
+                         f"setting's --set arguments (icelattice tradeoff-plan, "
+                         f"icelattice.tradeoff.run_overrides)")
+
+
 def tradeoff_table(cfg: Mapping, run_dirs: Iterable[str | os.PathLike]) -> pd.DataFrame:
     """The trade-off table: one row per (setting, sheet) of :func:`plan`, with the metrics.
 
@@ -137,6 +159,7 @@ def tradeoff_table(cfg: Mapping, run_dirs: Iterable[str | os.PathLike]) -> pd.Da
         if key in rows:
             raise ValueError(f"setting {key[0]!r}, sheet {key[1]} appears twice ({rows[key]['run_dir']!r}, "
                              f"{str(d)!r})")
+        _check_run_config(cfg, planned[key[0]].setting, d)
         rows[key], hists[key] = row, hist
     missing = [(s, k) for s in planned for k in range(t["sheets"]) if (s, k) not in rows]
     if missing:
