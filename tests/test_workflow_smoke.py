@@ -144,6 +144,24 @@ def test_study_tables_content(smoke_run):
     assert "icelattice_version" in meta
 
 
+def test_run_summaries_use_the_configured_welch_segment(smoke_run):
+    """force_frequency_Hz is the dominant frequency over Welch segments of study.psd_segment_s
+    (docs/data-contract.md). The run config the jobs read once dropped that key, so every run
+    used the schema default (2 s, here 5.1 Hz against 20.0 Hz at the smoke config's 0.05 s;
+    config/vibration.yaml's 4 s likewise): the audit of issue 9."""
+    from icelattice.spectra import dominant_frequency
+
+    work, _, _ = smoke_run
+    res = work / "results"
+    summary = read_parquet_checked(res / "summary.parquet", study.SUMMARY_REQUIRED)
+    seg = SMOKE["study"]["psd_segment_s"]
+    assert seg != defaults()["study"]["psd_segment_s"]
+    for r in summary.itertuples():
+        h = read_parquet_checked(res / r.run_dir / "history.parquet", ["time_s", "force_normal_N"])
+        f = h["force_normal_N"].to_numpy()
+        assert r.force_frequency_Hz == dominant_frequency(h["time_s"].to_numpy(), f, f, seg), r.run_dir
+
+
 def test_second_call_has_nothing_to_do(repo, smoke_run):
     work, _, _ = smoke_run
     proc = snakemake(repo, work, "-n")
