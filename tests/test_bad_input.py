@@ -408,3 +408,26 @@ def test_summary_missing_a_realisation_is_not_complete(run_folder, tmp_path):
     """A batch summary with fewer rows than the config asks for is an error, not a smaller study."""
     with pytest.raises(ValueError, match=r"missing realisation\(s\) 1-2"):
         study.aggregate([run_folder / "summary.parquet"], expected_realisations=3)
+
+
+def _no_pushed_edge(df):
+    df.loc[df.role == "pushed", "role"] = "free"
+
+
+def test_a_sheet_without_a_pushed_edge_is_refused_when_the_edge_pushes(run_folder, tmp_path, capsys):
+    """loading.initial_motion = 'edge' moves the nodes of role 'pushed': a sheet file without
+    any ran 'ok' with zero force (it would enter a study's statistics). Refused in one line
+    by `icelattice run`, a failed row in run-batch; with initial_motion 'sheet' it runs."""
+    from icelattice.cli import _read_batch_sheet
+
+    bad = tmp_path / "unpushed.parquet"
+    _rewrite_sheet(run_folder / "sheet.parquet", bad, _no_pushed_edge)
+    argv = ["run", "--config", str(SMOKE), "--sheet", str(bad), "--quiet", "--out"]
+    assert main(argv + [str(tmp_path / "r1")]) == 2
+    err = capsys.readouterr().err
+    assert "unpushed.parquet" in err and "no node of role 'pushed'" in err and "Traceback" not in err
+    assert not (tmp_path / "r1").exists()
+    with pytest.raises(ValueError, match="loading.initial_motion = 'edge'"):
+        _read_batch_sheet(bad, realisation=0, seed=11, config=load_config(SMOKE))
+    drift = ["--set", "loading.initial_motion=sheet", "--set", "loading.end_time_s=0.02"]
+    assert main(argv + [str(tmp_path / "r2")] + drift) == 0

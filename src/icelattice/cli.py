@@ -41,6 +41,19 @@ def _velocity(cfg, args) -> float:
     return v
 
 
+def _check_sheet_is_pushed(sheet, cfg, path) -> None:
+    """Raise ``ValueError`` if ``loading.initial_motion`` is ``edge`` but the sheet file has no
+    pushed node: nothing would move, and the run would end ``ok`` with zero force."""
+    import numpy as np
+
+    from .sheet import ROLE_PUSHED
+
+    if cfg["loading"]["initial_motion"] == "edge" and not np.any(sheet.role == ROLE_PUSHED):
+        raise ValueError(f"sheet file {str(path)!r} has no node of role 'pushed': with "
+                         f"loading.initial_motion = 'edge' nothing would push the sheet; allowed a "
+                         f"sheet with a pushed edge, or loading.initial_motion = 'sheet'")
+
+
 def cmd_run(args) -> int:
     # the solver is imported after the pre-flight: a refused run answers at once
     from .preflight import check, estimate_run
@@ -52,6 +65,7 @@ def cmd_run(args) -> int:
         from .sheet_io import read_sheet
 
         sheet = read_sheet(args.sheet)
+        _check_sheet_is_pushed(sheet, cfg, args.sheet)
         seed = int(sheet.meta.get("seed", args.seed if args.seed is not None else 0))
     else:
         sheet = None
@@ -149,8 +163,9 @@ def _batch_sheets(sheets_dir: str) -> list[tuple[int, Path]]:
     return out
 
 
-def _read_batch_sheet(path: Path, *, realisation: int, seed: int):
-    """The sheet of one realisation, checked against the seed the config gives it."""
+def _read_batch_sheet(path: Path, *, realisation: int, seed: int, config=None):
+    """The sheet of one realisation, checked against the seed the config gives it (and, with
+    ``config``, against its loading: :func:`_check_sheet_is_pushed`)."""
     from .parquet_io import read_parquet_metadata
     from .sheet_io import read_sheet
 
@@ -162,7 +177,10 @@ def _read_batch_sheet(path: Path, *, realisation: int, seed: int):
         raise ValueError(f"sheet file {str(path)!r} was sampled with seed {meta['seed']}, but this "
                          f"config gives realisation {realisation} the seed {seed} "
                          f"(study.seed, velocity index, realisation index)")
-    return read_sheet(path)
+    sheet = read_sheet(path)
+    if config is not None:
+        _check_sheet_is_pushed(sheet, config, path)
+    return sheet
 
 
 def cmd_run_batch(args) -> int:
@@ -197,7 +215,7 @@ def cmd_run_batch(args) -> int:
             print(f"v={v:g} realisation {ri}: {old['status']} (finished earlier, reused)", flush=True)
             continue
         try:
-            sheet = _read_batch_sheet(path, realisation=ri, seed=seed)
+            sheet = _read_batch_sheet(path, realisation=ri, seed=seed, config=cfg)
         except ValueError as exc:
             clear_run_dir(run_dir)  # no stale files of an earlier run next to a failed row
             rows.append(summary_row(None, velocity_m_s=v, realisation=ri, seed=seed, config=cfg,
