@@ -342,6 +342,7 @@ def test_cli_aggregate_refuses_batches_run_with_other_physics(tmp_path, capsys):
     capsys.readouterr()
     for extra, key in ((["solver.alpha=0"], "solver.alpha = 0.1 there, 0 here"),
                        (["study.seed=9"], "study.seed = 2008 there, 9 here"),
+                       (["study.psd_segment_s=4"], "study.psd_segment_s = 2.0 there, 4"),
                        (["material.weak_fraction=0.2", "solver.alpha=0"], "material.weak_fraction")):
         (out / "summary.parquet").unlink(missing_ok=True)
         assert main(args + [a for s in extra for a in ("--set", s)] + runs) == 2

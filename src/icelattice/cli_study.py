@@ -77,7 +77,8 @@ def _check_batches_ran_this_config(cfg: dict, paths) -> None:
     The study tables carry ``cfg`` (its hash and the config itself) as their provenance,
     so the rows must come from runs of the same numbers-determining part of it
     (:func:`icelattice.config.physics_config`: every section but the study's keys other
-    than its seed, and the analysis-only sections). A batch summary written without its
+    than its seed, and the analysis-only sections; and ``study.psd_segment_s``, the Welch
+    segment of the summaries' dominant frequencies). A batch summary written without its
     config in the metadata (older files, hand-made tables) is not checked. Raises
     :class:`~icelattice.config.ConfigError` naming the file and the keys that differ.
     """
@@ -86,14 +87,19 @@ def _check_batches_ran_this_config(cfg: dict, paths) -> None:
     from icelattice.config import ConfigError, physics_config
     from icelattice.parquet_io import read_parquet_metadata
 
-    want = json.loads(json.dumps(physics_config(cfg), default=float))
+    def numbers_part(c):  # and the Welch segment of the run summaries' dominant frequencies
+        part = physics_config(c)
+        part["study"]["psd_segment_s"] = c["study"].get("psd_segment_s")
+        return json.loads(json.dumps(part, default=float))
+
+    want = numbers_part(cfg)
     for path in paths:
         if not Path(path).is_file():
             continue  # study.aggregate names the missing file
         ran = read_parquet_metadata(path).get("config")
         if not isinstance(ran, dict) or "study" not in ran:
             continue
-        got = json.loads(json.dumps(physics_config(ran), default=float))
+        got = numbers_part(ran)
         if got == want:
             continue
         a, b = _leaves(got), _leaves(want)
