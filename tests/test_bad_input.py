@@ -40,6 +40,9 @@ BAD_CONFIGS = [
      ["unknown config key(s) 'foo' at the top level", "allowed keys: ", "contact, loading"]),
     ("unknown-key", ["solver.alpfa=0.1"],
      ["unknown config key(s) 'alpfa' under 'solver'", "alpha"]),
+    # a velocity twice: every job ran, then aggregate stopped on "duplicate realisations"
+    ("repeated-velocity", ["study.velocities_m_s=[0.2, 0.3, 0.2]"],
+     ["study.velocities_m_s", "repeats 0.2 m/s", "allowed distinct velocities"]),
     # wrong types
     ("number-is-text", ["solver.alpha=abc"], ["'solver.alpha' = 'abc'", "a number in [0, 0.333333]"]),
     ("integer-is-fraction", ["study.realisations=2.5"],
@@ -192,6 +195,7 @@ def test_cli_reports_bad_config_without_traceback(tmp_path, capsys, overrides, f
 BAD_ARGUMENTS = [
     (["run", "--velocity", "-1", "--out", "{tmp}/run"], ["--velocity = -1.0", "(0, 50]"]),
     (["run", "--seed", "-3", "--out", "{tmp}/run"], ["--seed = -3", ">= 0"]),
+    (["sample", "--seed", "-1", "--out", "{tmp}/s.parquet"], ["--seed = -1", ">= 0"]),
     (["sample", "--velocity-index", "7", "--out", "{tmp}/s"], ["--velocity-index = 7", "allowed 0..4"]),
     (["run-batch", "--velocity-index", "9", "--sheets", "{tmp}", "--out", "{tmp}/o"],
      ["--velocity-index = 9", "allowed 0..4"]),
@@ -214,6 +218,20 @@ def _exe() -> str:
     exe = shutil.which("icelattice", path=os.path.dirname(sys.executable) + os.pathsep + os.environ["PATH"])
     assert exe, "the icelattice console script is not installed"
     return exe
+
+
+def test_every_command_help_renders_its_text_as_written():
+    """argparse %-formats help strings, not descriptions (unless they name %(prog)s): a
+    description's "%%" is printed as is (aggregate printed "5-95 %% band")."""
+    import argparse
+
+    from icelattice.cli import build_parser
+
+    parser = build_parser()
+    subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    assert len(subs.choices) > 20
+    for name, sub in subs.choices.items():
+        assert "%%" not in sub.format_help(), name
 
 
 def test_console_script_version_and_debug(tmp_path):
@@ -354,12 +372,26 @@ def _drop_column(df):
     del df["dl_lim_m"]
 
 
+def _duplicate_element(df):
+    """A second spring between the nodes of element 0, as its own element E (indices in
+    order): read before as a doubled spring, the run 'ok'. Appended in place (RangeIndex)."""
+    extra = df.loc[df.index[df.table == "element"][0]].copy()
+    extra["index"] = int((df.table == "element").sum())
+    df.loc[len(df)] = extra
+
+
+def _element_index_gap(df):
+    df.loc[df.index[df.table == "element"][-1], "index"] = 10 ** 6
+
+
 SHEET_DAMAGE = [
     ("nan-position", _nan_position, "column x_m/y_m has non-finite values"),
     ("element-index", _bad_index, "element node indices must be distinct and in [0,"),
     ("zero-mass", _zero_mass, "masses, rest lengths and limits must be positive"),
     ("unknown-role", _bad_role, "unknown node role(s) ['floating']"),
     ("missing-column", _drop_column, "lacks required column(s) dl_lim_m"),
+    ("duplicate-element", _duplicate_element, "1 element(s) join a pair of nodes another element joins"),
+    ("element-index-gap", _element_index_gap, "element indices must be 0..E-1 in order"),
 ]
 
 
@@ -376,3 +408,26 @@ def test_summary_missing_a_realisation_is_not_complete(run_folder, tmp_path):
     """A batch summary with fewer rows than the config asks for is an error, not a smaller study."""
     with pytest.raises(ValueError, match=r"missing realisation\(s\) 1-2"):
         study.aggregate([run_folder / "summary.parquet"], expected_realisations=3)
+
+
+def _no_pushed_edge(df):
+    df.loc[df.role == "pushed", "role"] = "free"
+
+
+def test_a_sheet_without_a_pushed_edge_is_refused_when_the_edge_pushes(run_folder, tmp_path, capsys):
+    """loading.initial_motion = 'edge' moves the nodes of role 'pushed': a sheet file without
+    any ran 'ok' with zero force (it would enter a study's statistics). Refused in one line
+    by `icelattice run`, a failed row in run-batch; with initial_motion 'sheet' it runs."""
+    from icelattice.cli import _read_batch_sheet
+
+    bad = tmp_path / "unpushed.parquet"
+    _rewrite_sheet(run_folder / "sheet.parquet", bad, _no_pushed_edge)
+    argv = ["run", "--config", str(SMOKE), "--sheet", str(bad), "--quiet", "--out"]
+    assert main(argv + [str(tmp_path / "r1")]) == 2
+    err = capsys.readouterr().err
+    assert "unpushed.parquet" in err and "no node of role 'pushed'" in err and "Traceback" not in err
+    assert not (tmp_path / "r1").exists()
+    with pytest.raises(ValueError, match="loading.initial_motion = 'edge'"):
+        _read_batch_sheet(bad, realisation=0, seed=11, config=load_config(SMOKE))
+    drift = ["--set", "loading.initial_motion=sheet", "--set", "loading.end_time_s=0.02"]
+    assert main(argv + [str(tmp_path / "r2")] + drift) == 0
