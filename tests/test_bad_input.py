@@ -195,6 +195,7 @@ def test_cli_reports_bad_config_without_traceback(tmp_path, capsys, overrides, f
 BAD_ARGUMENTS = [
     (["run", "--velocity", "-1", "--out", "{tmp}/run"], ["--velocity = -1.0", "(0, 50]"]),
     (["run", "--seed", "-3", "--out", "{tmp}/run"], ["--seed = -3", ">= 0"]),
+    (["run", "--realisation", "-1", "--out", "{tmp}/run"], ["--realisation = -1", ">= 0"]),
     (["sample", "--seed", "-1", "--out", "{tmp}/s.parquet"], ["--seed = -1", ">= 0"]),
     (["sample", "--velocity-index", "7", "--out", "{tmp}/s"], ["--velocity-index = 7", "allowed 0..4"]),
     (["run-batch", "--velocity-index", "9", "--sheets", "{tmp}", "--out", "{tmp}/o"],
@@ -212,6 +213,34 @@ def test_cli_bad_arguments(tmp_path, capsys, argv, fragments):
     assert "Traceback" not in err
     for frag in fragments:
         assert frag in err, err
+
+
+SMALL = ["--set", "sheet.length_m=8", "--set", "sheet.width_m=6"]
+
+
+def test_run_out_that_is_a_file_is_refused_and_kept(tmp_path, capsys):
+    """``--out`` naming a file: one line naming the option (was FileExistsError, exit 1), the
+    file left as it was."""
+    f = tmp_path / "notes.txt"
+    f.write_text("mine")
+    assert main(["run", "--quiet", "--out", str(f)] + SMALL) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "--out" in err and "is a file" in err
+    assert f.read_text() == "mine"
+
+
+def test_run_seed_against_the_sheet_files_seed(tmp_path, capsys):
+    """``--seed`` with ``--sheet``: the sheet file's recorded seed is the run's; a different
+    ``--seed`` is refused naming both (it was silently ignored), the same one is accepted."""
+    sheet = tmp_path / "s.parquet"
+    assert main(["sample", "--seed", "3", "--out", str(sheet)] + SMALL) == 0
+    capsys.readouterr()
+    argv = ["run", "--dry-run", "--sheet", str(sheet), "--out", str(tmp_path / "run")] + SMALL
+    assert main(argv + ["--seed", "4"]) == 2
+    err = capsys.readouterr().err
+    assert "--seed = 4" in err and "seed 3" in err and "Traceback" not in err
+    assert main(argv + ["--seed", "3"]) == 0
+    assert main(argv) == 0
 
 
 def _exe() -> str:

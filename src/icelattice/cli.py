@@ -61,12 +61,22 @@ def cmd_run(args) -> int:
     cfg = load_config(args.config, args.overrides)
     v = _velocity(cfg, args)
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {str(out)!r} is a file; allowed: a run folder (new, or one to "
+                          f"write the run into)")
+    if args.realisation < 0:
+        raise ConfigError(f"--realisation = {args.realisation} is invalid: allowed an integer >= 0")
     if args.sheet:
         from .sheet_io import read_sheet
 
         sheet = read_sheet(args.sheet)
         _check_sheet_is_pushed(sheet, cfg, args.sheet)
-        seed = int(sheet.meta.get("seed", args.seed if args.seed is not None else 0))
+        recorded = sheet.meta.get("seed")
+        if args.seed is not None and recorded is not None and int(recorded) != args.seed:
+            raise ConfigError(f"--seed = {args.seed} differs from the seed {recorded} the sheet file "
+                              f"{args.sheet!r} was sampled with; allowed: --seed {recorded} or no "
+                              f"--seed with --sheet")
+        seed = int(recorded if recorded is not None else (args.seed if args.seed is not None else 0))
     else:
         sheet = None
         seed = int(args.seed if args.seed is not None else cfg["study"]["seed"])
