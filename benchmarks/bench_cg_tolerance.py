@@ -9,13 +9,15 @@
     fractions of the peak force, with the CG iterations a step, at dt_factor 0.1, 0.05,
     0.025. The solver's error should stay well below the step's (docs/model.md section 11).
 (b) Cost, ``--title``: the title run of issue 9 (the paper's breaking scene at 0.1 m/s,
-    26,065 steps) with HHT at the tolerances ``--title-tols``, interleaved, min of
+    26,065 steps; ``--velocity``, ``--integrator`` for another) with HHT (or hht-newton) at
+    the tolerances ``--title-tols``, interleaved, min of
     ``--repeats`` (thread CPU of the stepping loop): us a step, CG iterations a step and the
     run's summary. The runs break differently (any change of the solution does), so their
     lip lists and costs per iteration differ too: the iterations a step are the solver's
     own figure, the time a step is the whole run's.
 
-Run:  python benchmarks/bench_cg_tolerance.py [--end-time 2] [--title] [--repeats 3]
+Run:  python benchmarks/bench_cg_tolerance.py [--end-time 2] [--title [--velocity V]
+      [--integrator hht|hht-newton]] [--no-accuracy] [--repeats 3]
 """
 from __future__ import annotations
 
@@ -66,12 +68,12 @@ def accuracy(end_time):
                    + [f"{tol:.0e}: error (/ step's), it" for tol in TOLS]))
 
 
-def title(tols, repeats):
+def title(tols, repeats, velocity=0.1, integrator="hht"):
     cfg0, sheet = bu.paper_sheet()
     info, tasks = {}, {}
     for tol in tols:
-        cfg = config.resolve_config({"solver": {"integrator": "hht", "cg_tol": tol}})
-        sc = scene.build_scene(cfg, sheet, 0.1)
+        cfg = config.resolve_config({"solver": {"integrator": integrator, "cg_tol": tol}})
+        sc = scene.build_scene(cfg, sheet, velocity)
 
         def task(sc=sc, tol=tol):
             r, cpu = bu.run_simulation(sc, compiled=True)
@@ -80,8 +82,8 @@ def title(tols, repeats):
         tasks[f"{tol:.0e}"] = task
     res = bu.interleave(tasks, repeats)
     base = min(res[f"{tols[0]:.0e}"])
-    print(f"\n(b) the title run (paper scene, 0.1 m/s, HHT), min of {repeats} interleaved runs, "
-          "thread CPU of the stepping loop")
+    print(f"\n(b) the paper's breaking run at {velocity:g} m/s, {integrator}, min of {repeats} "
+          "interleaved runs, thread CPU of the stepping loop")
     rows = []
     for tol in tols:
         us = min(res[f"{tol:.0e}"])
@@ -99,12 +101,16 @@ def main(argv=None):
     ap.add_argument("--end-time", type=float, default=2.0, help="(a): seconds pushed")
     ap.add_argument("--title", action="store_true", help="(b): the title run's cost")
     ap.add_argument("--title-tols", type=float, nargs="+", default=[1e-8, 1e-6])
+    ap.add_argument("--velocity", type=float, default=0.1, help="(b): ice velocity, m/s")
+    ap.add_argument("--integrator", default="hht", choices=("hht", "hht-newton"), help="(b)")
+    ap.add_argument("--no-accuracy", action="store_true", help="skip (a)")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
     bu.header("bench_cg_tolerance: the CG tolerance against the time step's error, and its cost")
-    accuracy(args.end_time)
+    if not args.no_accuracy:
+        accuracy(args.end_time)
     if args.title:
-        title(args.title_tols, args.repeats)
+        title(args.title_tols, args.repeats, args.velocity, args.integrator)
 
 
 if __name__ == "__main__":
