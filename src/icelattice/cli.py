@@ -41,6 +41,14 @@ def _velocity(cfg, args) -> float:
     return v
 
 
+def _non_negative(option: str, value: int) -> int:
+    """``value`` of the command-line ``option``, or a :class:`ConfigError` naming it if < 0
+    (numpy's own words for a negative seed name no option)."""
+    if value < 0:
+        raise ConfigError(f"{option} = {value} is invalid: allowed an integer >= 0")
+    return value
+
+
 def _check_sheet_is_pushed(sheet, cfg, path) -> None:
     """Raise ``ValueError`` if ``loading.initial_motion`` is ``edge`` but the sheet file has no
     pushed node: nothing would move, and the run would end ``ok`` with zero force."""
@@ -64,8 +72,7 @@ def cmd_run(args) -> int:
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {str(out)!r} is a file; allowed: a run folder (new, or one to "
                           f"write the run into)")
-    if args.realisation < 0:
-        raise ConfigError(f"--realisation = {args.realisation} is invalid: allowed an integer >= 0")
+    _non_negative("--realisation", args.realisation)
     if args.sheet:
         from .sheet_io import read_sheet
 
@@ -79,9 +86,8 @@ def cmd_run(args) -> int:
         seed = int(recorded if recorded is not None else (args.seed if args.seed is not None else 0))
     else:
         sheet = None
-        seed = int(args.seed if args.seed is not None else cfg["study"]["seed"])
-        if seed < 0:
-            raise ConfigError(f"--seed = {seed} is invalid: allowed an integer >= 0")
+        seed = _non_negative("--seed", int(args.seed if args.seed is not None
+                                           else cfg["study"]["seed"]))
     # pre-flight from the config (or the given sheet) before the sheet is built
     est = estimate_run(cfg, v, sheet)
     if args.dry_run:
@@ -118,9 +124,8 @@ def cmd_sample(args) -> int:
     cfg = load_config(args.config, args.overrides)
     h = config_hash(cfg)
     if args.velocity_index is None:
-        seed = int(args.seed if args.seed is not None else cfg["study"]["seed"])
-        if seed < 0:  # as icelattice run says it (numpy's own words name no option)
-            raise ConfigError(f"--seed = {seed} is invalid: allowed an integer >= 0")
+        seed = _non_negative("--seed", int(args.seed if args.seed is not None
+                                           else cfg["study"]["seed"]))
         write_sheet(sample_sheet(cfg, seed), args.out, {"seed": seed, "config_hash": h})
         return 0
     vi = args.velocity_index
