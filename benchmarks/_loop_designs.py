@@ -36,7 +36,7 @@ from numba import njit, types
 from numba.extending import intrinsic
 
 from icelattice.assembly import sub_coupling
-from icelattice.forces import bond, bond_breaks, bond_tension
+from icelattice.forces import bond, bond_breaks, bond_tension, element_rows, flat
 from icelattice._numba import FASTMATH
 
 
@@ -235,16 +235,19 @@ def element_forces_live(x, v, elements, live, n_live, k, c, l0, dl_lim, alive, f
                         break_flags):
     """``forces.element_forces`` over the elements ``live[:n_live]`` (the intact ones, in
     order): the same bits."""
-    f[:, :] = 0.0
+    xf = flat(x)
+    vf = flat(v)
+    ff = flat(f)
+    ff[:] = 0.0
+    one = np.uint64(1)
     se = 0.0
     dp = 0.0
     fe = 0.0
     nb = 0
-    for q in range(n_live):
-        e = np.uint64(live[q])
-        i = np.uint64(elements[e, 0])
-        j = np.uint64(elements[e, 1])
-        l, ux, uy, dl, dvn = bond(x, v, i, j, l0[e])
+    for r in range(n_live):
+        e = np.uint64(live[r])
+        i, j, p, q = element_rows(elements, e)
+        l, ux, uy, dl, dvn = bond(xf, vf, p, q, l0[e])
         if bond_breaks(dl, dl_lim[e]):
             alive[e] = 0
             break_flags[e] = 1
@@ -256,10 +259,10 @@ def element_forces_live(x, v, elements, live, n_live, k, c, l0, dl_lim, alive, f
         dp += cd * dvn
         fx = s * ux
         fy = s * uy
-        f[i, 0] += fx
-        f[i, 1] += fy
-        f[j, 0] -= fx
-        f[j, 1] -= fy
+        ff[p] += fx
+        ff[p + one] += fy
+        ff[q] -= fx
+        ff[q + one] -= fy
     return 0.5 * se, dp, fe, nb
 
 

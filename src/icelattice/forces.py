@@ -12,6 +12,14 @@ nonlinearity: each element's direction ``u`` follows its nodes):
 
 The force on node i of element (i, j) is ``+(k (l - l0) + c (v_j - v_i).u) u``
 with ``u = (x_j - x_i)/l``; node j gets the opposite (eq. 5).
+
+Inside the element passes every (N, 2) node array is read through its flat (2N,) view
+(node i at 2i, 2i + 1; :func:`element_rows`), and the (N, 3), (E, 2), (E, 3) arrays of the
+assembly likewise: an (N, 2) array's row stride is a run-time value to the compiler, one
+register per array that the passes, inlined into the compiled time loops, do not have to
+spare (the explicit loop's element pass: 0.84x the time a step with flat views, the same
+bits). The node indices are unsigned there: numba wraps a signed index that may be
+negative (a compare and add per array access); node indices never are.
 """
 from __future__ import annotations
 
@@ -24,17 +32,35 @@ from ._numba import FASTMATH
 # -- the per-element rule, written once (inlined into every pass) -------------------------
 
 @njit(cache=True, inline="always")
-def bond(x, v, i, j, l0_e):
-    """Element (i, j) at (x, v): (l, ux, uy, dl, dvn) — its length (m), unit direction
-    u = (x_j - x_i)/l, elongation dl = l - l0 (m), elongation rate dvn = (v_j - v_i).u (m/s)."""
-    dx = x[j, 0] - x[i, 0]
-    dy = x[j, 1] - x[i, 1]
+def element_rows(elements, e):
+    """Element e's nodes (i, j) as uint64, and their rows (2i, 2j) in flat (2N,) views."""
+    i = np.uint64(elements[e, 0])
+    j = np.uint64(elements[e, 1])
+    two = np.uint64(2)
+    return i, j, two * i, two * j
+
+
+@njit(cache=True, inline="always")
+def bond(xf, vf, p, q, l0_e):
+    """Element (i, j) at (x, v), given as flat (2N,) views ``xf``, ``vf`` and the nodes'
+    rows p = 2i, q = 2j (uint64, :func:`element_rows`): (l, ux, uy, dl, dvn) — its length
+    (m), unit direction u = (x_j - x_i)/l, elongation dl = l - l0 (m), elongation rate
+    dvn = (v_j - v_i).u (m/s)."""
+    one = np.uint64(1)
+    dx = xf[q] - xf[p]
+    dy = xf[q + one] - xf[p + one]
     l = np.sqrt(dx * dx + dy * dy)
     inv = 1.0 / l
     ux = dx * inv
     uy = dy * inv
-    dvn = (v[j, 0] - v[i, 0]) * ux + (v[j, 1] - v[i, 1]) * uy
+    dvn = (vf[q] - vf[p]) * ux + (vf[q + one] - vf[p + one]) * uy
     return l, ux, uy, l - l0_e, dvn
+
+
+@njit(cache=True, inline="always")
+def flat(a):
+    """The flat 1-D view of a C-contiguous array (no copy)."""
+    return a.reshape(a.size)
 
 
 @njit(cache=True, inline="always")
@@ -106,7 +132,11 @@ def element_forces(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags):
         Strain energy the elements broken in this call held when they broke.
     n_new_breaks : int
     """
-    f[:, :] = 0.0
+    xf = flat(x)
+    vf = flat(v)
+    ff = flat(f)
+    ff[:] = 0.0
+    one = np.uint64(1)
     se = 0.0
     dp = 0.0
     fe = 0.0
@@ -114,11 +144,8 @@ def element_forces(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags):
     for e in range(elements.shape[0]):
         if alive[e] == 0:
             continue
-        # unsigned node indices: numba wraps a signed index that may be negative
-        # (a compare and add per array access); node indices never are (-15 % per pass)
-        i = np.uint64(elements[e, 0])
-        j = np.uint64(elements[e, 1])
-        l, ux, uy, dl, dvn = bond(x, v, i, j, l0[e])
+        i, j, p, q = element_rows(elements, e)
+        l, ux, uy, dl, dvn = bond(xf, vf, p, q, l0[e])
         if bond_breaks(dl, dl_lim[e]):
             alive[e] = 0
             break_flags[e] = 1
@@ -130,10 +157,10 @@ def element_forces(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags):
         dp += cd * dvn
         fx = s * ux
         fy = s * uy
-        f[i, 0] += fx
-        f[i, 1] += fy
-        f[j, 0] -= fx
-        f[j, 1] -= fy
+        ff[p] += fx
+        ff[p + one] += fy
+        ff[q] -= fx
+        ff[q + one] -= fy
     return 0.5 * se, dp, fe, nb
 
 
@@ -170,15 +197,29 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
     Returns the tuple of :func:`element_forces` plus the dashpots' work of the step (J;
     0 without ``books``).
     """
-    for i in range(diag.shape[0]):  # f = 0, g = 0 (if predict), diag = M: one pass
-        f[i, 0] = 0.0
-        f[i, 1] = 0.0
+    xf = flat(x)
+    vf = flat(v)
+    ff = flat(f)
+    af = flat(a)
+    gf = flat(g)
+    df = flat(diag)
+    of = flat(off)
+    uf = flat(u)
+    bf = flat(bstart)
+    one = np.uint64(1)
+    two = np.uint64(2)
+    three = np.uint64(3)
+    for i in range(mass.shape[0]):  # f = 0, g = 0 (if predict), diag = M: one pass
+        p = 2 * i
+        ff[p] = 0.0
+        ff[p + 1] = 0.0
         if predict:
-            g[i, 0] = 0.0
-            g[i, 1] = 0.0
-        diag[i, 0] = mass[i]
-        diag[i, 1] = 0.0
-        diag[i, 2] = mass[i]
+            gf[p] = 0.0
+            gf[p + 1] = 0.0
+        r = 3 * i
+        df[r] = mass[i]
+        df[r + 1] = 0.0
+        df[r + 2] = mass[i]
     se = 0.0
     dp = 0.0
     fe = 0.0
@@ -187,57 +228,60 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
     cx0 = c_x[0]
     cx1 = c_x[1]
     for e in range(elements.shape[0]):
-        i = np.uint64(elements[e, 0])
-        j = np.uint64(elements[e, 1])
-        l, ux, uy, dl, dvn = bond(x, v, i, j, l0[e])
-        u[e, 0] = ux
-        u[e, 1] = uy
+        i, j, p, q = element_rows(elements, e)
+        l, ux, uy, dl, dvn = bond(xf, vf, p, q, l0[e])
+        ue = 2 * e
+        uf[ue] = ux
+        uf[ue + 1] = uy
         length[e] = l
+        oe = 3 * e
         if books:
-            dvt = (1.0 - b_alpha) * dvn + b_alpha * bstart[e, 1]
+            dvt = (1.0 - b_alpha) * dvn + b_alpha * bf[oe + 1]
             if alive[e] != 0:
-                dw += dashpot_step_work(c[e], bstart[e, 0], bstart[e, 2], l, dvt, b_gamma)
-            bstart[e, 0] = l
-            bstart[e, 1] = dvn
-            bstart[e, 2] = dvt
+                dw += dashpot_step_work(c[e], bf[oe], bf[oe + 2], l, dvt, b_gamma)
+            bf[oe] = l
+            bf[oe + 1] = dvn
+            bf[oe + 2] = dvt
         if alive[e] != 0 and bond_breaks(dl, dl_lim[e]):
             alive[e] = 0
             break_flags[e] = 1
             fe += 0.5 * k[e] * dl * dl
             nb += 1
         if alive[e] == 0:
-            off[e, 0] = 0.0
-            off[e, 1] = 0.0
-            off[e, 2] = 0.0
+            of[oe] = 0.0
+            of[oe + 1] = 0.0
+            of[oe + 2] = 0.0
             continue
         s, kd, cd = bond_tension(k[e], c[e], dl, dvn)
         se += kd * dl
         dp += cd * dvn
         fx = s * ux
         fy = s * uy
-        f[i, 0] += fx
-        f[i, 1] += fy
-        f[j, 0] -= fx
-        f[j, 1] -= fy
+        ff[p] += fx
+        ff[p + one] += fy
+        ff[q] -= fx
+        ff[q + one] -= fy
         if predict:
-            dax = a[j, 0] - a[i, 0]
-            day = a[j, 1] - a[i, 1]
+            dax = af[q] - af[p]
+            day = af[q + one] - af[p + one]
             dan = dax * ux + day * uy
             sp = predicted_tension(k[e], c[e], dl, dvn, dan, cx0, cx1, c_v)
-            g[i, 0] += sp * ux
-            g[i, 1] += sp * uy
-            g[j, 0] -= sp * ux
-            g[j, 1] -= sp * uy
+            gf[p] += sp * ux
+            gf[p + one] += sp * uy
+            gf[q] -= sp * ux
+            gf[q + one] -= sp * uy
         bxx, bxy, byy = matrix_block(k[e], c[e], a_k, a_c, geometric, l, ux, uy, dl)
-        off[e, 0] = bxx
-        off[e, 1] = bxy
-        off[e, 2] = byy
-        diag[i, 0] += bxx
-        diag[i, 1] += bxy
-        diag[i, 2] += byy
-        diag[j, 0] += bxx
-        diag[j, 1] += bxy
-        diag[j, 2] += byy
+        of[oe] = bxx
+        of[oe + 1] = bxy
+        of[oe + 2] = byy
+        ri = three * i
+        rj = three * j
+        df[ri] += bxx
+        df[ri + one] += bxy
+        df[ri + two] += byy
+        df[rj] += bxx
+        df[rj + one] += bxy
+        df[rj + two] += byy
     return 0.5 * se, dp, fe, nb, dw
 
 
@@ -251,13 +295,14 @@ def bond_start_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, l0, bst
     from. The elongation rates (``bstart[:, 1:]``) stay those of the exact evaluation
     before the update: the next step's alpha share is the force F_n of that evaluation
     (:meth:`icelattice.integrators.hht.HHT.after_contact`)."""
-    for q in range(n_changed):
-        ic = changed[q]
+    xf = flat(x)
+    vf = flat(v)
+    for r in range(n_changed):
+        ic = changed[r]
         for pe in range(ne_ptr[ic], ne_ptr[ic + 1]):
             e = ne_idx[pe]
-            i = np.uint64(elements[e, 0])
-            j = np.uint64(elements[e, 1])
-            l, ux, uy, dl, dvn = bond(x, v, i, j, l0[e])
+            i, j, p, q = element_rows(elements, e)
+            l, ux, uy, dl, dvn = bond(xf, vf, p, q, l0[e])
             bstart[e, 0] = l
 
 
@@ -266,11 +311,12 @@ def broken_element_forces(x, v, elements, k, c, l0, idx, f):
     """f (N, 2) = the forces the elements ``idx`` exerted at (x, v) (eq. 5, as if intact):
     those of elements that just broke, for closing the step they broke in."""
     f[:, :] = 0.0
-    for q in range(idx.shape[0]):
-        e = idx[q]
-        i = elements[e, 0]
-        j = elements[e, 1]
-        l, ux, uy, dl, dvn = bond(x, v, i, j, l0[e])
+    xf = flat(x)
+    vf = flat(v)
+    for r in range(idx.shape[0]):
+        e = idx[r]
+        i, j, p, q = element_rows(elements, e)
+        l, ux, uy, dl, dvn = bond(xf, vf, p, q, l0[e])
         s, kd, cd = bond_tension(k[e], c[e], dl, dvn)
         f[i, 0] += s * ux
         f[i, 1] += s * uy
@@ -401,14 +447,15 @@ def reassemble_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l
     nodes. Returns the number of nodes redone."""
     cx0 = c_x[0]
     cx1 = c_x[1]
+    xf = flat(x)
+    vf = flat(v)
     nr = 0
-    for q in range(n_changed):
-        ic = changed[q]
+    for r in range(n_changed):
+        ic = changed[r]
         for pe in range(ne_ptr[ic], ne_ptr[ic + 1]):
             e = ne_idx[pe]
-            i = np.uint64(elements[e, 0])
-            j = np.uint64(elements[e, 1])
-            l, ux, uy, dl, dvn = bond(x, v, i, j, l0[e])
+            i, j, p, q = element_rows(elements, e)
+            l, ux, uy, dl, dvn = bond(xf, vf, p, q, l0[e])
             u[e, 0] = ux
             u[e, 1] = uy
             length[e] = l
@@ -422,8 +469,8 @@ def reassemble_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l
                 off[e, 1] = bxy
                 off[e, 2] = byy
             nr = _mark_element_nodes(e, elements, mark, rbuf, nr)
-    for q in range(nr):
-        nd = rbuf[q]
+    for r in range(nr):
+        nd = rbuf[r]
         mark[nd] = 0
         diag[nd, 0] = mass[nd]
         diag[nd, 1] = 0.0
