@@ -25,6 +25,7 @@ import scipy.sparse as sp
 from numba import njit
 
 from ._numba import FASTMATH
+from .forces import element_rows, flat
 
 
 @dataclass
@@ -69,7 +70,7 @@ class SystemMatrix:
 @njit(inline="always")
 def sub_coupling(i, j, bxx, bxy, byy, x, y):
     """y_i -= B x_j and y_j -= B x_i for the symmetric 2x2 block B = [[bxx, bxy], [bxy, byy]]
-    that couples nodes i and j (the off-diagonal block of the pair is -B)."""
+    that couples nodes i and j (the off-diagonal block of the pair is -B); x, y (N, 2)."""
     xi0 = x[i, 0]
     xi1 = x[i, 1]
     xj0 = x[j, 0]
@@ -80,16 +81,37 @@ def sub_coupling(i, j, bxx, bxy, byy, x, y):
     y[j, 1] -= bxy * xi0 + byy * xi1
 
 
-# The element loops below index with unsigned node numbers: numba wraps a signed index that
-# may be negative (a compare and add per array access); node numbers never are. Same bits.
+@njit(inline="always")
+def _sub_element_couplings(off, elements, x, y):
+    """:func:`sub_coupling` of every element in element order, over flat views (the
+    element passes of :mod:`icelattice.forces` say why) and unsigned node rows; the same
+    operations, so the same bits."""
+    xf = flat(x)
+    yf = flat(y)
+    of = flat(off)
+    one = np.uint64(1)
+    for e in range(elements.shape[0]):
+        i, j, p, q = element_rows(elements, e)
+        r = 3 * e
+        bxx = of[r]
+        bxy = of[r + 1]
+        byy = of[r + 2]
+        xi0 = xf[p]
+        xi1 = xf[p + one]
+        xj0 = xf[q]
+        xj1 = xf[q + one]
+        yf[p] -= bxx * xj0 + bxy * xj1
+        yf[p + one] -= bxy * xj0 + byy * xj1
+        yf[q] -= bxx * xi0 + bxy * xi1
+        yf[q + one] -= bxy * xi0 + byy * xi1
+
+
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def sub_couplings(off, elements, x, y):
     """The element part of :func:`matvec`: ``y_i -= B_e x_j``, ``y_j -= B_e x_i`` for every
     element e = (i, j) in element order (for callers that fuse the node part with other
     node-wise work)."""
-    for e in range(elements.shape[0]):
-        sub_coupling(np.uint64(elements[e, 0]), np.uint64(elements[e, 1]), off[e, 0],
-                     off[e, 1], off[e, 2], x, y)
+    _sub_element_couplings(off, elements, x, y)
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
@@ -98,9 +120,7 @@ def matvec(diag, off, elements, x, y):
     for i in range(x.shape[0]):
         y[i, 0] = diag[i, 0] * x[i, 0] + diag[i, 1] * x[i, 1]
         y[i, 1] = diag[i, 1] * x[i, 0] + diag[i, 2] * x[i, 1]
-    for e in range(elements.shape[0]):
-        sub_coupling(np.uint64(elements[e, 0]), np.uint64(elements[e, 1]), off[e, 0],
-                     off[e, 1], off[e, 2], x, y)
+    _sub_element_couplings(off, elements, x, y)
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
@@ -115,6 +135,4 @@ def matvec_update(diag, off, elements, z, beta, p, y):
         p[i, 1] = p1
         y[i, 0] = diag[i, 0] * p0 + diag[i, 1] * p1
         y[i, 1] = diag[i, 1] * p0 + diag[i, 2] * p1
-    for e in range(elements.shape[0]):
-        sub_coupling(np.uint64(elements[e, 0]), np.uint64(elements[e, 1]), off[e, 0],
-                     off[e, 1], off[e, 2], p, y)
+    _sub_element_couplings(off, elements, p, y)
