@@ -33,6 +33,8 @@ import numpy as np
 from numba import njit, types
 from numba.typed import Dict
 
+from ..forces import flat
+
 
 @njit(cache=True)
 def node_element_adjacency(n_nodes, elements):
@@ -378,19 +380,29 @@ def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f, ff):
     only remove energy (a smooth sign() would act as a stiff dashpot that an
     explicit update amplifies).
     """
+    # flat (2N,) views and unsigned rows, as the element passes (icelattice.forces)
+    xf = flat(x)
+    vf = flat(v)
+    pf = flat(pairs)
+    one = np.uint64(1)
+    two = np.uint64(2)
     pot = 0.0
     dpow = 0.0
     fpow = 0.0
     nact = 0
     for p in range(n_pairs):
-        # unsigned node indices: numba wraps a signed index that may be negative (a
-        # compare and add per array access); node indices never are
-        i = np.uint64(pairs[p, 0])
-        j = np.uint64(pairs[p, 1])
-        if _surely_apart(x[i, 0], x[i, 1], x[j, 0], x[j, 1], pair_d[p]):
+        i = np.uint64(pf[2 * p])
+        j = np.uint64(pf[2 * p + 1])
+        a = two * i
+        b = two * j
+        xi0 = xf[a]
+        xi1 = xf[a + one]
+        xj0 = xf[b]
+        xj1 = xf[b + one]
+        if _surely_apart(xi0, xi1, xj0, xj1, pair_d[p]):
             continue
         st, fn, nx, ny, ft, tx, ty, vt, delta, w = _pair_force(
-            x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1], mass[i],
+            xi0, xi1, xj0, xj1, vf[a], vf[a + one], vf[b], vf[b + one], mass[i],
             mass[j], pair_d[p], k_lip, c_lip, mu, dt)
         if st == 0:
             continue
