@@ -347,6 +347,17 @@ def _pair_force(xi0, xi1, xj0, xj1, vi0, vi1, vj0, vj1, mi, mj, d_c, k_lip, c_li
 
 
 @njit(inline="always")
+def _pair_rows(pf, p):
+    """Pair p's nodes (i, j) as uint64 and their rows (2i, 2j) in flat (2N,) views, from
+    ``pf`` the flat view of the (P, 2) pair list (unsigned and flat as the element passes
+    of :mod:`icelattice.forces`, which say why)."""
+    i = np.uint64(pf[2 * p])
+    j = np.uint64(pf[2 * p + 1])
+    two = np.uint64(2)
+    return i, j, two * i, two * j
+
+
+@njit(inline="always")
 def _add_pair_forces(f, ff, i, j, fn, nx, ny, ft, tx, ty, mu):
     """A pushing pair's forces: ``fn`` along the normal (nx, ny) pushing i and j apart and,
     with ``mu > 0``, the friction ``ft`` along (tx, ty) on i and its opposite on j, into
@@ -380,21 +391,16 @@ def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f, ff):
     only remove energy (a smooth sign() would act as a stiff dashpot that an
     explicit update amplifies).
     """
-    # flat (2N,) views and unsigned rows, as the element passes (icelattice.forces)
     xf = flat(x)
     vf = flat(v)
     pf = flat(pairs)
     one = np.uint64(1)
-    two = np.uint64(2)
     pot = 0.0
     dpow = 0.0
     fpow = 0.0
     nact = 0
     for p in range(n_pairs):
-        i = np.uint64(pf[2 * p])
-        j = np.uint64(pf[2 * p + 1])
-        a = two * i
-        b = two * j
+        i, j, a, b = _pair_rows(pf, p)
         xi0 = xf[a]
         xi1 = xf[a + one]
         xj0 = xf[b]
@@ -437,21 +443,28 @@ def lip_forces_implicit(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt
     that do not push); pfr : (P, 3) out, (eta, tx, ty) of each pair (eta = 0: none).
     Returns the tuple of :func:`lip_forces`.
     """
+    xf = flat(x)
+    vf = flat(v)
+    pf = flat(pairs)
+    one = np.uint64(1)
     pot = 0.0
     dpow = 0.0
     fpow = 0.0
     nact = 0
     for p in range(n_pairs):
-        i = np.uint64(pairs[p, 0])  # unsigned: no wrap of negative indices
-        j = np.uint64(pairs[p, 1])
+        i, j, a, b = _pair_rows(pf, p)
         pblk[p, 0] = 0.0
         pblk[p, 1] = 0.0
         pblk[p, 2] = 0.0
         pfr[p, 0] = 0.0
-        if _surely_apart(x[i, 0], x[i, 1], x[j, 0], x[j, 1], pair_d[p]):
+        xi0 = xf[a]
+        xi1 = xf[a + one]
+        xj0 = xf[b]
+        xj1 = xf[b + one]
+        if _surely_apart(xi0, xi1, xj0, xj1, pair_d[p]):
             continue
         st, fn, nx, ny, ft, tx, ty, vt, delta, w = _pair_force(
-            x[i, 0], x[i, 1], x[j, 0], x[j, 1], v[i, 0], v[i, 1], v[j, 0], v[j, 1], mass[i],
+            xi0, xi1, xj0, xj1, vf[a], vf[a + one], vf[b], vf[b + one], mass[i],
             mass[j], pair_d[p], k_lip, c_lip, mu, dt)
         if st == 0:
             continue
