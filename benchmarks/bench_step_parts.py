@@ -21,8 +21,11 @@ step and the plain loop (thread-CPU us, min) for the ratio.
 Then the element pass and the cache: ``forces.element_forces`` alone on the benchmark state,
 repeated with :data:`STREAM_KB` kB of a buffer streamed (read and written) between calls,
 minus the streaming alone, against its block inside the loop; and the bytes of the arrays
-the loop is given (what a step may touch). The pass slows where the bytes between two of
-its calls approach the 2 MB L2 of a core of this machine: the loop's own passes do that.
+the loop is given (what a step may touch), beside the core's L2 (read from the OS). Until
+2026-12-17 the block cost 1.2-1.3x the pass alone, which this table once put down to the
+cache; it was the register spills of the pass inlined into the loop (the (N, 2) arrays'
+strides), gone with the flat views of :mod:`icelattice.forces`: the block now costs what the
+pass costs alone, hot cache.
 
 Run:  python benchmarks/bench_step_parts.py [--steps 300] [--repeats 5]
 """
@@ -122,6 +125,14 @@ def _timed_source():
         raise RuntimeError("bench_step_parts: markers not found (in this order) in "
                            f"explicit_loop.run_steps: {missing}")
     return "\n".join(ln for ln in out if not ln.startswith("@njit"))
+
+
+def _l2_size() -> str:
+    """The first core's L2 size as the OS gives it (``/sys``), or ``unknown``."""
+    try:
+        return Path("/sys/devices/system/cpu/cpu0/cache/index2/size").read_text().strip()
+    except OSError:
+        return "unknown"
 
 
 def timed_run_steps():
@@ -251,7 +262,7 @@ def main(argv=None):
             for kb in STREAM_KB]
     rows.append(["inside the loop (its block above)", blocks[q] / ghz / 1e3, ""])
     print(f"\nthe element pass and the cache: the arrays the loop is given hold "
-          f"{given['bytes'] / 1024:.0f} kB; this core's L2 is 2 MB")
+          f"{given['bytes'] / 1024:.0f} kB; this core's L2: {_l2_size()}")
     print(bu.table(rows, ["element pass (benchmark state)", "us/call (min)",
                           "streaming alone, us"]))
 
