@@ -25,7 +25,11 @@ the loop is given (what a step may touch), beside the core's L2 (read from the O
 2026-12-17 the block cost 1.2-1.3x the pass alone, which this table once put down to the
 cache; it was the register spills of the pass inlined into the loop (the (N, 2) arrays'
 strides), gone with the flat views of :mod:`icelattice.forces`: the block now costs what the
-pass costs alone, hot cache.
+pass costs alone, hot cache. The row "again, right after" says so each run: a second copy of
+the loop calls the pass a second time on the same inputs right after the first (into scratch
+copies of ``alive``, ``f`` and the break flags, outside the step's blocks), which finds its
+data in the cache, so the difference between the two calls inside the loop is what the cache
+costs the pass there.
 
 Run:  python benchmarks/bench_step_parts.py [--steps 300] [--repeats 5]
 """
@@ -127,6 +131,38 @@ def _timed_source():
     return "\n".join(ln for ln in out if not ln.startswith("@njit"))
 
 
+_AGAIN_AT = "strain = se"
+
+
+def _again_source():
+    """The source of ``run_steps_again(tsc, alive2, f2, bf2, ...)``: :func:`_timed_source`'s
+    copy with the element pass called once more right after the first, on the same x and
+    v_{n+1/2}, into ``alive2`` (a copy of ``alive`` taken before the first call), ``f2``,
+    ``bf2``; its cycles in ``tsc[step, N_BLOCKS + 1]`` and left out of the step's blocks."""
+    out, n_copy, n_again = [], 0, 0
+    for ln in _timed_source().splitlines():
+        s = ln.strip()
+        pad = ln[:len(ln) - len(ln.lstrip())]
+        if ln.startswith("def run_steps_timed(tsc, "):
+            ln = ln.replace("def run_steps_timed(tsc, ", "def run_steps_again(tsc, alive2, f2, bf2, ")
+        elif s.startswith(MARKERS[3][1]):
+            out.append(pad + "_b0 = cycles()")
+            out.append(pad + "alive2[:] = alive")
+            out.append(pad + "_b1 = cycles(); _c0 += _b1 - _b0; _cs += _b1 - _b0")
+            n_copy += 1
+        elif s.startswith(_AGAIN_AT):
+            out.append(pad + "_a0 = cycles()")
+            out.append(pad + "element_forces(x, vh, elements, k, c, l0, dl_lim, alive2, f2, bf2)")
+            out.append(pad + f"_a1 = cycles(); tsc[step, {N_BLOCKS + 1}] += _a1 - _a0; "
+                       "_c0 += _a1 - _a0; _cs += _a1 - _a0")
+            n_again += 1
+        out.append(ln)
+    if (n_copy, n_again) != (1, 1):
+        raise RuntimeError("bench_step_parts: the element pass or its next statement "
+                           f"({MARKERS[3][1]!r}, {_AGAIN_AT!r}) not found once in run_steps")
+    return "\n".join(out)
+
+
 def _l2_size() -> str:
     """The first core's L2 size as the OS gives it (``/sys``), or ``unknown``."""
     try:
@@ -140,6 +176,11 @@ def timed_run_steps():
     return compile_instrumented(el, _timed_source(), "run_steps_timed")
 
 
+def again_run_steps():
+    """The copy with the element pass called twice a step (:func:`_again_source`)."""
+    return compile_instrumented(el, _again_source(), "run_steps_again")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -151,7 +192,10 @@ def main(argv=None):
     sc = bu.scene_for(cfg, sheet, 0.5, integrator="explicit", contact=True)
     prod = el.run_steps
     run_steps_timed = timed_run_steps()
-    tsc = np.zeros((args.steps + 1, N_BLOCKS + 1), dtype=np.int64)
+    run_steps_again = again_run_steps()
+    tsc = np.zeros((args.steps + 1, N_BLOCKS + 2), dtype=np.int64)
+    scratch = (np.ones(sheet.n_elements, np.uint8), np.zeros((sheet.n_nodes, 2)),
+               np.zeros(sheet.n_elements, np.uint8))
     clock = {}
 
     def timed(*a):
@@ -162,13 +206,16 @@ def main(argv=None):
         clock["cyc"] += int(tsc[:, N_BLOCKS].sum()) - c0
         return r
 
+    def again(*a):
+        return run_steps_again(tsc, *scratch, *a)
+
     results = {}
 
     def loop_task(which):
         def task():
             tsc[:] = 0
             clock["wall"] = clock["cyc"] = 0.0
-            el.run_steps = timed if which == "timed" else prod
+            el.run_steps = {"timed": timed, "again": again}.get(which, prod)
             try:
                 r, cpu = bu.run_simulation(sc, n_steps=args.steps, compiled=True)
             finally:
@@ -178,6 +225,8 @@ def main(argv=None):
             if which == "timed":
                 per = tsc.astype(float)
                 return cpu / ns, per, clock["cyc"] / clock["wall"] / 1e9
+            if which == "again":
+                return tsc[:, [3, N_BLOCKS + 1]].astype(float)
             return cpu / ns
         return task
 
@@ -216,7 +265,8 @@ def main(argv=None):
             given["bytes"] = sum(v.nbytes for v in a if isinstance(v, np.ndarray))
         return prod_steps(*a)
 
-    tasks = {"plain": plain, "production": loop_task("production"), "timed": loop_task("timed")}
+    tasks = {"plain": plain, "production": loop_task("production"), "timed": loop_task("timed"),
+             "again": loop_task("again")}
     for kb in STREAM_KB:
         tasks[f"pass + {kb} kB"] = streamed(kb, True)
         tasks[f"{kb} kB"] = streamed(kb, False)
@@ -261,6 +311,9 @@ def main(argv=None):
              1e6 * (min(res[f"pass + {kb} kB"]) - min(res[f"{kb} kB"])), 1e6 * min(res[f"{kb} kB"])]
             for kb in STREAM_KB]
     rows.append(["inside the loop (its block above)", blocks[q] / ghz / 1e3, ""])
+    two = np.min(np.array(res["again"]), axis=0).sum(axis=0) / ns / ghz / 1e3
+    rows.append(["inside the loop, called twice a step: the first call", two[0], ""])
+    rows.append(["inside the loop, called twice a step: again, right after", two[1], ""])
     print(f"\nthe element pass and the cache: the arrays the loop is given hold "
           f"{given['bytes'] / 1024:.0f} kB; this core's L2: {_l2_size()}")
     print(bu.table(rows, ["element pass (benchmark state)", "us/call (min)",

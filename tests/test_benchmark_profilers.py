@@ -35,3 +35,13 @@ def test_every_explicit_marker_is_a_statement_of_the_loop_body():
     assert src.count("_c0 = cycles(); _cs = _c0") == 1
     assert src.count(f"tsc[step, {prof.N_BLOCKS}] += _c - _cs") == 1
     compile(src, "<run_steps_timed>", "exec")  # still Python after the insertions
+
+
+def test_the_explicit_profilers_second_pass_copy_is_generated():
+    prof = _profiler("bench_step_parts")
+    src = prof._again_source()  # raises if the pass or the statement after it is missing
+    assert src.count("element_forces(x, vh, elements, k, c, l0, dl_lim, alive2, f2, bf2)") == 1
+    assert src.count("alive2[:] = alive") == 1
+    assert src.index("alive2[:] = alive") < src.index("se, dp, fe, nb = element_forces(")
+    assert src.index("se, dp, fe, nb = element_forces(") < src.index("alive2, f2, bf2)\n")
+    compile(src, "<run_steps_again>", "exec")
