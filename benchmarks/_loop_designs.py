@@ -224,10 +224,12 @@ def matvec_live(diag, off, elements, live, n_live, x, y):
     for i in range(x.shape[0]):
         y[i, 0] = diag[i, 0] * x[i, 0] + diag[i, 1] * x[i, 1]
         y[i, 1] = diag[i, 1] * x[i, 0] + diag[i, 2] * x[i, 1]
+    xf = flat(x)
+    yf = flat(y)
     for q in range(n_live):
         e = np.uint64(live[q])
-        sub_coupling(np.uint64(elements[e, 0]), np.uint64(elements[e, 1]), off[e, 0],
-                     off[e, 1], off[e, 2], x, y)
+        i, j, a, b = element_rows(elements, e)
+        sub_coupling(a, b, off[e, 0], off[e, 1], off[e, 2], xf, yf)
 
 
 @njit(fastmath=FASTMATH, boundscheck=False)

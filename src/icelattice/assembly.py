@@ -68,42 +68,32 @@ class SystemMatrix:
 
 
 @njit(inline="always")
-def sub_coupling(i, j, bxx, bxy, byy, x, y):
+def sub_coupling(p, q, bxx, bxy, byy, xf, yf):
     """y_i -= B x_j and y_j -= B x_i for the symmetric 2x2 block B = [[bxx, bxy], [bxy, byy]]
-    that couples nodes i and j (the off-diagonal block of the pair is -B); x, y (N, 2)."""
-    xi0 = x[i, 0]
-    xi1 = x[i, 1]
-    xj0 = x[j, 0]
-    xj1 = x[j, 1]
-    y[i, 0] -= bxx * xj0 + bxy * xj1
-    y[i, 1] -= bxy * xj0 + byy * xj1
-    y[j, 0] -= bxx * xi0 + bxy * xi1
-    y[j, 1] -= bxy * xi0 + byy * xi1
+    that couples nodes i and j (the off-diagonal block of the pair is -B); x, y as flat
+    (2N,) views, p = 2i, q = 2j their rows (uint64, :func:`icelattice.forces.element_rows`:
+    the element passes of :mod:`icelattice.forces` say why)."""
+    one = np.uint64(1)
+    xi0 = xf[p]
+    xi1 = xf[p + one]
+    xj0 = xf[q]
+    xj1 = xf[q + one]
+    yf[p] -= bxx * xj0 + bxy * xj1
+    yf[p + one] -= bxy * xj0 + byy * xj1
+    yf[q] -= bxx * xi0 + bxy * xi1
+    yf[q + one] -= bxy * xi0 + byy * xi1
 
 
 @njit(inline="always")
 def _sub_element_couplings(off, elements, x, y):
-    """:func:`sub_coupling` of every element in element order, over flat views (the
-    element passes of :mod:`icelattice.forces` say why) and unsigned node rows; the same
-    operations, so the same bits."""
+    """:func:`sub_coupling` of every element in element order; x, y (N, 2)."""
     xf = flat(x)
     yf = flat(y)
     of = flat(off)
-    one = np.uint64(1)
     for e in range(elements.shape[0]):
         i, j, p, q = element_rows(elements, e)
         r = 3 * e
-        bxx = of[r]
-        bxy = of[r + 1]
-        byy = of[r + 2]
-        xi0 = xf[p]
-        xi1 = xf[p + one]
-        xj0 = xf[q]
-        xj1 = xf[q + one]
-        yf[p] -= bxx * xj0 + bxy * xj1
-        yf[p + one] -= bxy * xj0 + byy * xj1
-        yf[q] -= bxx * xi0 + bxy * xi1
-        yf[q + one] -= bxy * xi0 + byy * xi1
+        sub_coupling(p, q, of[r], of[r + 1], of[r + 2], xf, yf)
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)

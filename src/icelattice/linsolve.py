@@ -25,6 +25,7 @@ from numba import njit
 from ._numba import FASTMATH
 from .constants import FULLY_FIXED, UNCONSTRAINED
 from .assembly import matvec, matvec_update, sub_coupling, sub_couplings
+from .forces import element_rows, flat
 
 
 @njit(inline="always")
@@ -156,9 +157,12 @@ def pair_order(pairs, pblk, n_pairs, count, order):
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def _pair_matvec(pairs, pblk, order, n_act, x, y):
     """y -= the off-diagonal pair blocks times x (their diagonal is in ``diag``)."""
+    xf = flat(x)
+    yf = flat(y)
     for k in range(n_act):
         q = order[k]
-        sub_coupling(pairs[q, 0], pairs[q, 1], pblk[q, 0], pblk[q, 1], pblk[q, 2], x, y)
+        i, j, a, b = element_rows(pairs, q)
+        sub_coupling(a, b, pblk[q, 0], pblk[q, 1], pblk[q, 2], xf, yf)
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)

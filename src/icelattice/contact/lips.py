@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit, types
 from numba.typed import Dict
 
-from ..forces import flat
+from ..forces import element_rows, flat
 
 
 @njit(cache=True)
@@ -347,17 +347,6 @@ def _pair_force(xi0, xi1, xj0, xj1, vi0, vi1, vj0, vj1, mi, mj, d_c, k_lip, c_li
 
 
 @njit(inline="always")
-def _pair_rows(pf, p):
-    """Pair p's nodes (i, j) as uint64 and their rows (2i, 2j) in flat (2N,) views, from
-    ``pf`` the flat view of the (P, 2) pair list (unsigned and flat as the element passes
-    of :mod:`icelattice.forces`, which say why)."""
-    i = np.uint64(pf[2 * p])
-    j = np.uint64(pf[2 * p + 1])
-    two = np.uint64(2)
-    return i, j, two * i, two * j
-
-
-@njit(inline="always")
 def _add_pair_forces(f, ff, i, j, fn, nx, ny, ft, tx, ty, mu):
     """A pushing pair's forces: ``fn`` along the normal (nx, ny) pushing i and j apart and,
     with ``mu > 0``, the friction ``ft`` along (tx, ty) on i and its opposite on j, into
@@ -393,14 +382,13 @@ def lip_forces(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt, f, ff):
     """
     xf = flat(x)
     vf = flat(v)
-    pf = flat(pairs)
     one = np.uint64(1)
     pot = 0.0
     dpow = 0.0
     fpow = 0.0
     nact = 0
     for p in range(n_pairs):
-        i, j, a, b = _pair_rows(pf, p)
+        i, j, a, b = element_rows(pairs, p)  # flat rows, as the element passes
         xi0 = xf[a]
         xi1 = xf[a + one]
         xj0 = xf[b]
@@ -445,14 +433,13 @@ def lip_forces_implicit(x, v, pairs, pair_d, n_pairs, k_lip, c_lip, mu, mass, dt
     """
     xf = flat(x)
     vf = flat(v)
-    pf = flat(pairs)
     one = np.uint64(1)
     pot = 0.0
     dpow = 0.0
     fpow = 0.0
     nact = 0
     for p in range(n_pairs):
-        i, j, a, b = _pair_rows(pf, p)
+        i, j, a, b = element_rows(pairs, p)  # flat rows, as the element passes
         pblk[p, 0] = 0.0
         pblk[p, 1] = 0.0
         pblk[p, 2] = 0.0
