@@ -13,6 +13,7 @@ Public names used: ``icelattice.cli.main`` (sample, run-batch), ``study.batches`
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pandas as pd
 import pytest
@@ -89,3 +90,6 @@ def test_histories_and_sheets_are_bit_identical_across_batch_sizes(two_batchings
             got = read_sheet(got_dir / study.sheet_file_name(r))
             for name in SHEET_ARRAYS:
                 np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+                # and the same numba type (a read-only array would be a signature of its own:
+                # every time loop compiled twice in a process running both sheets)
+                assert numba.typeof(getattr(got, name)) == numba.typeof(getattr(want, name)), name

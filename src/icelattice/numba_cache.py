@@ -61,9 +61,9 @@ def warm_up(cfg: dict) -> dict:
     The sheet is cut to 6 m x 4 m and pushed at 1 m/s for 0.4 s, long enough to
     break elements next to the structure, so the failure, crack-lip search and
     lip-contact kernels are called as well as the stepping and structure
-    contact. The sheet goes through a sheet file as the study's sheets do: arrays
-    read from Parquet are read-only, which numba compiles as a signature of its
-    own. Numbers are not kept. Returns :func:`cache_stats` after the run.
+    contact. The sheet goes through a sheet file as the study's sheets do (the
+    arrays :func:`icelattice.sheet_io.read_sheet` returns are writable copies, so a
+    sampled and a read sheet call the same signatures). Numbers are not kept. Returns :func:`cache_stats` after the run.
     """
     import copy
     import tempfile

@@ -67,7 +67,12 @@ def read_sheet_tables(path: str | os.PathLike) -> tuple[pd.DataFrame, pd.DataFra
 
 
 def read_sheet(path: str | os.PathLike) -> Sheet:
-    """Read a sheet file written by :func:`write_sheet` (or by another code, same layout)."""
+    """Read a sheet file written by :func:`write_sheet` (or by another code, same layout).
+
+    The arrays are writable copies, as a sampled sheet's are: pandas hands out read-only
+    views of a Parquet file's columns, and numba compiles a kernel that receives a
+    read-only array as a signature of its own (a second compile of each time loop).
+    """
     path = Path(path)
     nodes, elems = read_sheet_tables(path)
     meta = read_parquet_metadata(path)
@@ -81,9 +86,9 @@ def read_sheet(path: str | os.PathLike) -> Sheet:
                          f"allowed {list(ROLE_NAMES)}")
     try:
         ij = elems[["i", "j"]].to_numpy(dtype=np.int64)
-        values = {c: elems[c].to_numpy(dtype=np.float64)
+        values = {c: elems[c].to_numpy(dtype=np.float64, copy=True)
                   for c in ("k_N_m", "c_N_s_m", "l0_m", "dl_lim_m")}
-        weak = elems["weak"].to_numpy(dtype=bool)
+        weak = elems["weak"].to_numpy(dtype=bool, copy=True)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"sheet file {str(path)!r}: element table has missing or "
                          f"non-numeric values ({exc})") from None
@@ -98,8 +103,8 @@ def read_sheet(path: str | os.PathLike) -> Sheet:
     if n_pairs < len(pairs):  # a second spring between two nodes: the model has one at most
         raise ValueError(f"sheet file {str(path)!r}: {len(pairs) - n_pairs} element(s) join a pair "
                          f"of nodes another element joins already")
-    pos = nodes[["x_m", "y_m"]].to_numpy(dtype=np.float64)
-    mass = nodes["mass_kg"].to_numpy(dtype=np.float64)
+    pos = nodes[["x_m", "y_m"]].to_numpy(dtype=np.float64, copy=True)
+    mass = nodes["mass_kg"].to_numpy(dtype=np.float64, copy=True)
     for name, arr in (("x_m/y_m", pos), ("mass_kg", mass), *values.items()):
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"sheet file {str(path)!r}: column {name} has non-finite values")
