@@ -4,9 +4,12 @@
   job on sheets read from their Parquet files, as the study runs them, compiles no
   kernel. The test uses its own, empty NUMBA_CACHE_DIR, so it cannot pass on a
   cache the rest of the suite already filled: the warm-up has to compile every
-  signature a study job needs (read-only arrays from Parquet included).
+  signature a study job needs.
 - The default study is 2 jobs of 15 realisations per velocity, and each job's
-  scheduling priority is its simulated time, so the ready jobs start longest first.
+  scheduling priority is twice its simulated time, so the ready jobs start longest
+  first; the batch holding realisation 0 has one more, so that of a velocity's equal
+  batches it starts first and the crack-pattern gallery (which needs only those
+  batches) runs beside the study's last jobs.
 - Every job starts an ``icelattice`` command, which builds the whole parser: building it
   loads no solver, no scipy.signal and no scikit-learn (a sample job needs none of them).
 """
@@ -71,12 +74,20 @@ def test_default_study_jobs_and_their_priorities(tmp_path):
     assert cfg["study"]["batch_size"] == 15 and n_b == 2
     assert re.search(rf"^simulate\s+{n_v * n_b}$", text, re.M), text
     assert re.search(r"^warm_cache\s+1$", text, re.M), text
-    # each simulate job's priority is its simulated time: batch count x end time, s
+    # each simulate job's priority is twice its simulated time (batch count x end time, s),
+    # plus one for batch 0 (realisation 0, the gallery's)
     jobs = re.findall(r"rule simulate:.*?wildcards: vi=(\d+), b=(\d+).*?priority: (\d+)", text, re.S)
     assert len(jobs) == n_v * n_b
     for vi, b, prio in jobs:
         v = cfg["study"]["velocities_m_s"][int(vi)]
-        assert int(prio) == round(15 * end_time(cfg, v)), (vi, b, prio)
+        assert int(prio) == 2 * round(15 * end_time(cfg, v)) + (int(b) == 0), (vi, b, prio)
+    # the gallery waits only for batch 0 of every velocity, not for the aggregate
+    gallery = re.search(r"rule crack_gallery:\s*input: ([^\n]*)", text)
+    assert gallery, text
+    ins = gallery.group(1).split(", ")
+    assert sorted(p for p in ins if p.startswith("results/runs/")) == sorted(
+        f"results/runs/v{vi}_b0/summary.parquet" for vi in range(n_v)), ins
+    assert not any("summary.parquet" == Path(p).name and "runs" not in p for p in ins), ins
     # the warm-up gates every simulate job: it outranks them all, so it starts first
     warm = re.search(r"rule warm_cache:.*?priority: (\d+)", text, re.S)
     assert warm and int(warm.group(1)) > max(int(p) for _, _, p in jobs), text

@@ -397,6 +397,23 @@ def test_study_plots_write_every_png(tmp_path, monkeypatch):
     for name in study.PLOT_FILES.values():
         assert (plots / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert drawn == [((9, 2), (6, 2), [False, False, False, True, False, False], (1, 2, 2))] * 2
+    # the workflow's split: study-plots --plots writes only those named, and crack-gallery
+    # draws the same gallery from the batch folders holding realisation 0, before the aggregate
+    some = tmp_path / "some"
+    assert cli_study.main(["study-plots", "--results", str(out), "--out", str(some),
+                           "--plots", "convergence", "peak_force"] + flags) == 0
+    assert sorted(os.listdir(some)) == ["convergence.png", "peak_force.png"]
+    drawn.clear()
+    gallery = tmp_path / "gallery" / "crack_patterns.png"
+    first_batches = [str(d) for d in dirs if d.name.endswith("_b0")]
+    assert len(first_batches) == 2
+    assert cli_study.main(["crack-gallery", "--sheets", str(out / "sheets"), "--out", str(gallery)]
+                          + flags + first_batches) == 0
+    assert gallery.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert drawn == [((9, 2), (6, 2), [False, False, False, True, False, False], (1, 2, 2))] * 2
+    with pytest.raises(SystemExit) as exit_:
+        cli_study.main(["study-plots", "--results", str(out), "--out", str(some), "--plots", "bands"])
+    assert exit_.value.code == 2
 
 
 def test_structure_segments_follow_the_config():

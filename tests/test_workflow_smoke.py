@@ -66,8 +66,8 @@ def test_dry_run_dag(repo, tmp_path):
         if len(parts) == 2 and parts[1].isdigit():
             counts[parts[0]] = int(parts[1])
     assert counts == {"run_config": 1, "study_config": 1, "warm_cache": 1, "sample": N_V * N_B,
-                      "simulate": N_V * N_B, "aggregate": 1, "plots": 1, "spectra": 1, "all": 1,
-                      "total": 7 + 2 * N_V * N_B}
+                      "simulate": N_V * N_B, "aggregate": 1, "plots": 1, "crack_gallery": 1,
+                      "spectra": 1, "all": 1, "total": 8 + 2 * N_V * N_B}
 
 
 def test_lint_is_clean(repo, tmp_path):
@@ -114,7 +114,7 @@ def test_every_output_exists(smoke_run):
             for rule in ("sample", "simulate"):
                 assert (res / "logs" / rule / f"{bid}.log").is_file()
                 assert (res / "benchmarks" / rule / f"{bid}.tsv").is_file()
-    for rule in ("aggregate", "plots", "spectra"):
+    for rule in ("aggregate", "plots", "crack_gallery", "spectra"):
         assert (res / "logs" / f"{rule}.log").is_file()
         assert (res / "benchmarks" / f"{rule}.tsv").is_file()
     assert len(list((res / "config").glob("run_*.yaml"))) == 1

@@ -1,4 +1,5 @@
-"""Study subcommands of the ``icelattice`` command line: ``aggregate`` and ``study-plots``.
+"""Study subcommands of the ``icelattice`` command line: ``aggregate``, ``study-plots`` and
+``crack-gallery``.
 
 ``icelattice aggregate --config CFG [--set k=v ...] --out-dir DIR RUNDIR...``
     joins the batch run folders' ``summary.parquet`` into ``DIR/summary.parquet``
@@ -7,10 +8,14 @@
     ``DIR/history_bands.parquet``; each file carries the config hash, the
     package version and the resolved config (JSON) in its metadata.
 
-``icelattice study-plots --config CFG [--set k=v ...] --results DIR --out DIR``
-    writes the study's PNG plots from an aggregated results folder.
+``icelattice study-plots --config CFG [--set k=v ...] --results DIR --out DIR [--plots NAME ...]``
+    writes the study's PNG plots (all, or those named) from an aggregated results folder.
 
-:func:`add_study_commands` adds both to the main parser's subparsers; each
+``icelattice crack-gallery --config CFG [--set k=v ...] --sheets DIR --out PNG RUNDIR...``
+    writes the crack-pattern gallery (realisation 0 of each velocity) from the batch
+    run folders that hold realisation 0, before the study is aggregated.
+
+:func:`add_study_commands` adds them to the main parser's subparsers; each
 sets ``func`` to a function of the parsed namespace returning the exit code.
 """
 from __future__ import annotations
@@ -26,7 +31,9 @@ from icelattice.config import config_hash, load_config
 
 
 def add_study_commands(subparsers) -> None:
-    """Add the ``aggregate`` and ``study-plots`` subcommands to ``subparsers``."""
+    """Add the ``aggregate``, ``study-plots`` and ``crack-gallery`` subcommands to ``subparsers``."""
+    from icelattice.study import PLOT_FILES
+
     p = subparsers.add_parser(
         "aggregate", help="join batch summaries; per-velocity statistics and force-history bands",
         description="Join the batch run folders' summary.parquet into DIR/summary.parquet "
@@ -50,7 +57,24 @@ def add_study_commands(subparsers) -> None:
     p.add_argument("--sheets", default=None, metavar="DIR",
                    help="folder of the batch sheet folders (default: RESULTS/sheets)")
     p.add_argument("--out", required=True, metavar="DIR", help="folder of the PNG files")
+    p.add_argument("--plots", nargs="+", default=None, metavar="NAME", choices=list(PLOT_FILES),
+                   help="write only these plots, of: " + ", ".join(PLOT_FILES) + " (default: all)")
     p.set_defaults(func=cmd_study_plots)
+
+    p = subparsers.add_parser(
+        "crack-gallery", help="PNG crack-pattern gallery of realisation 0 of each velocity",
+        description="Write the crack-pattern gallery (realisation 0 of each velocity, at the end "
+                    "of its run and at its force peak) from the batch run folders that hold "
+                    "realisation 0; it is study-plots' crack_patterns.png, drawn without waiting "
+                    "for the other batches.")
+    config_args(p, example="study.realisations=10")
+    p.add_argument("--sheets", required=True, metavar="DIR",
+                   help="folder of the batch sheet folders (results/sheets)")
+    p.add_argument("--out", required=True, metavar="PNG", help="the gallery's PNG file")
+    p.add_argument("batch_dirs", nargs="+", metavar="RUNDIR",
+                   help="batch run folders written by 'icelattice run-batch' (or their "
+                        "summary.parquet files)")
+    p.set_defaults(func=cmd_crack_gallery)
 
 
 def _provenance(cfg: dict) -> dict:
@@ -110,6 +134,12 @@ def _check_batches_ran_this_config(cfg: dict, paths) -> None:
                           f"({diff}); aggregate it with the config it ran (its metadata 'config')")
 
 
+def _batch_summary_paths(batch_dirs) -> list[Path]:
+    """The batch summaries named on the command line: a run folder or its summary.parquet."""
+    return [Path(d) if Path(d).suffix == ".parquet" else Path(d) / "summary.parquet"
+            for d in batch_dirs]
+
+
 def cmd_aggregate(args: argparse.Namespace) -> int:
     """``icelattice aggregate``: write summary, statistics and history bands; return the exit code."""
     from icelattice import study
@@ -120,8 +150,7 @@ def cmd_aggregate(args: argparse.Namespace) -> int:
     out_dir = Path(args.out_dir)
     st = cfg["study"]
     adaptive = st["target_ci_halfwidth_N"] is not None  # each velocity ran its own number
-    paths = [Path(d) if Path(d).suffix == ".parquet" else Path(d) / "summary.parquet"
-             for d in args.batch_dirs]
+    paths = _batch_summary_paths(args.batch_dirs)
     _check_batches_ran_this_config(cfg, paths)
     summary = study.aggregate(paths,
                               expected_realisations=None if adaptive else st["realisations"],
@@ -153,7 +182,7 @@ def cmd_study_plots(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config, args.overrides)  # bad input: one line from icelattice.cli.main
     try:
-        paths = make_study_plots(cfg, args.results, args.out, sheets_dir=args.sheets)
+        paths = make_study_plots(cfg, args.results, args.out, sheets_dir=args.sheets, plots=args.plots)
         meta = _provenance(cfg)
         meta.pop("config")
         for p in paths:
@@ -161,6 +190,28 @@ def cmd_study_plots(args: argparse.Namespace) -> int:
     except RuntimeError as exc:  # e.g. nothing to plot
         return fail("study-plots", exc)
     print(f"icelattice study-plots: wrote {len(paths)} plots -> {args.out}", file=sys.stderr)
+    return 0
+
+
+def cmd_crack_gallery(args: argparse.Namespace) -> int:
+    """``icelattice crack-gallery``: write the gallery PNG from batch summaries; return the exit code."""
+    from icelattice import study
+    from icelattice.study_plots import make_crack_gallery
+
+    # bad input (ConfigError, ValueError): one line, exit 2, from icelattice.cli.main
+    cfg = load_config(args.config, args.overrides)
+    paths = [p.resolve() for p in _batch_summary_paths(args.batch_dirs)]
+    _check_batches_ran_this_config(cfg, paths)
+    summary = study.aggregate(paths, velocities_m_s=cfg["study"]["velocities_m_s"])
+    try:
+        path = make_crack_gallery(cfg, summary, Path.cwd(), args.sheets, args.out)
+        meta = _provenance(cfg)
+        meta.pop("config")
+        stamp_png(path, meta)
+    except RuntimeError as exc:
+        return fail("crack-gallery", exc)
+    print(f"icelattice crack-gallery: {len(summary['velocity_m_s'].unique())} velocities -> {path}",
+          file=sys.stderr)
     return 0
 
 

@@ -49,6 +49,9 @@ PLOT_FILES = {
     "convergence": "convergence.png",
     "crack_patterns": "crack_patterns.png",
 }
+#: The plots drawn from the study tables (``study-plots --plots``): all but the gallery,
+#: which is drawn from the runs of realisation 0 (``icelattice crack-gallery``).
+DISTRIBUTION_PLOTS = ("peak_force", "time_of_peak", "force_histories", "convergence")
 #: The study tables written by ``icelattice aggregate`` into its output folder.
 STUDY_TABLES = {"summary": "summary.parquet", "statistics": "statistics.parquet",
                 "history_bands": "history_bands.parquet"}

@@ -14,7 +14,10 @@ labels with units and a legend. Forces are shown in MN, times in s.
   at the end of the run and at the force peak side by side, each with its
   time, drawn by :func:`icelattice.plotting.draw_crack_pattern`.
 
-:func:`make_study_plots` reads a study's results folder and writes them all.
+:func:`make_study_plots` reads a study's results folder and writes them all (or some);
+:func:`make_distribution_plots` draws the first four from the study tables and
+:func:`make_crack_gallery` the gallery from the summary rows of realisation 0, so that the
+workflow can draw the gallery as soon as the batches holding realisation 0 are done.
 """
 from __future__ import annotations
 
@@ -36,8 +39,8 @@ from matplotlib.patches import Patch  # noqa: E402
 
 from icelattice.atomic_io import save_figure_atomic  # noqa: E402
 from icelattice.parquet_io import read_parquet_checked  # noqa: E402
-from icelattice.study import (HISTORY_BAND_COLUMNS, PAPER_TABLE2, PLOT_FILES,  # noqa: E402
-                              SUMMARY_REQUIRED, convergence, mean_ci95)
+from icelattice.study import (DISTRIBUTION_PLOTS, HISTORY_BAND_COLUMNS, PAPER_TABLE2,  # noqa: E402
+                              PLOT_FILES, SUMMARY_REQUIRED, convergence, mean_ci95)
 
 _DPI = 150
 _PAPER_STYLE = dict(marker="*", s=220, color="crimson", edgecolor="black", linewidth=0.8, zorder=6)
@@ -398,26 +401,33 @@ def crack_panel(velocity_m_s: float, run_dir, sheet_path, config: Mapping, *,
 
 # --------------------------------------------------------------------------- all of them
 
-def make_study_plots(config: Mapping, results_dir, out_dir, *, sheets_dir=None) -> list[Path]:
-    """Read ``results_dir/{summary,history_bands}.parquet`` and write every study plot into ``out_dir``.
+def make_distribution_plots(config: Mapping, summary: pd.DataFrame, bands: pd.DataFrame,
+                            out_dir, plots: Sequence[str] = DISTRIBUTION_PLOTS) -> list[Path]:
+    """Write the plots of the study tables named in ``plots`` (of
+    :data:`icelattice.study.DISTRIBUTION_PLOTS`:
+    peak force, time of peak, force-history bands, convergence) into ``out_dir``.
+    ``summary`` is the study summary (one row per realisation), ``bands`` the history
+    bands. Returns the paths, in that order."""
+    out_dir = Path(out_dir)
+    target_N = (config.get("study") or {}).get("target_ci_halfwidth_N")
+    draw = {
+        "peak_force": lambda path: plot_peak_force(summary, path),
+        "time_of_peak": lambda path: plot_time_of_peak(summary, path),
+        "force_histories": lambda path: plot_force_histories(bands, path),
+        "convergence": lambda path: plot_convergence(summary, path, target_N=target_N),
+    }
+    return [draw[k](out_dir / PLOT_FILES[k]) for k in DISTRIBUTION_PLOTS if k in plots]
 
-    The gallery takes realisation 0 of each velocity: its run folder is the
-    summary's ``run_dir`` (relative to ``results_dir``), its sheet file
-    ``sheets_dir/<batch folder>/r00000.parquet`` (``sheets_dir`` defaults to
-    ``results_dir/sheets``). Returns the written paths, named as
-    :data:`icelattice.study.PLOT_FILES`.
+
+def make_crack_gallery(config: Mapping, summary: pd.DataFrame, results_dir, sheets_dir, path) -> Path:
+    """Write the crack-pattern gallery of realisation 0 of each velocity to ``path``.
+
+    ``summary`` needs the rows of realisation 0 only (any study summary or batch
+    summaries joined by :func:`icelattice.study.aggregate`); a row's ``run_dir`` is
+    absolute or relative to ``results_dir``, its sheet file is
+    ``sheets_dir/<batch folder>/r00000.parquet``.
     """
-    results_dir, out_dir = Path(results_dir), Path(out_dir)
-    sheets_dir = Path(sheets_dir) if sheets_dir is not None else results_dir / "sheets"
-    summary = read_parquet_checked(results_dir / "summary.parquet", SUMMARY_REQUIRED + ("run_dir",))
-    bands = read_parquet_checked(results_dir / "history_bands.parquet", HISTORY_BAND_COLUMNS)
-    out = [
-        plot_peak_force(summary, out_dir / PLOT_FILES["peak_force"]),
-        plot_time_of_peak(summary, out_dir / PLOT_FILES["time_of_peak"]),
-        plot_force_histories(bands, out_dir / PLOT_FILES["force_histories"]),
-        plot_convergence(summary, out_dir / PLOT_FILES["convergence"],
-                         target_N=(config.get("study") or {}).get("target_ci_halfwidth_N")),
-    ]
+    results_dir, sheets_dir = Path(results_dir), Path(sheets_dir)
     panels = []
     for v in sorted(summary["velocity_m_s"].unique()):
         rows = summary[summary["velocity_m_s"] == v].sort_values("realisation")
@@ -428,5 +438,33 @@ def make_study_plots(config: Mapping, results_dir, out_dir, *, sheets_dir=None) 
         sheet = sheets_dir / run_dir.parent.name / f"{run_dir.name}.parquet"
         panels += crack_panels(float(v), run_dir, sheet, config, status=str(r["status"]),
                                realisation=int(r["realisation"]), peak_force_N=float(r["peak_force_N"]))
-    out.append(plot_crack_gallery(panels, out_dir / PLOT_FILES["crack_patterns"]))
+    return plot_crack_gallery(panels, path)
+
+
+def make_study_plots(config: Mapping, results_dir, out_dir, *, sheets_dir=None,
+                     plots: Sequence[str] | None = None) -> list[Path]:
+    """Read ``results_dir/{summary,history_bands}.parquet`` and write the study plots into ``out_dir``.
+
+    ``plots`` names the ones to write (keys of :data:`icelattice.study.PLOT_FILES`;
+    default: all). The gallery takes realisation 0 of each velocity
+    (:func:`make_crack_gallery`): its run folder is the summary's ``run_dir``
+    (relative to ``results_dir``), its sheet file
+    ``sheets_dir/<batch folder>/r00000.parquet`` (``sheets_dir`` defaults to
+    ``results_dir/sheets``). Returns the written paths, named as
+    :data:`icelattice.study.PLOT_FILES`.
+    """
+    wanted = list(PLOT_FILES) if plots is None else list(plots)
+    unknown = sorted(set(wanted) - set(PLOT_FILES))
+    if unknown:
+        raise ValueError(f"unknown study plot(s) {', '.join(unknown)}; allowed: {', '.join(PLOT_FILES)}")
+    results_dir, out_dir = Path(results_dir), Path(out_dir)
+    sheets_dir = Path(sheets_dir) if sheets_dir is not None else results_dir / "sheets"
+    summary = read_parquet_checked(results_dir / "summary.parquet", SUMMARY_REQUIRED + ("run_dir",))
+    out = []
+    if any(k in wanted for k in DISTRIBUTION_PLOTS):
+        bands = read_parquet_checked(results_dir / "history_bands.parquet", HISTORY_BAND_COLUMNS)
+        out = make_distribution_plots(config, summary, bands, out_dir, wanted)
+    if "crack_patterns" in wanted:
+        out.append(make_crack_gallery(config, summary, results_dir, sheets_dir,
+                                      out_dir / PLOT_FILES["crack_patterns"]))
     return out

@@ -195,20 +195,32 @@ def sample_runtime_min(wildcards):
     return int(5 + batch_count(wildcards))
 
 
+def simulated_time_priority(count, vi, holds_gallery=False):
+    """Scheduling priority of a job running ``count`` realisations at velocity index ``vi``:
+    twice its simulated time (realisations x end time, s), plus one when it holds the
+    realisation the crack-pattern gallery draws (realisation 0)."""
+    return 2 * int(round(count * end_time(CFG, VELOCITIES[int(vi)]))) + int(holds_gallery)
+
+
 def batch_priority(wildcards):
-    """Scheduling priority of job v{vi}_b{b}: its simulated time (realisations x end time, s).
+    """Scheduling priority of job v{vi}_b{b} (simulated_time_priority).
 
     Ready jobs start longest first (a longest-processing-time order), so the slow
-    low-velocity batches do not run alone at the end of a study on a few cores.
+    low-velocity batches do not run alone at the end of a study on a few cores. Of a
+    velocity's equal batches the gallery's starts first: the crack-pattern gallery
+    (rule crack_gallery) then runs while the last batches still run.
     """
-    vi = int(wildcards.vi)
-    return int(round(batch_count(wildcards) * end_time(CFG, VELOCITIES[vi])))
+    gallery = int(wildcards.b) == icestudy.batch_of(0, STUDY["batch_size"])
+    return simulated_time_priority(batch_count(wildcards), wildcards.vi, gallery)
 
 
 #: the warm-up's priority: above every study batch job's (batch_priority), since it gates
 #: every simulate job: it starts at once, beside the first sample jobs, not after them all
-WARM_CACHE_PRIORITY = 1 + int(round(STUDY["batch_size"]
-                                    * max(end_time(CFG, v) for v in VELOCITIES)))
+WARM_CACHE_PRIORITY = 1 + max(simulated_time_priority(STUDY["batch_size"], vi, True)
+                              for vi in range(len(VELOCITIES)))
+
+#: the plots rule's (study-plots --plots): all but the gallery, a rule of its own
+DISTRIBUTION_PLOTS = icestudy.DISTRIBUTION_PLOTS
 
 
 # ---------------------------------------------------------------- the resolved config

@@ -146,7 +146,7 @@ def conf_batch(wildcards):
 
 def conf_priority(wildcards):
     """batch_priority of a confirmation batch (its own batch size, not the study's)."""
-    return int(round(conf_batch(wildcards)[1] * end_time(CFG, VELOCITIES[int(wildcards.vi)])))
+    return simulated_time_priority(conf_batch(wildcards)[1], wildcards.vi)
 
 
 def conf_sample_runtime_min(wildcards):
@@ -216,7 +216,7 @@ def ss_batch(wildcards):
 
 def ss_priority(wildcards):
     """batch_priority of a settings_statistics sheet batch (settings_statistics.sheets_per_job)."""
-    return int(round(ss_batch(wildcards)[1] * end_time(CFG, VELOCITIES[int(wildcards.vi)])))
+    return simulated_time_priority(ss_batch(wildcards)[1], wildcards.vi)
 
 
 def ss_run_priority(wildcards):

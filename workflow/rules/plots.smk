@@ -1,15 +1,16 @@
 # The study's figures, PNG, in the Snakemake report (snakemake --report report.html).
+# The crack-pattern gallery is a rule of its own: it needs only the batches holding
+# realisation 0 (batch_priority starts them first among their velocity's batches), so it
+# runs on a core the last simulate jobs leave idle instead of after the aggregate.
 
 
 rule plots:
-    """Distributions, force-history bands, convergence and crack patterns."""
+    """Distributions, force-history bands and convergence."""
     input:
         cfg=STUDY_CONFIG,
         summary=study_tables()["summary"],
         statistics=study_tables()["statistics"],
         bands=study_tables()["history_bands"],
-        runs=gallery_batch_summaries,
-        sheets=gallery_sheet_dirs,
     output:
         peak_force=report(
             study_plots()["peak_force"],
@@ -39,13 +40,8 @@ rule plots:
             subcategory="Convergence",
             labels={"figure": "convergence"},
         ),
-        crack_patterns=report(
-            study_plots()["crack_patterns"],
-            caption="../report/crack_patterns.rst",
-            category="Study",
-            subcategory="Crack patterns",
-            labels={"figure": "crack patterns"},
-        ),
+    params:
+        plots=" ".join(DISTRIBUTION_PLOTS),
     log:
         "results/logs/plots.log",
     benchmark:
@@ -58,4 +54,35 @@ rule plots:
         runtime=30,
     shell:
         "export MPLBACKEND=Agg; "
-        "icelattice study-plots --config {input.cfg} --results results --out results/plots > {log} 2>&1"
+        "icelattice study-plots --config {input.cfg} --results results --out results/plots "
+        "--plots {params.plots} > {log} 2>&1"
+
+
+rule crack_gallery:
+    """Crack patterns of realisation 0 of each velocity, at the end of its run and at its peak."""
+    input:
+        cfg=STUDY_CONFIG,
+        runs=gallery_batch_summaries,
+        sheets=gallery_sheet_dirs,
+    output:
+        crack_patterns=report(
+            study_plots()["crack_patterns"],
+            caption="../report/crack_patterns.rst",
+            category="Study",
+            subcategory="Crack patterns",
+            labels={"figure": "crack patterns"},
+        ),
+    log:
+        "results/logs/crack_gallery.log",
+    benchmark:
+        "results/benchmarks/crack_gallery.tsv"
+    threads: 1
+    conda:
+        "../envs/icelattice.yaml"
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    shell:
+        "export MPLBACKEND=Agg; "
+        "icelattice crack-gallery --config {input.cfg} --sheets results/sheets "
+        "--out {output.crack_patterns} {input.runs} > {log} 2>&1"
