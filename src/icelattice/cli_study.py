@@ -100,7 +100,7 @@ def _check_batches_ran_this_config(cfg: dict, paths) -> None:
 
     The study tables carry ``cfg`` (its hash and the config itself) as their provenance,
     so the rows must come from runs of the same numbers-determining part of it
-    (:func:`icelattice.config.physics_config`: every section but the study's keys other
+    (:func:`icelattice.config.run_numbers_config`: every section but the study's keys other
     than its seed, and the analysis-only sections; and ``study.psd_segment_s``, the Welch
     segment of the summaries' dominant frequencies). A batch summary written without its
     config in the metadata (older files, hand-made tables) is not checked. Raises
@@ -108,13 +108,11 @@ def _check_batches_ran_this_config(cfg: dict, paths) -> None:
     """
     import json
 
-    from icelattice.config import ConfigError, physics_config
+    from icelattice.config import ConfigError, run_numbers_config
     from icelattice.parquet_io import read_parquet_metadata
 
-    def numbers_part(c):  # and the Welch segment of the run summaries' dominant frequencies
-        part = physics_config(c)
-        part["study"]["psd_segment_s"] = c["study"].get("psd_segment_s")
-        return json.loads(json.dumps(part, default=float))
+    def numbers_part(c):  # as JSON holds it (the metadata's config went through JSON)
+        return json.loads(json.dumps(run_numbers_config(c), default=float))
 
     want = numbers_part(cfg)
     for path in paths:

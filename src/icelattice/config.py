@@ -302,6 +302,17 @@ def physics_config(config: Mapping) -> dict:
         "study": {"seed": config["study"]["seed"]}}
 
 
+def run_numbers_config(config: Mapping) -> dict:
+    """:func:`physics_config` plus ``study.psd_segment_s``: everything that determines a
+    run's numbers and its summary row (the Welch segment of its dominant frequencies,
+    ``force_frequency_Hz`` and ``structure_frequency_Hz``). The workflow's run config adds
+    the study's velocities to it; ``icelattice aggregate`` refuses batch summaries whose
+    config differs from the study's in it."""
+    part = physics_config(config)
+    part["study"]["psd_segment_s"] = config["study"].get("psd_segment_s")
+    return part
+
+
 def config_hash(config: Mapping) -> str:
     """Short SHA-256 of the canonical JSON of a resolved config."""
     text = json.dumps(config, sort_keys=True, separators=(",", ":"), default=float)

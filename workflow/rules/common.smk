@@ -9,9 +9,9 @@
 # Two files carry the config to the jobs:
 # - results/config/run_<hash>.yaml, written by the run_config job, is what the
 #   sample and simulate jobs read: the part of the config that determines a
-#   realisation's numbers (icelattice.config.physics_config plus
-#   study.velocities_m_s and study.psd_segment_s, the Welch segment of the run
-#   summary's dominant frequencies), named by its hash. A change there gives a new file and
+#   realisation's numbers (icelattice.config.run_numbers_config: physics_config plus
+#   study.psd_segment_s, the Welch segment of the run summary's dominant frequencies;
+#   and study.velocities_m_s), named by its hash. A change there gives a new file and
 #   every batch reruns; study keys that do not change the numbers (realisations,
 #   batch_size, ...) leave it alone, so adding realisations runs only the new or
 #   changed batches (params first/n).
@@ -30,7 +30,7 @@ sys.path.insert(0, os.path.normpath(os.path.join(workflow.current_basedir, "..")
 import icelattice_jobs as icejobs
 
 from icelattice import study as icestudy
-from icelattice.config import config_hash, physics_config, resolve_config
+from icelattice.config import config_hash, physics_config, resolve_config, run_numbers_config
 from icelattice.run import code_fingerprint
 from icelattice.scene import end_time
 
@@ -65,11 +65,11 @@ BATCHES = icestudy.study_batches(
 CONFIG_HASH = config_hash(CFG)
 CONFIG_JSON = json.dumps(CFG, sort_keys=True)
 PHYSICS_HASH = config_hash(physics_config(CFG))
-_RUN_CFG = physics_config(CFG)
-# study.psd_segment_s too: each run's summary holds the dominant frequencies of its force and
-# structure displacement (force_frequency_Hz, structure_frequency_Hz) over Welch segments of it
-_RUN_CFG["study"] = {"seed": STUDY["seed"], "velocities_m_s": VELOCITIES,
-                     "psd_segment_s": STUDY["psd_segment_s"]}
+# run_numbers_config: physics_config plus study.psd_segment_s (each run's summary holds the
+# dominant frequencies of its force and structure displacement over Welch segments of it),
+# and the velocities the jobs index
+_RUN_CFG = run_numbers_config(CFG)
+_RUN_CFG["study"]["velocities_m_s"] = VELOCITIES
 RUN_CONFIG_JSON = json.dumps(_RUN_CFG, sort_keys=True)
 RUN_HASH = config_hash(_RUN_CFG)
 RUN_CONFIG = f"results/config/run_{RUN_HASH}.yaml"
