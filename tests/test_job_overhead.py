@@ -1,10 +1,13 @@
 """Study jobs: every job loads numba's cache instead of compiling, and the slow batches start first.
 
 - After ``icelattice warm-cache`` (the workflow's warm_cache rule), a ``run-batch``
-  job on sheets read from their Parquet files, as the study runs them, compiles no
-  kernel. The test uses its own, empty NUMBA_CACHE_DIR, so it cannot pass on a
-  cache the rest of the suite already filled: the warm-up has to compile every
-  signature a study job needs.
+  job on sheets read from their Parquet files, as the study runs them, needs no kernel
+  signature the warm-up did not dispatch. Both run in one fresh process and the test
+  compares what each dispatched, not numba's cache counts, so a cache the rest of the
+  suite filled cannot hide a signature the warm-up misses (an empty cache of its own
+  made this test compile every kernel a second time: 91 s of the suite). That the jobs
+  of a workflow then load, not compile, is test_workflow_smoke's: every simulate log
+  of the smoke study says ``0 compiled``.
 - The default study is 2 jobs of 15 realisations per velocity, and each job's
   scheduling priority is twice its simulated time, so the ready jobs start longest
   first; the batch holding realisation 0 has one more, so that of a velocity's equal
@@ -16,6 +19,7 @@
 from __future__ import annotations
 
 import ast
+import json
 import os
 import re
 import shutil
@@ -40,21 +44,42 @@ def _cli(*args, env):
     return proc.stdout
 
 
+#: a fresh process: the warm-up, then a run-batch job; prints the kernel signatures each
+#: part had dispatched (loaded or compiled) as one JSON line
+_WARM_UP_THEN_JOB = """
+import json, sys
+from icelattice.cli import main
+from icelattice.numba_cache import _dispatchers
+
+def signatures():
+    return {f"{d.py_func.__module__}.{d.py_func.__qualname__}": sorted(map(str, d.signatures))
+            for d in _dispatchers()}
+
+cfg, sheets, out = sys.argv[1:]
+assert main(["warm-cache", "--config", cfg]) == 0
+warm_up = signatures()
+assert main(["run-batch", "--config", cfg, "--velocity-index", "1", "--sheets", sheets,
+             "--out", out]) == 0
+print("SIGNATURES " + json.dumps({"warm_up": warm_up, "job": signatures()}))
+"""
+
+
 @pytest.mark.slow
-def test_a_job_after_the_warm_up_compiles_nothing(tmp_path):
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba_cache"), MPLBACKEND="Agg")
+def test_a_job_after_the_warm_up_needs_no_other_kernel_signature(tmp_path):
+    env = dict(os.environ, MPLBACKEND="Agg")
     env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env.get("PATH", "")
     _cli("sample", "--config", str(SMOKE), "--velocity-index", "1", "--first", "0", "--count", "2",
          "--out", str(tmp_path / "sheets"), env=env)
-    warm = _cli("warm-cache", "--config", str(SMOKE), "--out", str(tmp_path / "warm.txt"), env=env)
-    compiled = int(re.search(r"(\d+) compiled", warm).group(1))
-    assert compiled > 0, f"an empty cache must be filled by the warm-up: {warm}"
-    out = _cli("run-batch", "--config", str(SMOKE), "--velocity-index", "1",
-               "--sheets", str(tmp_path / "sheets"), "--out", str(tmp_path / "runs"), env=env)
-    report = [ln for ln in out.splitlines() if ln.startswith("numba cache:")]
-    assert len(report) == 1, out
-    m = re.match(r"numba cache: (\d+) kernel signatures loaded, (\d+) compiled", report[0])
-    assert m and int(m.group(1)) > 0 and int(m.group(2)) == 0, report[0]
+    proc = subprocess.run([sys.executable, "-c", _WARM_UP_THEN_JOB, str(SMOKE), str(tmp_path / "sheets"),
+                           str(tmp_path / "runs")], capture_output=True, text=True, env=env, timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("SIGNATURES ")]
+    assert len(line) == 1, proc.stdout
+    got = json.loads(line[0].removeprefix("SIGNATURES "))
+    warm_up, job = got["warm_up"], got["job"]
+    assert sum(map(len, warm_up.values())) >= 10, warm_up  # the stepping, contact, lips, solver
+    added = {k: sorted(set(v) - set(warm_up.get(k, []))) for k, v in job.items()}
+    assert not {k: v for k, v in added.items() if v}, added
 
 
 def test_default_study_jobs_and_their_priorities(tmp_path):

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 from _workflow import run_snakemake
 from _workflow import workflow_env as _env
@@ -114,6 +115,10 @@ def test_every_output_exists(smoke_run):
             for rule in ("sample", "simulate"):
                 assert (res / "logs" / rule / f"{bid}.log").is_file()
                 assert (res / "benchmarks" / rule / f"{bid}.tsv").is_file()
+            # after the warm_cache job every simulate job loads its kernels, compiling none
+            cache = [ln for ln in (res / "logs" / "simulate" / f"{bid}.log").read_text().splitlines()
+                     if ln.startswith("numba cache:")]
+            assert len(cache) == 1 and cache[0].split(", ")[1].startswith("0 compiled"), (bid, cache)
     for rule in ("aggregate", "plots", "crack_gallery", "spectra"):
         assert (res / "logs" / f"{rule}.log").is_file()
         assert (res / "benchmarks" / f"{rule}.tsv").is_file()
@@ -178,12 +183,18 @@ def test_cluster_generic_executor_gives_the_same_numbers(repo, smoke_run, tmp_pa
     submit.chmod(0o755)
     work = tmp_path / "work"
     work.mkdir()
+    # the study tables only: the numbers; the plots come from them as in the local run
     snakemake(repo, work, "-j2", "--executor", "cluster-generic",
               "--cluster-generic-submit-cmd", str(submit), "--latency-wait", "10",
-              "--seconds-between-status-checks", "1")
+              "--seconds-between-status-checks", "1", *study_tables_targets())
     cols = ["velocity_m_s", "realisation", "seed", "status", "peak_force_N", "time_of_peak_s", "n_broken"]
     a = read_parquet_checked(work_local / "results" / "summary.parquet", cols)[cols]
     b = read_parquet_checked(work / "results" / "summary.parquet", cols)[cols]
     assert a.equals(b)  # same config, other scheduling: same numbers
-    for name in study.PLOT_FILES.values():
-        assert (work / "results" / "plots" / name).is_file()
+    pd.testing.assert_frame_equal(read_parquet_checked(work_local / "results" / "statistics.parquet"),
+                                  read_parquet_checked(work / "results" / "statistics.parquet"))
+
+
+def study_tables_targets() -> list[str]:
+    """The study tables as Snakemake targets (paths relative to the working folder)."""
+    return [f"results/{name}" for name in study.STUDY_TABLES.values()]
