@@ -63,7 +63,8 @@ def warm_up(cfg: dict) -> dict:
     lip-contact kernels are called as well as the stepping and structure
     contact. The sheet goes through a sheet file as the study's sheets do (the
     arrays :func:`icelattice.sheet_io.read_sheet` returns are writable copies, so a
-    sampled and a read sheet call the same signatures). Numbers are not kept. Returns :func:`cache_stats` after the run.
+    sampled and a read sheet call the same signatures). Numbers are not kept.
+    Returns :func:`cache_stats` after the run.
     """
     import copy
     import tempfile

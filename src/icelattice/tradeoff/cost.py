@@ -57,7 +57,8 @@ def peak_rss_MB() -> float:
 def warm_up(cfg: Mapping) -> None:
     """Load (or compile) every kernel signature a run of ``cfg``'s integrator calls, so that
     numba's cache loads before a measured run, not in its set-up: :func:`icelattice.numba_cache.warm_up`,
-    a small sheet read back from Parquet, as the runs' sheets are, and pushed until elements break (failure, crack-lip search and lip contact). A 3 x 2 cell
+    a small sheet read back from Parquet, as the runs' sheets are, and pushed until elements
+    break (failure, crack-lip search and lip contact). A 3 x 2 cell
     in-memory sheet stepped 3 times left 7-8 of them (the compiled loop among them) to the
     measured run, whose ``setup_s`` then held their loading, or their compilation (4.6 and
     7.5 s against 0.07 s in the smoke trade-off from a cold cache; the audit of issue 9).
