@@ -219,9 +219,6 @@ def batch_priority(wildcards):
 WARM_CACHE_PRIORITY = 1 + max(simulated_time_priority(STUDY["batch_size"], vi, True)
                               for vi in range(len(VELOCITIES)))
 
-#: the plots rule's (study-plots --plots): all but the gallery, a rule of its own
-DISTRIBUTION_PLOTS = icestudy.DISTRIBUTION_PLOTS
-
 
 # ---------------------------------------------------------------- the resolved config
 

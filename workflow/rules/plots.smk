@@ -41,7 +41,7 @@ rule plots:
             labels={"figure": "convergence"},
         ),
     params:
-        plots=" ".join(DISTRIBUTION_PLOTS),
+        plots=" ".join(icestudy.DISTRIBUTION_PLOTS),  # all but the gallery (rule crack_gallery)
     log:
         "results/logs/plots.log",
     benchmark:
