@@ -110,3 +110,29 @@ def test_recorder_schedule(sheet):
     assert snaps["is_peak"].tolist() == [False, False, False, True]
     assert simulate_module.SimulationDiverged is SimulationDiverged
     assert simulate_module.HISTORY_COLUMNS is HISTORY_COLUMNS
+
+
+@pytest.mark.parametrize("integrator", ["explicit", "hht"])
+def test_compiled_loop_returns_only_for_snapshots_and_writes_the_thermo_table(sheet,
+                                                                              integrator,
+                                                                              monkeypatch):
+    """The compiled loop writes the thermo rows itself: without a progress bar it returns
+    to Python for the snapshots and the end only (not for each of the 23 thermo lines), and
+    the log it gives is the Python loop's, line for line (the closing line has the run
+    time)."""
+    scene = build_scene(resolve_config(CFG, [f"solver.integrator={integrator}"]), sheet, 0.5)
+    scene.record_every = 7
+    stops = []
+    real_run = simulate_module._run_compiled
+
+    def spy(loop, n_steps, rec, sc):
+        advance = loop.advance
+        loop.advance = lambda stop: stops.append(stop) or advance(stop)
+        return real_run(loop, n_steps, rec, sc)
+
+    monkeypatch.setattr(simulate_module, "_run_compiled", spy)
+    res = simulate(scene, n_steps=45, compiled=True)
+    monkeypatch.undo()
+    ref = simulate(scene, n_steps=45, compiled=False)
+    assert stops == [22, 45]  # the snapshot at round(45 / 2) and the end
+    assert len(res.log) == 2 + 23 + 1 and res.log[:-1] == ref.log[:-1]

@@ -7,8 +7,8 @@ at ``solver.n_snapshots`` evenly spaced steps plus the configuration at the peak
 force, and the LAMMPS-style log (a header, a thermo line every ``n_steps // 20``
 steps). The Python loop calls :meth:`Recorder.on_peak` and :meth:`Recorder.on_step`
 after each step; the compiled loops (explicit, HHT) write history rows and the peak
-themselves and share :meth:`Recorder.snapshot_due`, :meth:`Recorder.thermo_due` and
-:func:`thermo_line`.
+and the thermo table themselves (at the steps :meth:`Recorder.thermo_due` names) and
+share :meth:`Recorder.snapshot_due` and :func:`thermo_line`.
 """
 from __future__ import annotations
 
@@ -26,10 +26,12 @@ HISTORY_COLUMNS = [
 _RESID = HISTORY_COLUMNS.index("energy_residual_J")
 
 
-def thermo_line(step, t, fnorm, n_broken, ke, strain, work, hist_row, iters) -> str:
-    """One row of run.log's thermo table."""
+def thermo_line(step, t, fnorm, n_broken, ke, strain, work, resid, iters) -> str:
+    """One row of run.log's thermo table: step, time (s), structure force (N), broken
+    elements, kinetic and strain energy, external work, the energy residual of the last
+    history row (J), solver iterations so far."""
     return (f"{step:>8d} {t:>9.4f} {fnorm:>11.4e} {n_broken:>7d} {ke:>10.3e} {strain:>10.3e} "
-            f"{work:>10.3e} {hist_row[_RESID]:>10.3e} "
+            f"{work:>10.3e} {resid:>10.3e} "
             f"{iters:>6d}")
 
 
@@ -108,6 +110,6 @@ class Recorder:
         m = self.model
         if self.thermo_due(step):
             self.log.append(thermo_line(step, s.t, fnorm, m.n_broken, ke_now, terms.strain_J,
-                                        self.books.work, self.hist[self.row - 1],
+                                        self.books.work, self.hist[self.row - 1, _RESID],
                                         self.iterations()))
         self.bar(step, f"t={s.t:.3f}s F={fnorm / 1e6:.3f}MN broken={m.n_broken}")

@@ -136,7 +136,8 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     integrators ``explicit`` (:mod:`icelattice.integrators.explicit_loop`) and ``hht``
     (:mod:`icelattice.integrators.hht_loop`), rigid or spring-mounted structure, and
     ``hht-newton`` (rigid: the same loop with :mod:`icelattice.integrators.newton_step`);
-    Python is entered only for snapshots, log lines, the progress bar and the end, and the
+    Python is entered only for snapshots, the progress bar and the end (the loop writes the
+    thermo log's rows into a table, formatted after each call), and the
     bits are those of the Python loop here. None (default): the compiled loop where it
     applies (every run without an ``observer``); False: the Python loop always (the
     reference); True: the compiled loop, or a ValueError where it does not apply.
@@ -173,7 +174,8 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     if compiled is not False and observer is None and hasattr(integ, "compiled_loop"):
         loop = integ.compiled_loop(s, terms, dict(
             books.compiled_books(), p_damp_old=books.p_damp_old, peak_x=rec.peak_x, hist=rec.hist, row=rec.row,
-            x_edge0=rec.x_edge0, n_steps=n_steps, record_every=rec.rec_every))
+            x_edge0=rec.x_edge0, n_steps=n_steps, record_every=rec.rec_every,
+            thermo_every=rec.thermo_every))
     if compiled and loop is None:
         raise ValueError(f"simulate(compiled=True): no compiled loop for integrator "
                          f"{scene.integrator!r}" + (" with an observer" if observer else ""))
@@ -277,22 +279,22 @@ def _finish(scene, model, integ, s, books, rec, step, status, error, runtime,
 def _run_compiled(loop, n_steps, rec, scene):
     """Drive the compiled loop ``loop`` (a
     :class:`~icelattice.integrators.loop_parts.CompiledLoop`: explicit or HHT) to
-    ``n_steps``: it returns to Python for each snapshot, log line and progress-bar tick (a
-    step budget of about 0.25 s per call, on a terminal only); a divergence or a failed
+    ``n_steps``: it returns to Python for each snapshot and progress-bar tick (a step
+    budget of about 0.25 s per call, on a terminal only); a divergence or a failed
     solve raises :class:`SimulationDiverged` as the Python loop does. The
-    loop writes the history rows and the peak itself; ``rec`` (a
-    :class:`~icelattice.recording.Recorder`) takes the snapshots and log lines."""
+    loop writes the history rows, the thermo table and the peak itself; ``rec`` (a
+    :class:`~icelattice.recording.Recorder`) takes the snapshots and, after each call,
+    the log lines of the thermo rows it wrote (also before a divergence is raised)."""
     from .integrators import loop_parts as lp
 
     bar = rec.bar
-    thermo_every = rec.thermo_every
     snaps = sorted(q for q in rec.snap_steps if q >= 1)
     budget = n_steps if bar.bar is None else 16
     step = done = 0
-    hist = loop.hist
+    logged = 0
     s = loop.s
     while step < n_steps:
-        stop = min(n_steps, step + budget, (step // thermo_every + 1) * thermo_every)
+        stop = min(n_steps, step + budget)
         for q in snaps:
             if q > step:
                 stop = min(stop, q)
@@ -300,6 +302,7 @@ def _run_compiled(loop, n_steps, rec, scene):
         t0 = time.monotonic()
         code = loop.advance(stop)
         step = loop.step
+        logged = _log_thermo_rows(loop, rec, logged)
         if code != lp.REACHED:
             t_stop = s.t
             if code in (lp.CG_FAILED, lp.NEWTON_FAILED):  # as _integrator_step words it
@@ -313,11 +316,6 @@ def _run_compiled(loop, n_steps, rec, scene):
             raise SimulationDiverged(step, t_stop, reason)
         if rec.snapshot_due(step):
             rec.snapshots.append((step, s.t, s.x.copy()))
-        if rec.thermo_due(step):
-            rec.log.append(thermo_line(step, s.t, loop.value("fnorm"), loop.n_broken,
-                                       loop.value("ke"), loop.value("strain"),
-                                       loop.value("work"), hist[loop.row - 1],
-                                       loop.iterations))
         if bar.bar is not None:
             bar(step, f"t={s.t:.3f}s F={loop.value('fnorm') / 1e6:.3f}MN "
                       f"broken={loop.n_broken}")
@@ -325,6 +323,18 @@ def _run_compiled(loop, n_steps, rec, scene):
             if took > 0.0:  # about 0.25 s of stepping per call
                 budget = max(1, min(n_steps, int(0.25 * (step - done) / took)))
         done = step
+
+
+def _log_thermo_rows(loop, rec, logged: int) -> int:
+    """The log lines of the compiled loop's thermo rows ``logged`` to ``loop.n_thermo``
+    into ``rec.log``; returns ``loop.n_thermo``."""
+    from .integrators import loop_parts as lp
+
+    for r in loop.thermo[logged:loop.n_thermo]:
+        rec.log.append(thermo_line(int(r[lp.T_STEP]), r[lp.T_T], r[lp.T_FNORM],
+                                   int(r[lp.T_N_BROKEN]), r[lp.T_KE], r[lp.T_STRAIN],
+                                   r[lp.T_WORK], r[lp.T_RESID], int(r[lp.T_ITERS])))
+    return loop.n_thermo
 
 
 def vibration_summary(history: pd.DataFrame, scene: Scene, u_max: float, w_max: float) -> dict:

@@ -64,7 +64,8 @@ N_FPAR = 31
 Q_CONTACT, Q_LIPS, Q_APPLIED, Q_N_STEPS, Q_REC_EVERY, Q_FULL_EVERY = 0, 1, 2, 3, 4, 5
 Q_CG_MAX = 6  # HHT: CG's iteration limit
 Q_MOUNT = 7  # 1: a spring-mounted structure
-N_IPAR = 8
+Q_THERMO_EVERY = 8  # a thermo row every this many steps (and at the last)
+N_IPAR = 9
 # -- float state (fs) -------------------------------------------------------------------
 F_T, F_DAMP, F_FRIC, F_FRAC, F_IMPACT, F_WORK = 0, 1, 2, 3, 4, 5
 F_PEAK, F_PEAK_T, F_MAX_PEN, F_CUTOFF, F_STRAIN, F_DAMP_W = 6, 7, 8, 9, 10, 11
@@ -81,7 +82,13 @@ I_STEP, I_ROW, I_N_CAND, I_PEAK_STEP, I_N_BROKEN, I_N_LIP = 0, 1, 2, 3, 4, 5
 I_L_ACTIVE, I_L_DIRTY, I_L_PENDING, I_L_SINCE, I_L_NPAIRS, I_L_NCAND = 6, 7, 8, 9, 10, 11
 I_L_BUILDS, I_L_LOCAL, I_N_BREAKS = 12, 13, 14
 I_CG_ITERS, I_N_MAT_PAIRS, I_N_PORDER = 15, 16, 17  # HHT: CG iterations, lip pairs in the matrix
-N_IST = 18
+I_THERMO = 18  # thermo rows written
+N_IST = 19
+# -- the thermo table's columns (the loop writes a row where Recorder.thermo_due says, the
+# values recording.thermo_line formats: the log is written from the table, so a run with
+# no snapshot and no progress bar returns to Python once)
+T_STEP, T_T, T_FNORM, T_N_BROKEN, T_KE, T_STRAIN, T_WORK, T_RESID, T_ITERS = range(9)
+N_THERMO = 9
 
 FS_NAMES = dict(t=F_T, damp=F_DAMP, fric=F_FRIC, frac=F_FRAC, impact=F_IMPACT, work=F_WORK,
                 peak=F_PEAK, peak_t=F_PEAK_T, max_pen=F_MAX_PEN, strain=F_STRAIN,
@@ -405,7 +412,7 @@ def maintain_lips(x, n_fresh, n_both, elements, alive, is_cand, lcand, lx_ref, c
 def end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate, cseg,
                 slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep, cand_merged,
                 contact_out, x_old, peak_x, moved2, strain, iters, pushed_idx, edge_buf,
-                sum_stack, sum_vals, hist, fpar, ipar, fs, ist):
+                sum_stack, sum_vals, hist, thermo, fpar, ipar, fs, ist):
     """The end of step ``step`` (time t) after the integrator's update and the step's
     energy books: the structure's candidate refresh (``moved2``, the largest squared
     displacement since the candidates were taken, against margin/2 squared) and contact
@@ -427,15 +434,15 @@ def end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate, c
         cs.update_contacts(x, v, a, f, mass, cand, n_cand, cstate, cseg, slip_sign, lam_n,
                            segments, normals, fpar[P_MU_S], fpar[P_DEPTH], contact_out)
     return step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters,
-                     pushed_idx, edge_buf, sum_stack, sum_vals, hist, fpar, ipar, fs, ist,
-                     False, contact_out, contact_out)
+                     pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo, fpar, ipar, fs,
+                     ist, False, contact_out, contact_out)
 
 
 @njit(cache=True)
 def end_of_step_mount(step, t, x, v, a, f, mass, movable, segments, normals, cstate, cseg,
                       slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep, cand_merged,
                       contact_out, x_old, peak_x, moved2, strain, iters, pushed_idx, edge_buf,
-                      sum_stack, sum_vals, hist, mq, mbooks, fpar, ipar, fs, ist):
+                      sum_stack, sum_vals, hist, thermo, mq, mbooks, fpar, ipar, fs, ist):
     """:func:`end_of_step` with a spring-mounted structure (``segments`` at its position,
     ``mq`` = MountState.q, ``mbooks`` = MountState.books, updated in place): the candidate
     refresh of the relative motion (``ConstraintSet.refresh_candidates``: nodes and
@@ -448,8 +455,8 @@ def end_of_step_mount(step, t, x, v, a, f, mass, movable, segments, normals, cst
                    lam_n, cand, cand_x_ref, cand_old, cand_keep, cand_merged, contact_out,
                    moved2, mq, fpar, ipar, fs, ist)
     return step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters,
-                     pushed_idx, edge_buf, sum_stack, sum_vals, hist, fpar, ipar, fs, ist,
-                     True, mq, mbooks)
+                     pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo, fpar, ipar, fs,
+                     ist, True, mq, mbooks)
 
 
 @njit(cache=True)
@@ -481,14 +488,18 @@ def mount_contacts(x, v, a, f, mass, movable, segments, normals, cstate, cseg, s
 
 @njit(cache=True)
 def step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters, pushed_idx,
-              edge_buf, sum_stack, sum_vals, hist, fpar, ipar, fs, ist, mount_on, mq, mbooks):
+              edge_buf, sum_stack, sum_vals, hist, thermo, fpar, ipar, fs, ist, mount_on, mq,
+              mbooks):
     """What follows the contact update (:func:`end_of_step`, :func:`end_of_step_mount`):
     the impact and stick books, the peak, the kinetic energy, the stops and the history
     row. ``mount_on``: the structure's energies (:func:`icelattice.contact.mount.energies`
     of ``mq``, ``mbooks`` with M = fpar[P_M_S], K = fpar[P_K_S]) in the stops and the row,
     its columns in the row (u, w, kinetic, spring, damping), its friction correction in the
     friction column, the largest |u|, |w| kept; without a mount ``mq``/``mbooks`` are not
-    read (any float64 arrays)."""
+    read (any float64 arrays). Then, every ``ipar[Q_THERMO_EVERY]`` steps and at the last,
+    a row of the thermo table ``thermo`` (rows, N_THERMO) at ``ist[I_THERMO]``: the
+    scalars the log's thermo line shows (``iters`` the solver iterations so far, the
+    residual that of the last history row, as :meth:`Recorder.on_step` writes them)."""
     n_nodes = x.shape[0]
     n_pushed = pushed_idx.shape[0]
     fnorm = contact_out[0]
@@ -587,6 +598,18 @@ def step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters, pu
             for col in range(19, hist.shape[1]):
                 hist[row, col] = 0.0
         ist[I_ROW] = row + 1
+    if step % ipar[Q_THERMO_EVERY] == 0 or step == ipar[Q_N_STEPS]:
+        r = ist[I_THERMO]
+        thermo[r, T_STEP] = step
+        thermo[r, T_T] = fs[F_T]
+        thermo[r, T_FNORM] = fnorm
+        thermo[r, T_N_BROKEN] = ist[I_N_BROKEN]
+        thermo[r, T_KE] = ke_now
+        thermo[r, T_STRAIN] = fs[F_STRAIN]
+        thermo[r, T_WORK] = fs[F_WORK]
+        thermo[r, T_RESID] = hist[ist[I_ROW] - 1, 17]
+        thermo[r, T_ITERS] = iters
+        ist[I_THERMO] = r + 1
     return REACHED
 
 
@@ -610,8 +633,9 @@ class CompiledLoop:
     them: ``acc`` (dict damp, fric, frac, impact, work; J), ``p_damp_old`` (W, HHT: the lip
     dashpots' power of the last force evaluation), ``e0`` (J), ``energy_floor`` (J), ``x_old``,
     ``reaction_old``, ``peak_x`` (N, 2), ``hist`` (rows, 24), ``row``, ``x_edge0`` (m),
-    ``applied`` (N, 2), ``n_steps``, ``record_every``. A subclass calls :meth:`_setup`
-    and defines ``advance(stop_step) -> code``."""
+    ``applied`` (N, 2), ``n_steps``, ``record_every``, ``thermo_every`` (the thermo table
+    :attr:`thermo`, rows of the columns ``T_*``, the first :attr:`n_thermo` written). A
+    subclass calls :meth:`_setup` and defines ``advance(stop_step) -> code``."""
 
     def _setup(self, integ, s, terms, books):
         m = integ.m
@@ -646,7 +670,9 @@ class CompiledLoop:
         ipar[Q_N_STEPS] = books["n_steps"]
         ipar[Q_REC_EVERY] = books["record_every"]
         ipar[Q_FULL_EVERY] = lp.full_rebuild_every
+        ipar[Q_THERMO_EVERY] = books["thermo_every"]
         self.fpar, self.ipar = fpar, ipar
+        self.thermo = np.zeros((books["n_steps"] // books["thermo_every"] + 2, N_THERMO))
         acc = books["acc"]
         fs = np.zeros(N_FS)
         fs[F_T] = s.t
@@ -739,6 +765,11 @@ class CompiledLoop:
     @property
     def row(self) -> int:
         return int(self.ist[I_ROW])
+
+    @property
+    def n_thermo(self) -> int:
+        """Rows of :attr:`thermo` written so far."""
+        return int(self.ist[I_THERMO])
 
     @property
     def n_broken(self) -> int:
