@@ -49,11 +49,21 @@ def add_into(x, y):
         x[i, 1] += y[i, 1]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"reassoc"})
 def kinetic_energy(v, mass):
+    """sum_i m_i |v_i|^2 / 2 (J) of ``v`` (N, 2) m/s, C-contiguous, ``mass`` (N,) kg.
+
+    The sum may be reassociated (``fastmath={"reassoc"}``): LLVM then sums in vector
+    lanes, ~3.5x faster on the paper's sheet than the running sum in node order, whose
+    chain of dependent adds bounded the pass. The order is the compiled kernel's, fixed
+    for a build on a machine, and every caller (the Python loop's books, the compiled
+    loops' end of step) runs this one kernel, so they agree bit for bit; the kinetic
+    energy is a book, not part of the state, so the trajectory does not depend on it."""
+    n = mass.shape[0]
+    vf = v.reshape(2 * n)
     s = 0.0
-    for i in range(v.shape[0]):
-        s += mass[i] * (v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
+    for i in range(n):
+        s += mass[i] * (vf[2 * i] * vf[2 * i] + vf[2 * i + 1] * vf[2 * i + 1])
     return 0.5 * s
 
 
