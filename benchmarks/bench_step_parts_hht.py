@@ -47,7 +47,7 @@ MARKERS = (
     ("assembly: forces, failure, matrix, g (element_forces_assemble)", "t = fs[F_T] + dt"),
     ("break log (log_breaks)", "has_broken = False"),
     ("lips at the new state (upkeep, forces)", "# friction_state (all friction forces"),
-    ("structure friction + applied into f", "add_friction_and_applied(f, friction_state"),
+    ("structure friction + applied into f", "fric_on = n_cand != 0 and mu_s > 0.0"),
     ("broken-element correction (a, projection, g)", "if has_broken:"),
     ("energy books (step_books)", "# -- energy books of the step"),
     ("end of step (contact update, candidates, stops, history)",

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from icelattice.config import resolve_config
+from icelattice.contact.constraints import ConstraintSet
 from icelattice.contact.lips import LipContacts
 from icelattice.sampling import sample_sheet
 from icelattice.scene import build_scene
@@ -225,3 +226,77 @@ def small_lip_lists(monkeypatch):
 
     monkeypatch.setattr(LipContacts, "__init__", small)
     return made
+
+
+# -- the lean passes' row lists (rigid structure; explicit and one-solve HHT loops) ------
+def _check_rows(loop, seen):
+    """After a call of a compiled loop's run_steps: the friction rows ``rows[:nr]``
+    ascending, ``rmark`` set exactly there, and outside them f_fric, friction_state and
+    friction_applied (HHT: also the lip buffers fl, ffl) exactly zero; the constraint
+    types equal their base outside the candidates constrained in the last step and the
+    pushed nodes. ``seen`` collects what the calls saw."""
+    m = loop.m
+    nr, ct_n = int(loop.lean_n[0]), int(loop.lean_n[1])
+    rows = loop.rows[:nr]
+    assert np.all(np.diff(rows) > 0)
+    assert np.array_equal(np.flatnonzero(loop.rmark), rows)
+    outside = np.ones(m.n, dtype=bool)
+    outside[rows] = False
+    books = [("f_fric", m.f_fric), ("friction_state", m.friction_state),
+             ("friction_applied", loop.integ.friction_applied)]
+    if hasattr(loop.integ, "fl"):
+        books += [("fl", loop.integ.fl), ("ffl", loop.integ.ffl)]
+    for name, arr in books:
+        assert not np.any(arr[outside]), name
+    free = np.ones(m.n, dtype=bool)
+    free[loop.ct_prev[:ct_n]] = False
+    free[m.pushed] = False
+    assert np.array_equal(m.ctype[free], m.ctype_base[free])
+    seen["calls"] += 1
+    seen["rows"].add(nr)
+    cand = tuple(m.cand[:m.n_cand])
+    seen["dropped"] += bool(set(seen["last"]) - set(cand))
+    seen["last"] = cand
+    seen["cand"].add(cand)
+    seen["pairs_gone"] += m.lips.n_pairs < seen["last_pairs"]
+    seen["last_pairs"] = m.lips.n_pairs
+    seen["pairs"].add(m.lips.n_pairs)
+    seen["nonzero"] = max(seen["nonzero"], int(np.any(m.friction_state != 0.0, axis=1).sum()))
+
+
+def check_lean_row_lists(loop_cls, sheet_config, breaking_sheet, monkeypatch, structure):
+    """Structure friction (mu = 0.3) and lip friction on :func:`sheet_cfg`'s breaking sheet
+    (``sheet_config``, its sheet ``breaking_sheet``; another sheet of the config on
+    ``structure``, INDENTER or INCLINED) at 4 m/s, re-entering the compiled loop
+    ``loop_cls`` every few steps: candidates refreshed (taken, and dropped on the indenter
+    and the inclined wall), lip pairs added and rebuilt away; after every call the row
+    lists cover every row the dense passes would touch (:func:`_check_rows`), and the run
+    is the Python loop's, bit for bit."""
+    cfg = resolve_config(sheet_config, ["solver.n_snapshots=60", "contact.mu_structure=0.3",
+                                        *structure])
+    sheet = breaking_sheet if not structure else sample_sheet(cfg, np.random.default_rng(3))
+    seen = {"calls": 0, "rows": set(), "cand": set(), "pairs": set(), "nonzero": 0,
+            "last": (), "dropped": 0, "last_pairs": 0, "pairs_gone": 0}
+    # at 4 m/s and a candidate margin of h (2 h in production): refreshes every h/2 of
+    # travel, candidates taken and dropped in the run (both loops see the same)
+    init = ConstraintSet.__init__
+
+    def small_margin(self, *a, **k):
+        init(self, *a, **k)
+        self.cand_margin *= 0.5
+    monkeypatch.setattr(ConstraintSet, "__init__", small_margin)
+    adv = loop_cls.advance
+
+    def checked(self, stop):
+        code = adv(self, stop)
+        _check_rows(self, seen)
+        return code
+    monkeypatch.setattr(loop_cls, "advance", checked)
+    ref, new = both(lambda: build_scene(cfg, sheet, 4.0))
+    assert_same(ref, new)
+    # the lists did change: candidates refreshed, lip pairs and friction rows came
+    assert seen["calls"] > 40
+    assert len(seen["cand"]) > 2 and (seen["dropped"] > 0 or not structure)
+    assert seen["pairs_gone"] > 0
+    assert len(seen["pairs"]) > 2 and len(seen["rows"]) > 2
+    assert seen["nonzero"] > 0 and ref.history["friction_dissipated_J"].iloc[-1] > 0.0

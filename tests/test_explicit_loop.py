@@ -35,7 +35,6 @@ import pytest
 
 from icelattice import simulate as simulate_module
 from icelattice.config import resolve_config
-from icelattice.contact.constraints import ConstraintSet
 from icelattice.contact.lips import LipContacts
 from icelattice.integrators import explicit_loop as el
 from icelattice.integrators.explicit import Explicit, stable_time_step
@@ -47,7 +46,8 @@ from _loop_scenes import (INCLINED, INDENTER, applied_force_scene, assert_same, 
                           check_impact, check_mount_friction, check_mount_impact,
                           check_mount_started_moving, check_soft_mount_reentries,
                           check_soft_mount_rounding, check_soft_mount_sheet,
-                          check_structure_friction, on_spring, sheet_cfg, small_lip_lists)
+                          check_lean_row_lists, check_structure_friction, on_spring, sheet_cfg,
+                          small_lip_lists)
 
 SHEET_CFG = sheet_cfg("explicit")
 
@@ -297,74 +297,14 @@ def test_node_arrays_must_be_c_contiguous():
 
 
 # -- the lean passes' row lists (rigid structure) ----------------------------------------
-def _check_rows(loop, seen):
-    """After a call of run_steps: the friction rows ``rows[:nr]`` ascending, ``rmark`` set
-    exactly there, and outside them f_fric, friction_state and friction_applied exactly
-    zero; the constraint types equal their base outside the candidates constrained in the
-    last step and the pushed nodes. ``seen`` collects what the calls saw."""
-    m = loop.m
-    nr, ct_n = int(loop.lean_n[0]), int(loop.lean_n[1])
-    rows = loop.rows[:nr]
-    assert np.all(np.diff(rows) > 0)
-    assert np.array_equal(np.flatnonzero(loop.rmark), rows)
-    outside = np.ones(m.n, dtype=bool)
-    outside[rows] = False
-    for name, arr in (("f_fric", m.f_fric), ("friction_state", m.friction_state),
-                      ("friction_applied", loop.integ.friction_applied)):
-        assert not np.any(arr[outside]), name
-    free = np.ones(m.n, dtype=bool)
-    free[loop.ct_prev[:ct_n]] = False
-    free[m.pushed] = False
-    assert np.array_equal(m.ctype[free], m.ctype_base[free])
-    seen["calls"] += 1
-    seen["rows"].add(nr)
-    cand = tuple(m.cand[:m.n_cand])
-    seen["dropped"] += bool(set(seen["last"]) - set(cand))
-    seen["last"] = cand
-    seen["cand"].add(cand)
-    seen["pairs_gone"] += m.lips.n_pairs < seen["last_pairs"]
-    seen["last_pairs"] = m.lips.n_pairs
-    seen["pairs"].add(m.lips.n_pairs)
-    seen["nonzero"] = max(seen["nonzero"], int(np.any(m.friction_state != 0.0, axis=1).sum()))
-
-
 @pytest.mark.parametrize("structure", [[], INDENTER, INCLINED],
                          ids=["wall", "indenter", "inclined"])
 def test_lean_row_lists_hold_every_non_zero_row(breaking_sheet, monkeypatch, structure):
     """Structure friction (mu = 0.3) and lip friction on the breaking sheet at 4 m/s,
-    re-entering the compiled loop every few steps: candidates refreshed (taken, and
-    dropped on the indenter and the inclined wall), lip pairs added and rebuilt away;
-    after every call the lists cover every row the dense passes would touch (the friction
-    books zero, the constraint types at their base outside them), and the run is the
-    Python loop's, bit for bit."""
-    cfg = resolve_config(SHEET_CFG, ["solver.n_snapshots=60", "contact.mu_structure=0.3",
-                                     *structure])
-    sheet = breaking_sheet if not structure else sample_sheet(cfg, np.random.default_rng(3))
-    seen = {"calls": 0, "rows": set(), "cand": set(), "pairs": set(), "nonzero": 0,
-            "last": (), "dropped": 0, "last_pairs": 0, "pairs_gone": 0}
-    # at 4 m/s and a candidate margin of h (2 h in production): refreshes every h/2 of
-    # travel, candidates taken and dropped in the run (both loops see the same)
-    init = ConstraintSet.__init__
-
-    def small_margin(self, *a, **k):
-        init(self, *a, **k)
-        self.cand_margin *= 0.5
-    monkeypatch.setattr(ConstraintSet, "__init__", small_margin)
-    adv = el.ExplicitLoop.advance
-
-    def checked(self, stop):
-        code = adv(self, stop)
-        _check_rows(self, seen)
-        return code
-    monkeypatch.setattr(el.ExplicitLoop, "advance", checked)
-    ref, new = both(lambda: build_scene(cfg, sheet, 4.0))
-    assert_same(ref, new)
-    # the lists did change: candidates refreshed, lip pairs and friction rows came
-    assert seen["calls"] > 40
-    assert len(seen["cand"]) > 2 and (seen["dropped"] > 0 or not structure)
-    assert seen["pairs_gone"] > 0
-    assert len(seen["pairs"]) > 2 and len(seen["rows"]) > 2
-    assert seen["nonzero"] > 0 and ref.history["friction_dissipated_J"].iloc[-1] > 0.0
+    re-entering the compiled loop every few steps: after every call the lists cover every
+    row the dense passes would touch, and the run is the Python loop's, bit for bit
+    (:func:`_loop_scenes.check_lean_row_lists`)."""
+    check_lean_row_lists(el.ExplicitLoop, SHEET_CFG, breaking_sheet, monkeypatch, structure)
 
 
 def test_row_list_kernels():

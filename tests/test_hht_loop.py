@@ -42,7 +42,8 @@ from _loop_scenes import (INCLINED, INDENTER, applied_force_scene, assert_same, 
                           check_impact, check_mount_friction, check_mount_impact,
                           check_mount_started_moving, check_soft_mount_reentries,
                           check_soft_mount_rounding, check_soft_mount_sheet,
-                          check_structure_friction, on_spring, sheet_cfg, small_lip_lists)
+                          check_lean_row_lists, check_structure_friction, on_spring, sheet_cfg,
+                          small_lip_lists)
 
 SHEET_CFG = sheet_cfg("hht")
 # the rigid-structure scenes run with both variants of the step (one solve; Newton)
@@ -277,3 +278,13 @@ def test_spring_mount_runs_compiled(breaking_sheet, monkeypatch):
     h.integrator = "hht-newton"
     with pytest.raises(ValueError, match="hht-newton"):
         simulate(h, n_steps=2)
+
+
+@pytest.mark.parametrize("structure", [[], INDENTER, INCLINED],
+                         ids=["wall", "indenter", "inclined"])
+def test_lean_row_lists_hold_every_non_zero_row(breaking_sheet, monkeypatch, structure):
+    """The one-solve step's lean passes (rigid structure): structure and lip friction on the
+    breaking sheet at 4 m/s, re-entering every few steps; after every call the row lists
+    cover every row where the friction books or the lip buffers can be non-zero, and the
+    run is the Python loop's, bit for bit (:func:`_loop_scenes.check_lean_row_lists`)."""
+    check_lean_row_lists(hl.HhtLoop, SHEET_CFG, breaking_sheet, monkeypatch, structure)

@@ -109,8 +109,8 @@ from .loop_parts import (  # noqa: F401  (the codes and the state layout, shared
     P_D_FREE, P_DEPTH, P_DT, P_E0, P_FLOOR, P_HALF_DT, P_K_LIP, P_K_S, P_LIP_FACTOR,
     P_LIP_SKIN, P_LIP_THR, P_M_S, P_MARGIN, P_MU_ICE, P_MU_S, P_TOL, P_X_EDGE0, Q_APPLIED,
     Q_CONTACT, Q_FULL_EVERY, Q_LIPS, Q_MOUNT, Q_N_STEPS, Q_REC_EVERY, REACHED, RESIDUAL,
-    check_node_rows, end_of_step, log_breaks, CompiledLoop, maintain_lips, merge_rows,
-    mount_contacts, numpy_sum, step_tail)
+    check_node_rows, end_of_step, log_breaks, CompiledLoop, maintain_lips, mark_lip_rows,
+    marked_rows, merge_rows, mount_contacts, nonzero_rows, numpy_sum, step_tail)
 
 
 @njit(cache=True)
@@ -194,9 +194,7 @@ def run_steps(stop_step,
     # all rows, as the first step of a call does
     ct_n = -1
     # the lip list (builds, local additions, pairs) when its nodes were last marked
-    lip_key0 = -1
-    lip_key1 = -1
-    lip_np = 0
+    lip_keys = np.array([-1, -1, 0])
     lip_src = lips_on and fpar[P_MU_ICE] > 0.0  # lip_forces writes friction_state then
     while step < stop_step:
         step += 1
@@ -314,20 +312,8 @@ def run_steps(stop_step,
                     if not rmark[i]:
                         rmark[i] = 1
                         dirty = True
-            if lip_src and ist[I_L_ACTIVE] and (ist[I_L_BUILDS] != lip_key0
-                                                 or ist[I_L_LOCAL] != lip_key1):
-                # the lip list changed since its nodes were last marked: a rebuild makes a
-                # new list, local additions append to it (maintain_lips)
-                r0 = lip_np if ist[I_L_BUILDS] == lip_key0 else 0
-                lip_key0 = ist[I_L_BUILDS]
-                lip_key1 = ist[I_L_LOCAL]
-                lip_np = ist[I_L_NPAIRS]
-                for r in range(r0, lip_np):
-                    for side in range(2):
-                        i = pairs[r, side]
-                        if not rmark[i]:
-                            rmark[i] = 1
-                            dirty = True
+            if lip_src and ist[I_L_ACTIVE] and mark_lip_rows(pairs, ist, rmark, lip_keys):
+                dirty = True
             if dirty:
                 nr = marked_rows(rmark, rows)
             for q in range(n_app):
@@ -493,29 +479,6 @@ def friction_rows(ffricf, fstf, fapf, rmark, rows):
         rmark[i] = (ffricf[p] != 0.0 or ffricf[p + 1] != 0.0 or fstf[p] != 0.0
                     or fstf[p + 1] != 0.0 or fapf[p] != 0.0 or fapf[p + 1] != 0.0)
     return marked_rows(rmark, rows)
-
-
-@njit(cache=True)
-def marked_rows(rmark, rows):
-    """The indices of the rows with ``rmark`` set, ascending, into ``rows``; their number."""
-    nr = 0
-    for i in range(rmark.shape[0]):
-        if rmark[i]:
-            rows[nr] = i
-            nr += 1
-    return nr
-
-
-@njit(cache=True)
-def nonzero_rows(af, out):
-    """The rows of a flat (2N,) view with a non-zero component, ascending, into ``out``;
-    their number."""
-    n = 0
-    for i in range(af.shape[0] // 2):
-        if af[2 * i] != 0.0 or af[2 * i + 1] != 0.0:
-            out[n] = i
-            n += 1
-    return n
 
 
 @njit(cache=True)

@@ -62,7 +62,13 @@ copies and resets at the start; the Newmark correction with the friction state's
 the friction applied, in the correction's pass when no lip pair is in the matrix) and one
 for the structure friction and applied forces added to the exact forces: each row's
 operations are those of the separate kernels (:mod:`icelattice.integrators.kernels`), so
-the bits are the same. Nothing is allocated per step; the rare events that allocate are those of the explicit
+the bits are the same. In the one-solve step on a rigid structure the passes are lean, as
+the explicit loop's: dense and branch-free only for what every row has (the predictors,
+F_n, the correction of x and v, x_old), and the friction books, the lip buffers, the
+structure friction and applied forces added to f and the energy books (:func:`lean_step_books`)
+over row lists that hold every row where those can be non-zero (:func:`lean_rows`,
+:func:`~icelattice.integrators.loop_parts.mark_lip_rows`); the spring mount and hht-newton
+keep the dense passes. Nothing is allocated per step; the rare events that allocate are those of the explicit
 loop (a full lip rebuild's cell list, a lip list that outgrows its capacity), plus the
 pair blocks and the pair order resized with the list (as ``LipContacts.forces_implicit``
 and ``HHT._lips_at_predictor`` do). The new arrays are returned.
@@ -92,7 +98,8 @@ from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FR
                          P_CX0, P_CX1, P_DT, P_GAMMA, P_K_LIP, P_K_S, P_M_S, P_MU_ICE,
                          P_MU_S, P_POW2, P_S_SS, Q_APPLIED, Q_CG_MAX, Q_CONTACT, Q_LIPS, Q_MOUNT,
                          NEWTON_FAILED, REACHED, CompiledLoop, check_node_rows, end_of_step,
-                         end_of_step_mount, log_breaks, maintain_lips)
+                         end_of_step_mount, log_breaks, maintain_lips, mark_lip_rows,
+                         marked_rows, merge_rows, nonzero_rows)
 from .newton_step import (N_NIST, N_NPAR, NI_ITERS, NI_MAX, NI_ON, NP_FLOOR, NP_RES,
                           NP_SCALE, NP_TOL, newton_solve)
 
@@ -140,6 +147,58 @@ def project_rows(y, rows, n_rows, ctype, cnorm):
 
 
 @njit(cache=True)
+def lean_rows(ffricf, fstf, fapf, flf, fflf, rmark, rows):
+    """The rows where any of ``f_fric``, ``friction_state``, ``friction_applied`` and the
+    lip buffers ``fl``, ``ffl`` (flat (2N,) views) is non-zero: ``rmark`` (N,) uint8 set
+    to 1 there and 0 elsewhere, their indices ascending into ``rows`` (N,) int64; returns
+    their number. Once per call of :func:`run_steps` (a dense scan of the five)."""
+    for i in range(rmark.shape[0]):
+        p = 2 * i
+        q = p + 1
+        rmark[i] = (ffricf[p] != 0.0 or ffricf[q] != 0.0 or fstf[p] != 0.0 or fstf[q] != 0.0
+                    or fapf[p] != 0.0 or fapf[q] != 0.0 or flf[p] != 0.0 or flf[q] != 0.0
+                    or fflf[p] != 0.0 or fflf[q] != 0.0)
+    return marked_rows(rmark, rows)
+
+
+@njit(cache=True)
+def lean_step_books(xf, xoldf, ff, roldf, pushed, fapf, fbf, has_broken, fappf, has_applied,
+                    rows, nr, wrows, n_work):
+    """:func:`~icelattice.integrators.kernels.step_books` over flat (2N,) views, summed
+    over the rows that can be non-zero, in node order: the friction over ``rows[:nr]``
+    (friction_applied is +0.0 elsewhere), the reactions' and applied forces' work over
+    ``wrows[:n_work]`` (the pushed nodes and the rows with an applied force); the same
+    expressions, so the same bits. ``reaction_old = -f`` at the pushed rows (the only ones
+    read), ``x_old = x`` at every row. Returns ``(work_J, friction_J)``."""
+    fric = 0.0
+    for qq in range(nr):
+        p = 2 * rows[qq]
+        d0 = xf[p] - xoldf[p]
+        d1 = xf[p + 1] - xoldf[p + 1]
+        fric -= fapf[p] * d0 + fapf[p + 1] * d1
+    work = 0.0
+    for qq in range(n_work):
+        i = wrows[qq]
+        p = 2 * i
+        d0 = xf[p] - xoldf[p]
+        d1 = xf[p + 1] - xoldf[p + 1]
+        if pushed[i]:
+            r0 = -ff[p]
+            r1 = -ff[p + 1]
+            if has_broken:
+                r0 -= fbf[p]
+                r1 -= fbf[p + 1]
+            work += 0.5 * ((roldf[p] + r0) * d0 + (roldf[p + 1] + r1) * d1)
+            roldf[p] = -ff[p]
+            roldf[p + 1] = -ff[p + 1]
+        elif has_applied:
+            work += fappf[p] * d0 + fappf[p + 1] * d1
+    for pp in range(xf.shape[0]):
+        xoldf[pp] = xf[pp]
+    return work, fric
+
+
+@njit(cache=True)
 def run_steps(stop_step,
               x, v, a, f, xt, vt, dx_unused, f_old, fl, ffl, b, a_prev, r, z, p, q, dinv,
               diag_w, pcount, c_x,
@@ -154,7 +213,8 @@ def run_steps(stop_step,
               porder, known, is_new, new_nodes, both_a, both_b, brk_idx,
               x_old, reaction_old, peak_x, hist, thermo, brk_step, brk_t, brk_e, brk_mid,
               fpar, ipar, fs, ist, mq, mbooks, body_idx, body_c, segments0, xs,
-              no_limit, da, sq, npar, nist, ne_ptr, ne_idx, ne_mark, ne_buf, chg, bstart):
+              no_limit, da, sq, npar, nist, ne_ptr, ne_idx, ne_mark, ne_buf, chg, bstart,
+              rmark, rows, app_rows, wrows, ct_prev, lean_n):
     """Advance the run from step ``ist[I_STEP]`` to ``stop_step`` (or a stop).
 
     Arrays as in :class:`~icelattice.model.Model`, :class:`~icelattice.model.State`,
@@ -174,7 +234,11 @@ def run_steps(stop_step,
     (:func:`~icelattice.forces.node_elements`), ``ne_mark`` (N,) uint8 zeros, ``ne_buf``,
     ``chg`` (N,) int64 scratch: the broken elements' correction's local passes.
     ``bstart`` (E, 3): the elements' length and (alpha-shifted) elongation rates at the
-    step's start, for the dashpot books (:class:`~icelattice.forcefield.Bonds`).
+    step's start, for the dashpot books (:class:`~icelattice.forcefield.Bonds`). The lean
+    passes' row lists (the one-solve step on a rigid structure; rebuilt at every call):
+    ``rmark`` (N,) uint8, ``rows``, ``app_rows``, ``wrows``, ``ct_prev`` (N,) int64,
+    ``lean_n`` (2,) int64 out, as in the explicit loop, with the lip buffers ``fl``, ``ffl``
+    among the arrays the friction rows cover (:func:`lean_rows`).
     Returns ``(code, pairs, pair_d, pblk, pfr, porder)``: REACHED, NON_FINITE, RESIDUAL, MECHANICAL, CG_FAILED
     (the step ``ist[I_STEP]`` stopped in its solve, ``fs[F_CG_RES]`` the relative
     residual; the state as the solve left it) or NEWTON_FAILED (Newton did not converge,
@@ -222,6 +286,27 @@ def run_steps(stop_step,
     ffricf = f_fric.reshape(nn)
     fflf = ffl.reshape(nn)
     flf = fl.reshape(nn)
+    fappf = f_applied.reshape(nn)
+    fbf = f_broken.reshape(nn)
+    xoldf = x_old.reshape(nn)
+    roldf = reaction_old.reshape(nn)
+    # -- the lean passes (the one-solve step, rigid structure), as in the explicit loop:
+    # rows[:nr] (ascending, rmark 1 there) every row where f_fric, friction_state,
+    # friction_applied, fl or ffl may be non-zero (+0.0 elsewhere, as the dense passes
+    # leave them); built here, joined by the contact candidates when structure friction
+    # acts and by the nodes of the lip list when it changes, before any of the five is
+    # written there; rows do not leave within a call
+    lean = not (mount_on or newton_on)
+    nr = 0
+    n_app = 0
+    n_work = 0
+    if lean:
+        nr = lean_rows(ffricf, fstf, fapf, flf, fflf, rmark, rows)
+        if has_applied:
+            n_app = nonzero_rows(fappf, app_rows)
+        n_work = merge_rows(pushed_idx, n_pushed, app_rows, n_app, wrows)
+    ct_n = -1  # the candidates constrained in the step before (-1: reset every row)
+    lip_keys = np.array([-1, -1, 0])  # the lip list when its nodes were last marked
     step = ist[I_STEP]
     while step < stop_step:
         step += 1
@@ -233,26 +318,60 @@ def run_steps(stop_step,
         # friction at n), the friction applied over the step's alpha part (axpby: alpha x
         # friction at n; the (1 - alpha) x friction of the n+1 side follows the solve),
         # the structure friction (Model.friction) and the lip buffers zeroed
-        for i in range(n_nodes):
-            ctype[i] = ctype_base[i]
-            for pp in range(2 * i, 2 * i + 2):
+        if not lean:
+            for i in range(n_nodes):
+                ctype[i] = ctype_base[i]
+                for pp in range(2 * i, 2 * i + 2):
+                    st = dt * vf[pp] + c_pred * af[pp]
+                    xtf[pp] = xf[pp] + st
+                    vtf[pp] = vf[pp] + c_vpred * af[pp]
+                    foldf[pp] = ff[pp]
+                    fsd = fstf[pp]
+                    fapf[pp] = al * fsd + 0.0 * fsd
+                    ffricf[pp] = 0.0
+                    fflf[pp] = 0.0
+                    flf[pp] = 0.0
+        else:
+            # the dense pass: predictors and F_n; the resets over their rows
+            for pp in range(nn):
                 st = dt * vf[pp] + c_pred * af[pp]
                 xtf[pp] = xf[pp] + st
                 vtf[pp] = vf[pp] + c_vpred * af[pp]
                 foldf[pp] = ff[pp]
-                fsd = fstf[pp]
-                fapf[pp] = al * fsd + 0.0 * fsd
-                ffricf[pp] = 0.0
-                fflf[pp] = 0.0
-                flf[pp] = 0.0
+            if ct_n < 0:
+                for i in range(n_nodes):
+                    ctype[i] = ctype_base[i]
+            else:
+                for qq in range(ct_n):
+                    i = ct_prev[qq]
+                    ctype[i] = ctype_base[i]
+            for qq in range(nr):
+                p0 = 2 * rows[qq]
+                for pp in range(p0, p0 + 2):
+                    fsd = fstf[pp]
+                    fapf[pp] = al * fsd + 0.0 * fsd
+                    ffricf[pp] = 0.0
+                    fflf[pp] = 0.0
+                    flf[pp] = 0.0
+        ct_n = 0
         if n_cand:
             cs.constraint_arrays(cand, n_cand, cstate, cseg, normals, ctype, cnorm)
             for qq in range(n_pushed):
                 ctype[pushed_idx[qq]] = FULLY_FIXED
+            for qq in range(n_cand):
+                ct_prev[qq] = cand[qq]
+            ct_n = n_cand
         # structure friction of the lagged multipliers (Model.friction)
+        dirty = False
         if n_cand and mu_s > 0.0:
             cs.friction_forces(cand, n_cand, cstate, cseg, normals, slip_sign, lam_n, mu_s,
                                f_fric)
+            if lean:
+                for qq in range(n_cand):
+                    i = cand[qq]
+                    if not rmark[i]:
+                        rmark[i] = 1
+                        dirty = True
         # -- crack lips at the predictors, and their pair blocks (HHT._lips_at_predictor)
         n_lip = 0
         if lips_on and ist[I_L_ACTIVE]:
@@ -260,6 +379,11 @@ def run_steps(stop_step,
                                           contact_len, adj_ptr, adj, pairs, pair_d, known,
                                           is_new, new_nodes, both_a, both_b, fpar, ipar, fs,
                                           ist)
+            if lean and mark_lip_rows(pairs, ist, rmark, lip_keys):
+                dirty = True
+        if dirty:
+            nr = marked_rows(rmark, rows)
+        if lips_on and ist[I_L_ACTIVE]:
             if pblk.shape[0] < pairs.shape[0]:
                 pblk = np.zeros((pairs.shape[0], 3))
                 pfr = np.zeros((pairs.shape[0], 3))
@@ -351,21 +475,43 @@ def run_steps(stop_step,
         # (one pass without lip pairs: the lip friction is then zero; with them the lip
         # friction at the new velocities needs all of v first); the friction state of the
         # new state zeroed in the same pass (it is next written by the lips below)
-        for pp in range(nn):
-            xf[pp] = xtf[pp] + c_corr_x * af[pp]
-            vf[pp] = vtf[pp] + c_corr_v * af[pp]
-            fstf[pp] = 0.0
-            fflf[pp] = 0.0
-            if not n_lip:
-                s_f = fflf[pp] + ffricf[pp]
-                fflf[pp] = s_f
-                fapf[pp] = one_m_al * s_f + 1.0 * fapf[pp]
+        if not lean:
+            for pp in range(nn):
+                xf[pp] = xtf[pp] + c_corr_x * af[pp]
+                vf[pp] = vtf[pp] + c_corr_v * af[pp]
+                fstf[pp] = 0.0
+                fflf[pp] = 0.0
+                if not n_lip:
+                    s_f = fflf[pp] + ffricf[pp]
+                    fflf[pp] = s_f
+                    fapf[pp] = one_m_al * s_f + 1.0 * fapf[pp]
+        else:  # the dense pass: x and v; the friction books over their rows
+            for pp in range(nn):
+                xf[pp] = xtf[pp] + c_corr_x * af[pp]
+                vf[pp] = vtf[pp] + c_corr_v * af[pp]
+            for qq in range(nr):
+                p0 = 2 * rows[qq]
+                for pp in range(p0, p0 + 2):
+                    fstf[pp] = 0.0
+                    fflf[pp] = 0.0
+                    if not n_lip:
+                        s_f = fflf[pp] + ffricf[pp]
+                        fflf[pp] = s_f
+                        fapf[pp] = one_m_al * s_f + 1.0 * fapf[pp]
         if n_lip:
             cl.lip_friction_at(v, pairs, pfr, n_lip, ffl)
-            for pp in range(nn):
-                s_f = fflf[pp] + ffricf[pp]
-                fflf[pp] = s_f
-                fapf[pp] = one_m_al * s_f + 1.0 * fapf[pp]
+            if not lean:
+                for pp in range(nn):
+                    s_f = fflf[pp] + ffricf[pp]
+                    fflf[pp] = s_f
+                    fapf[pp] = one_m_al * s_f + 1.0 * fapf[pp]
+            else:
+                for qq in range(nr):
+                    p0 = 2 * rows[qq]
+                    for pp in range(p0, p0 + 2):
+                        s_f = fflf[pp] + ffricf[pp]
+                        fflf[pp] = s_f
+                        fapf[pp] = one_m_al * s_f + 1.0 * fapf[pp]
         t = fs[F_T] + dt
         fs[F_T] = t
         # -- exact forces at the new state, failure rule; the next matrix (total_force) --
@@ -395,6 +541,8 @@ def run_steps(stop_step,
                                               lcand, lx_ref, contact_len, adj_ptr, adj, pairs,
                                               pair_d, known, is_new, new_nodes, both_a,
                                               both_b, fpar, ipar, fs, ist)
+                if lean and mark_lip_rows(pairs, ist, rmark, lip_keys):
+                    nr = marked_rows(rmark, rows)
                 pot, ldp, lfp, nact = cl.lip_forces(
                     x, v, pairs, pair_d, ist[I_L_NPAIRS], fpar[P_K_LIP], fpar[P_C_LIP],
                     fpar[P_MU_ICE], mass, dt, f, friction_state)
@@ -402,8 +550,21 @@ def run_steps(stop_step,
             damping_w += ldp
             lip_dw = ldp
             ist[I_N_LIP] = nact
-        add_friction_and_applied(f, friction_state, f_fric, f_applied,
-                                 n_cand != 0 and mu_s > 0.0, has_applied)
+        fric_on = n_cand != 0 and mu_s > 0.0
+        if not lean:
+            add_friction_and_applied(f, friction_state, f_fric, f_applied, fric_on,
+                                     has_applied)
+        else:  # kernels.add_friction_and_applied over the rows that have the forces
+            if fric_on:
+                for qq in range(nr):
+                    p0 = 2 * rows[qq]
+                    for pp in range(p0, p0 + 2):
+                        ff[pp] += ffricf[pp]
+                        fstf[pp] += ffricf[pp]
+            for qq in range(n_app):
+                p0 = 2 * app_rows[qq]
+                ff[p0] += fappf[p0]
+                ff[p0 + 1] += fappf[p0 + 1]
         fs[F_STRAIN] = strain
         fs[F_DAMP_W] = damping_w
         if has_broken:
@@ -426,8 +587,14 @@ def run_steps(stop_step,
         # the step, the lip dashpots' by the trapezoid) ---------------------------------
         fs[F_DAMP] += dw + 0.5 * (fs[F_P_DAMP] + lip_dw) * dt
         fs[F_FRAC] += fe
-        work, fric = step_books(x, x_old, f, reaction_old, pushed, friction_applied,
-                                f_broken, has_broken, f_applied, has_applied)
+        if not lean:
+            work, fric = step_books(x, x_old, f, reaction_old, pushed, friction_applied,
+                                    f_broken, has_broken, f_applied, has_applied)
+        else:
+            work, fric = lean_step_books(xf, xoldf, ff, roldf, pushed, fapf, fbf, has_broken,
+                                         fappf, has_applied, rows, nr, wrows, n_work)
+        lean_n[0] = nr
+        lean_n[1] = ct_n
         fs[F_WORK] += work
         fs[F_FRIC] += fric
         fs[F_P_DAMP] = lip_dw
@@ -511,7 +678,9 @@ class HhtLoop(CompiledLoop):
         check_node_rows(x=s.x, v=s.v, a=s.a, f=s.f, xt=integ.xt, vt=integ.vt,
                         f_old=integ.f_old, fl=integ.fl, ffl=integ.ffl, f_fric=m.f_fric,
                         friction_state=m.friction_state,
-                        friction_applied=integ.friction_applied)
+                        friction_applied=integ.friction_applied, f_applied=books["applied"],
+                        f_broken=m.f_broken, x_old=books["x_old"],
+                        reaction_old=books["reaction_old"])
         self._lip_args = (lp.is_cand, lp.cand, lp.x_ref, lp.contact_len, lp.adj_ptr, lp.adj)
         self._lip_args2 = (lp.known, lp.is_new, np.zeros(n, dtype=np.int64),
                            np.zeros(e, dtype=np.int64), np.zeros(e, dtype=np.int64),
@@ -529,6 +698,14 @@ class HhtLoop(CompiledLoop):
         self._newton_args = (m.no_limit, integ.da, np.zeros(2 * n), npar, nist,
                              bonds.ne_ptr, bonds.ne_idx, bonds.ne_mark, bonds.ne_buf,
                              np.zeros(n, dtype=np.int64))
+        # the lean passes' row lists (run_steps rebuilds them at every call; lean_n: the
+        # friction rows and constrained candidates at the end of the last step)
+        self.rmark = np.zeros(n, dtype=np.uint8)
+        self.rows = np.zeros(n, dtype=np.int64)
+        self.ct_prev = np.zeros(n, dtype=np.int64)
+        self.lean_n = np.zeros(2, dtype=np.int64)
+        self._lean_args = (self.rmark, self.rows, np.zeros(n, dtype=np.int64),
+                           np.zeros(n, dtype=np.int64), self.ct_prev, self.lean_n)
         ms = m.mount
         if ms is None:  # the mount's arrays are not read
             self._mount_args = (np.zeros(5), np.zeros(4), np.zeros(0, dtype=np.int64),
@@ -550,7 +727,7 @@ class HhtLoop(CompiledLoop):
         code, self.pairs, self.pair_d, self.pblk, self.pfr, self.porder = run_steps(
             stop_step, *self._args, *self._lip_args, self.pairs, self.pair_d, self.pblk,
             self.pfr, self.porder, *self._lip_args2, *self._book_args, *self._mount_args,
-            *self._newton_args, self.integ.ff.bonds.bstart)
+            *self._newton_args, self.integ.ff.bonds.bstart, *self._lean_args)
         self.write_back()
         return int(code)
 

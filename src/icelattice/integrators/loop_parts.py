@@ -202,6 +202,53 @@ def merge_rows(a, na, b, nb, out):
 
 
 @njit(cache=True)
+def marked_rows(rmark, rows):
+    """The indices of the rows with ``rmark`` set, ascending, into ``rows``; their number."""
+    nr = 0
+    for i in range(rmark.shape[0]):
+        if rmark[i]:
+            rows[nr] = i
+            nr += 1
+    return nr
+
+
+@njit(cache=True)
+def nonzero_rows(af, out):
+    """The rows of a flat (2N,) view with a non-zero component, ascending, into ``out``;
+    their number."""
+    n = 0
+    for i in range(af.shape[0] // 2):
+        if af[2 * i] != 0.0 or af[2 * i + 1] != 0.0:
+            out[n] = i
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def mark_lip_rows(pairs, ist, rmark, keys):
+    """The lean passes' row marks ``rmark`` (N,) uint8 set at the nodes of the crack-lip
+    pairs listed since the last marking: ``keys`` (3,) int64 holds the list's build and
+    local-addition counts and its length then (-1, -1, 0: never); a rebuild makes a new
+    list (every pair marked), local additions append to it (the new ones marked). Returns
+    whether a row was newly marked (the row list must then be rebuilt: :func:`marked_rows`)."""
+    builds = ist[I_L_BUILDS]
+    if builds == keys[0] and ist[I_L_LOCAL] == keys[1]:
+        return False
+    r0 = keys[2] if builds == keys[0] else 0
+    keys[0] = builds
+    keys[1] = ist[I_L_LOCAL]
+    keys[2] = ist[I_L_NPAIRS]
+    dirty = False
+    for r in range(r0, keys[2]):
+        for side in range(2):
+            i = pairs[r, side]
+            if not rmark[i]:
+                rmark[i] = 1
+                dirty = True
+    return dirty
+
+
+@njit(cache=True)
 def refresh_candidates(x, movable, segments, normals, margin, cand, ist, cand_x_ref,
                         cstate, old, keep, merged):
     """:meth:`icelattice.model.Model.refresh_candidates`, called when a node moved margin/2
