@@ -251,21 +251,35 @@ def precondition(dinv, pairs, pblk, order, n_act, r, z):
 def cg_update(x, r, z, p, q, dinv, alpha):
     """One CG update of the node unknowns: ``x += alpha p``, ``r -= alpha q``,
     ``z = D^-1 r`` (2x2 blocks, dinv (N, 3)); returns ``(r.r, r.z)``. Shared by
-    :func:`pcg_pairs` and the bordered system of :mod:`icelattice.contact.mount`."""
+    :func:`pcg_pairs` and the bordered system of :mod:`icelattice.contact.mount`.
+
+    Over flat views of the C-contiguous arrays, so that LLVM vectorises the pass and its
+    two sums (the callers' fastmath allows the reassociation): ~1.9x faster than the
+    (N, 2) indexing with its run-time row strides, whose sums ran in node order."""
+    n = x.shape[0]
+    xf = flat(x)
+    rf = flat(r)
+    zf = flat(z)
+    pf = flat(p)
+    qf = flat(q)
+    df = flat(dinv)
     rnorm2 = 0.0
     rz = 0.0
-    for i in range(x.shape[0]):
-        x[i, 0] += alpha * p[i, 0]
-        x[i, 1] += alpha * p[i, 1]
-        r0 = r[i, 0] - alpha * q[i, 0]
-        r1 = r[i, 1] - alpha * q[i, 1]
-        r[i, 0] = r0
-        r[i, 1] = r1
+    for i in range(n):
+        a = 2 * i
+        b = a + 1
+        d = 3 * i
+        xf[a] += alpha * pf[a]
+        xf[b] += alpha * pf[b]
+        r0 = rf[a] - alpha * qf[a]
+        r1 = rf[b] - alpha * qf[b]
+        rf[a] = r0
+        rf[b] = r1
         rnorm2 += r0 * r0 + r1 * r1
-        z0 = dinv[i, 0] * r0 + dinv[i, 1] * r1
-        z1 = dinv[i, 1] * r0 + dinv[i, 2] * r1
-        z[i, 0] = z0
-        z[i, 1] = z1
+        z0 = df[d] * r0 + df[d + 1] * r1
+        z1 = df[d + 1] * r0 + df[d + 2] * r1
+        zf[a] = z0
+        zf[b] = z1
         rz += r0 * z0 + r1 * z1
     return rnorm2, rz
 
