@@ -110,7 +110,8 @@ from .loop_parts import (  # noqa: F401  (the codes and the state layout, shared
     P_LIP_SKIN, P_LIP_THR, P_M_S, P_MARGIN, P_MU_ICE, P_MU_S, P_TOL, P_X_EDGE0, Q_APPLIED,
     Q_CONTACT, Q_FULL_EVERY, Q_LIPS, Q_MOUNT, Q_N_STEPS, Q_REC_EVERY, REACHED, RESIDUAL,
     check_node_rows, end_of_step, log_breaks, CompiledLoop, maintain_lips, mark_lip_rows,
-    marked_rows, merge_rows, mount_contacts, nonzero_rows, numpy_sum, step_tail)
+    marked_rows, merge_rows, mount_contacts, nonzero_rows, numpy_sum, reset_constraint_types,
+    step_tail)
 
 
 @njit(cache=True)
@@ -228,13 +229,7 @@ def run_steps(stop_step,
                 vhf[p] = w
                 xf[p] = 1.0 * xf[p] + dt * w
             # the resets, over the rows that can differ from their reset value
-            if ct_n < 0:
-                for i in range(n_nodes):
-                    ctype[i] = ctype_base[i]
-            else:
-                for q in range(ct_n):
-                    i = ct_prev[q]
-                    ctype[i] = ctype_base[i]
+            reset_constraint_types(ctype, ctype_base, ct_prev, ct_n)
             for q in range(nr):
                 p = 2 * rows[q]
                 ffricf[p] = 0.0

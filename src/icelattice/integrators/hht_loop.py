@@ -99,7 +99,7 @@ from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FR
                          P_MU_S, P_POW2, P_S_SS, Q_APPLIED, Q_CG_MAX, Q_CONTACT, Q_LIPS, Q_MOUNT,
                          NEWTON_FAILED, REACHED, CompiledLoop, check_node_rows, end_of_step,
                          end_of_step_mount, log_breaks, maintain_lips, mark_lip_rows,
-                         marked_rows, merge_rows, nonzero_rows)
+                         marked_rows, merge_rows, nonzero_rows, reset_constraint_types)
 from .newton_step import (N_NIST, N_NPAR, NI_ITERS, NI_MAX, NI_ON, NP_FLOOR, NP_RES,
                           NP_SCALE, NP_TOL, newton_solve)
 
@@ -338,13 +338,7 @@ def run_steps(stop_step,
                 xtf[pp] = xf[pp] + st
                 vtf[pp] = vf[pp] + c_vpred * af[pp]
                 foldf[pp] = ff[pp]
-            if ct_n < 0:
-                for i in range(n_nodes):
-                    ctype[i] = ctype_base[i]
-            else:
-                for qq in range(ct_n):
-                    i = ct_prev[qq]
-                    ctype[i] = ctype_base[i]
+            reset_constraint_types(ctype, ctype_base, ct_prev, ct_n)
             for qq in range(nr):
                 p0 = 2 * rows[qq]
                 for pp in range(p0, p0 + 2):
@@ -485,7 +479,14 @@ def run_steps(stop_step,
                     s_f = fflf[pp] + ffricf[pp]
                     fflf[pp] = s_f
                     fapf[pp] = one_m_al * s_f + 1.0 * fapf[pp]
-        else:  # the dense pass: x and v; the friction books over their rows
+            if n_lip:
+                cl.lip_friction_at(v, pairs, pfr, n_lip, ffl)
+                for pp in range(nn):
+                    s_f = fflf[pp] + ffricf[pp]
+                    fflf[pp] = s_f
+                    fapf[pp] = one_m_al * s_f + 1.0 * fapf[pp]
+        else:  # the dense pass: x and v; the friction books over their rows (each row's
+            # operations as the dense pass's, in separate loops: rows are independent)
             for pp in range(nn):
                 xf[pp] = xtf[pp] + c_corr_x * af[pp]
                 vf[pp] = vtf[pp] + c_corr_v * af[pp]
@@ -494,24 +495,14 @@ def run_steps(stop_step,
                 for pp in range(p0, p0 + 2):
                     fstf[pp] = 0.0
                     fflf[pp] = 0.0
-                    if not n_lip:
-                        s_f = fflf[pp] + ffricf[pp]
-                        fflf[pp] = s_f
-                        fapf[pp] = one_m_al * s_f + 1.0 * fapf[pp]
-        if n_lip:
-            cl.lip_friction_at(v, pairs, pfr, n_lip, ffl)
-            if not lean:
-                for pp in range(nn):
+            if n_lip:
+                cl.lip_friction_at(v, pairs, pfr, n_lip, ffl)
+            for qq in range(nr):
+                p0 = 2 * rows[qq]
+                for pp in range(p0, p0 + 2):
                     s_f = fflf[pp] + ffricf[pp]
                     fflf[pp] = s_f
                     fapf[pp] = one_m_al * s_f + 1.0 * fapf[pp]
-            else:
-                for qq in range(nr):
-                    p0 = 2 * rows[qq]
-                    for pp in range(p0, p0 + 2):
-                        s_f = fflf[pp] + ffricf[pp]
-                        fflf[pp] = s_f
-                        fapf[pp] = one_m_al * s_f + 1.0 * fapf[pp]
         t = fs[F_T] + dt
         fs[F_T] = t
         # -- exact forces at the new state, failure rule; the next matrix (total_force) --

@@ -225,6 +225,20 @@ def nonzero_rows(af, out):
 
 
 @njit(cache=True)
+def reset_constraint_types(ctype, ctype_base, ct_prev, ct_n):
+    """``ctype = ctype_base`` (N,) at the rows that can differ from it: the candidates
+    constrained in the step before, ``ct_prev[:ct_n]`` (the pushed nodes' base is
+    FULLY_FIXED, which they keep), or every row if ``ct_n < 0`` (the first step of a call)."""
+    if ct_n < 0:
+        for i in range(ctype.shape[0]):
+            ctype[i] = ctype_base[i]
+    else:
+        for q in range(ct_n):
+            i = ct_prev[q]
+            ctype[i] = ctype_base[i]
+
+
+@njit(cache=True)
 def mark_lip_rows(pairs, ist, rmark, keys):
     """The lean passes' row marks ``rmark`` (N,) uint8 set at the nodes of the crack-lip
     pairs listed since the last marking: ``keys`` (3,) int64 holds the list's build and
