@@ -81,7 +81,7 @@ def repeat_pass_streamed(n, with_pass, buf, x, v, elements, k, c, l0, dl_lim, al
 #: of the step; the whole step is its own column of ``tsc`` (index N_BLOCKS)
 MARKERS = (
     ("kick/drift pass (dense)", "n_cand = ist[I_N_CAND]"),
-    ("constraint-type and friction-book resets (their rows)", "if ct_n < 0:"),
+    ("constraint-type and friction-book resets (their rows)", "reset_constraint_types(ctype, ctype_base, ct_prev, ct_n)"),
     ("contact constraints, pushed nodes, structure friction", "ct_n = 0"),
     ("element pass (forces.element_forces)", "se, dp, fe, nb = element_forces("),
     ("break log, lip candidates, broken force (log_breaks)", "strain = se"),
