@@ -54,8 +54,8 @@ def kinetic_energy(v, mass):
     """sum_i m_i |v_i|^2 / 2 (J) of ``v`` (N, 2) m/s, C-contiguous, ``mass`` (N,) kg.
 
     The sum may be reassociated (``fastmath={"reassoc"}``): LLVM then sums in vector
-    lanes, ~3.5x faster on the paper's sheet than the running sum in node order, whose
-    chain of dependent adds bounded the pass. The order is the compiled kernel's, fixed
+    lanes, ~3x faster on the paper's sheet than the scalar running sum in node order (4 or
+    8 explicit accumulators without it stay scalar: 0.9x). The order is the compiled kernel's, fixed
     for a build on a machine, and every caller (the Python loop's books, the compiled
     loops' end of step) runs this one kernel, so they agree bit for bit; the kinetic
     energy is a book, not part of the state, so the trajectory does not depend on it."""
