@@ -140,7 +140,8 @@ def run_steps(stop_step,
     -1), ``lean_n`` (2,) int64 out (the friction rows and the constrained candidates at
     the end of the last step: what the tests of the lists read); the history ``hist``
     (rows, 24), the thermo table ``thermo`` (rows, N_THERMO) and the break log ``brk_*``
-    (E rows) filled from ``ist[I_ROW]``, ``ist[I_THERMO]``, ``ist[I_N_BREAKS]`` on; with ``ipar[Q_MOUNT]`` a spring-mounted structure
+    (E rows) filled from ``ist[I_ROW]``, ``ist[I_THERMO]``, ``ist[I_N_BREAKS]`` on; with
+    ``ipar[Q_MOUNT]`` a spring-mounted structure
     (:class:`~icelattice.contact.mount.MountState`'s ``q``, ``books``, ``segments0``; not
     read otherwise). Returns ``(code, pairs, pair_d)``: one of the codes above, and the lip
     list (new arrays if it grew).
