@@ -13,6 +13,7 @@ import pandas as pd
 from icelattice.config import resolve_config
 from icelattice.contact.constraints import ConstraintSet
 from icelattice.contact.lips import LipContacts
+from icelattice.integrators.loop_parts import REACHED
 from icelattice.sampling import sample_sheet
 from icelattice.scene import build_scene
 from icelattice.simulate import simulate
@@ -287,9 +288,12 @@ def check_lean_row_lists(loop_cls, sheet_config, breaking_sheet, monkeypatch, st
     monkeypatch.setattr(ConstraintSet, "__init__", small_margin)
     adv = loop_cls.advance
 
-    def checked(self, stop):
-        code = adv(self, stop)
+    def checked(self, stop):  # re-enter every 3 steps, checking the lists after each call
+        code = adv(self, min(stop, self.step + 3))
         _check_rows(self, seen)
+        while code == REACHED and self.step < stop:
+            code = adv(self, min(stop, self.step + 3))
+            _check_rows(self, seen)
         return code
     monkeypatch.setattr(loop_cls, "advance", checked)
     ref, new = both(lambda: build_scene(cfg, sheet, 4.0))

@@ -113,13 +113,13 @@ def test_recorder_schedule(sheet):
 
 
 @pytest.mark.parametrize("integrator", ["explicit", "hht"])
-def test_compiled_loop_returns_only_for_snapshots_and_writes_the_thermo_table(sheet,
+def test_compiled_loop_returns_once_and_writes_the_thermo_table_and_snapshots(sheet,
                                                                               integrator,
                                                                               monkeypatch):
-    """The compiled loop writes the thermo rows itself: without a progress bar it returns
-    to Python for the snapshots and the end only (not for each of the 23 thermo lines), and
-    the log it gives is the Python loop's, line for line (the closing line has the run
-    time)."""
+    """The compiled loop writes the thermo rows and the snapshots itself: without a
+    progress bar it returns to Python for the end only (not for each of the 23 thermo lines
+    or the snapshot at step 22), the log it gives is the Python loop's, line for line (the
+    closing line has the run time), and its snapshots are the Python loop's, bit for bit."""
     scene = build_scene(resolve_config(CFG, [f"solver.integrator={integrator}"]), sheet, 0.5)
     scene.record_every = 7
     stops = []
@@ -134,5 +134,7 @@ def test_compiled_loop_returns_only_for_snapshots_and_writes_the_thermo_table(sh
     res = simulate(scene, n_steps=45, compiled=True)
     monkeypatch.undo()
     ref = simulate(scene, n_steps=45, compiled=False)
-    assert stops == [22, 45]  # the snapshot at round(45 / 2) and the end
+    assert stops == [45]  # the end only: the snapshot at round(45 / 2) is taken inside
     assert len(res.log) == 2 + 23 + 1 and res.log[:-1] == ref.log[:-1]
+    assert res.snapshots.groupby("snapshot")["step"].first().tolist()[:-1] == [0, 22, 45]
+    pd.testing.assert_frame_equal(res.snapshots, ref.snapshots, check_exact=True)

@@ -58,7 +58,8 @@ class Bonds:
     """The lattice's elements: material arrays (E,) ``k`` (N/m), ``c`` (N s/m), ``l0``,
     ``dl_lim`` (m), ``elements`` (E, 2), the ``alive`` mask (E,) uint8, and the break log
     ``breaks`` (one entry per evaluation with breaks: step, time (s), element ids, (k, 2)
-    midpoints at the break, m).
+    midpoints at the break, m; a compiled loop appends one entry per call instead, with
+    the step and time as (k,) arrays, one per break).
 
     Implicit (``implicit=True``): ``matrix`` (:class:`~icelattice.assembly.SystemMatrix`),
     the element directions ``u`` (E, 2) and lengths ``length`` (E,) of the last assembly

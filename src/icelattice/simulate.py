@@ -136,8 +136,8 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
     integrators ``explicit`` (:mod:`icelattice.integrators.explicit_loop`) and ``hht``
     (:mod:`icelattice.integrators.hht_loop`), rigid or spring-mounted structure, and
     ``hht-newton`` (rigid: the same loop with :mod:`icelattice.integrators.newton_step`);
-    Python is entered only for snapshots, the progress bar and the end (the loop writes the
-    thermo log's rows into a table, formatted after each call), and the
+    Python is entered only for the progress bar and the end (the loop writes the thermo
+    log's rows and the snapshots into buffers, read after each call), and the
     bits are those of the Python loop here. None (default): the compiled loop where it
     applies (every run without an ``observer``); False: the Python loop always (the
     reference); True: the compiled loop, or a ValueError where it does not apply.
@@ -175,7 +175,7 @@ def simulate(scene: Scene, *, progress: bool = False, x0=None, v0=None,
         loop = integ.compiled_loop(s, terms, dict(
             books.compiled_books(), p_damp_old=books.p_damp_old, peak_x=rec.peak_x, hist=rec.hist, row=rec.row,
             x_edge0=rec.x_edge0, n_steps=n_steps, record_every=rec.rec_every,
-            thermo_every=rec.thermo_every))
+            thermo_every=rec.thermo_every, snap_steps=[q for q in rec.snap_steps if q >= 1]))
     if compiled and loop is None:
         raise ValueError(f"simulate(compiled=True): no compiled loop for integrator "
                          f"{scene.integrator!r}" + (" with an observer" if observer else ""))
@@ -279,30 +279,31 @@ def _finish(scene, model, integ, s, books, rec, step, status, error, runtime,
 def _run_compiled(loop, n_steps, rec, scene):
     """Drive the compiled loop ``loop`` (a
     :class:`~icelattice.integrators.loop_parts.CompiledLoop`: explicit or HHT) to
-    ``n_steps``: it returns to Python for each snapshot and progress-bar tick (a step
+    ``n_steps``: it returns to Python for the end and each progress-bar tick (a step
     budget of about 0.25 s per call, on a terminal only); a divergence or a failed
     solve raises :class:`SimulationDiverged` as the Python loop does. The
-    loop writes the history rows, the thermo table and the peak itself; ``rec`` (a
-    :class:`~icelattice.recording.Recorder`) takes the snapshots and, after each call,
-    the log lines of the thermo rows it wrote (also before a divergence is raised)."""
+    loop writes the history rows, the thermo table, the snapshots and the peak itself;
+    after each call ``rec`` (a :class:`~icelattice.recording.Recorder`) takes the
+    snapshots and the log lines of the thermo rows it wrote (also before a divergence
+    is raised). A return costs ~0.1-0.2 ms of Python on cold caches: a 300-step run
+    returning for each of its 5 snapshots spent ~4 % of its time there."""
     from .integrators import loop_parts as lp
 
     bar = rec.bar
-    snaps = sorted(q for q in rec.snap_steps if q >= 1)
     budget = n_steps if bar.bar is None else 16
     step = done = 0
-    logged = 0
+    logged = taken = 0
     s = loop.s
     while step < n_steps:
         stop = min(n_steps, step + budget)
-        for q in snaps:
-            if q > step:
-                stop = min(stop, q)
-                break
         t0 = time.monotonic()
         code = loop.advance(stop)
         step = loop.step
         logged = _log_thermo_rows(loop, rec, logged)
+        for k in range(taken, loop.n_snapshots):  # rows of the loop's buffer, not copies
+            rec.snapshots.append((int(loop.snap_steps[k]), float(loop.snap_t[k]),
+                                  loop.snap_x[k]))
+        taken = loop.n_snapshots
         if code != lp.REACHED:
             t_stop = s.t
             if code in (lp.CG_FAILED, lp.NEWTON_FAILED):  # as _integrator_step words it
@@ -314,8 +315,6 @@ def _run_compiled(loop, n_steps, rec, scene):
             else:
                 reason = mechanical_reason(loop.value("mech"), loop.value("energy_in"), scene)
             raise SimulationDiverged(step, t_stop, reason)
-        if rec.snapshot_due(step):
-            rec.snapshots.append((step, s.t, s.x.copy()))
         if bar.bar is not None:
             bar(step, f"t={s.t:.3f}s F={loop.value('fnorm') / 1e6:.3f}MN "
                       f"broken={loop.n_broken}")
@@ -330,11 +329,12 @@ def _log_thermo_rows(loop, rec, logged: int) -> int:
     into ``rec.log``; returns ``loop.n_thermo``."""
     from .integrators import loop_parts as lp
 
-    for r in loop.thermo[logged:loop.n_thermo]:
+    n = loop.n_thermo
+    for r in loop.thermo[logged:n].tolist():  # Python floats: 10x faster to format
         rec.log.append(thermo_line(int(r[lp.T_STEP]), r[lp.T_T], r[lp.T_FNORM],
                                    int(r[lp.T_N_BROKEN]), r[lp.T_KE], r[lp.T_STRAIN],
                                    r[lp.T_WORK], r[lp.T_RESID], int(r[lp.T_ITERS])))
-    return loop.n_thermo
+    return n
 
 
 def vibration_summary(history: pd.DataFrame, scene: Scene, u_max: float, w_max: float) -> dict:
@@ -360,10 +360,12 @@ def vibration_summary(history: pd.DataFrame, scene: Scene, u_max: float, w_max: 
 
 
 def _breaks_frame(model: Model, scene: Scene) -> pd.DataFrame:
+    """One row per break of ``model.breaks`` (entries of one step, step and time scalars,
+    or of a compiled loop's call, step and time one per break)."""
     rows_step, rows_t, rows_e, rows_mid = [], [], [], []
     for step, t, idx, mid in model.breaks:
-        rows_step.append(np.full(idx.size, step))
-        rows_t.append(np.full(idx.size, t))
+        rows_step.append(np.broadcast_to(np.asarray(step, dtype=np.int64), idx.shape))
+        rows_t.append(np.broadcast_to(np.asarray(t, dtype=np.float64), idx.shape))
         rows_e.append(idx)
         rows_mid.append(mid)
     if rows_e:

@@ -1,9 +1,9 @@
 """The compiled time loop of the explicit integrator (rigid or spring-mounted structure).
 
 :func:`run_steps` advances a run by many velocity-Verlet steps inside numba and returns
-to Python only when Python must act: a snapshot, the progress bar's tick (a step budget
-per call), the end of the run or a divergence (the thermo log's rows are written into a
-table inside, and formatted after the call). Inside the loop, in
+to Python only when Python must act: the progress bar's tick (a step budget per call),
+the end of the run or a divergence (the thermo log's rows and the snapshots are written
+into buffers inside, and read after the call). Inside the loop, in
 the order of the Python loop of :func:`icelattice.simulate.simulate` (which stays the
 reference: same operations, same order, so the same bits):
 
@@ -126,7 +126,8 @@ def run_steps(stop_step,
               is_cand, lcand, lx_ref, contact_len, adj_ptr, adj, pairs, pair_d, known, is_new,
               new_nodes, both_a, both_b, brk_idx,
               rmark, rows, app_rows, wrows, ct_prev, bstamp, lean_n,
-              x_old, reaction_old, peak_x, hist, thermo, brk_step, brk_t, brk_e, brk_mid,
+              x_old, reaction_old, peak_x, hist, thermo, snap_steps, snap_t, snap_x, brk_step,
+              brk_t, brk_e, brk_mid,
               fpar, ipar, fs, ist, mq, mbooks, segments0):
     """Advance the run from step ``ist[I_STEP]`` to ``stop_step`` (or a divergence).
 
@@ -421,12 +422,14 @@ def run_steps(stop_step,
                 step, t, x, v, a, f, mass, movable, segments, normals, cstate, cseg,
                 slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep, cand_merged,
                 contact_out, x_old, peak_x, moved2, strain, f_fric, pushed_idx, edge_buf,
-                sum_stack, sum_vals, hist, thermo, mq, mbooks, fpar, ipar, fs, ist)
+                sum_stack, sum_vals, hist, thermo, snap_steps, snap_t, snap_x, mq, mbooks, fpar,
+                ipar, fs, ist)
         else:
             code = end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate,
                                cseg, slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep,
                                cand_merged, contact_out, x_old, peak_x, moved2, strain, 0.0,
-                               pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo, fpar,
+                               pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo,
+                               snap_steps, snap_t, snap_x, fpar,
                                ipar, fs, ist)
         if code != REACHED:
             return code, pairs, pair_d
@@ -528,7 +531,8 @@ def close_step_mount(x, vh, v, a, f, mass, ctype, cnorm, cand, n_cand, cstate, c
 def end_of_step_mount_explicit(step, t, x, v, a, f, mass, movable, segments, normals, cstate,
                                cseg, slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep,
                                cand_merged, contact_out, x_old, peak_x, moved2, strain, f_fric,
-                               pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo, mq,
+                               pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo,
+                               snap_steps, snap_t, snap_x, mq,
                                mbooks, fpar, ipar, fs, ist):
     """The end of an explicit step with a spring-mounted structure: the candidate refresh
     and the contact update against the moving structure
@@ -547,7 +551,8 @@ def end_of_step_mount_explicit(step, t, x, v, a, f, mass, movable, segments, nor
                                         f_fric, fpar[P_MU_S], fpar[P_M_S], fpar[P_K_S],
                                         fpar[P_C_S], mq, a)
     return step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, 0.0, pushed_idx,
-                     edge_buf, sum_stack, sum_vals, hist, thermo, fpar, ipar, fs, ist, True, mq,
+                     edge_buf, sum_stack, sum_vals, hist, thermo, snap_steps, snap_t, snap_x,
+                     fpar, ipar, fs, ist, True, mq,
                      mbooks)
 
 
@@ -600,7 +605,8 @@ class ExplicitLoop(CompiledLoop):
                            np.zeros(n, dtype=np.int64), self.ct_prev,
                            np.full(n, -1, dtype=np.int64), self.lean_n)
         self._book_args = (books["x_old"], books["reaction_old"], books["peak_x"], self.hist,
-                           self.thermo, self.brk_step, self.brk_t, self.brk_e, self.brk_mid,
+                           self.thermo, self.snap_steps, self.snap_t, self.snap_x, self.brk_step,
+                           self.brk_t, self.brk_e, self.brk_mid,
                            self.fpar, self.ipar, self.fs, self.ist)
         self._mount_args = self._setup_mount()
 

@@ -4,9 +4,9 @@ structure; Newton iterations, rigid structure).
 :func:`run_steps` advances a run by many HHT-alpha steps (the paper's one linear solve per
 step, :class:`~icelattice.integrators.hht.HHT` with ``newton=False``; or ``hht-newton``'s
 Newton iterations, ``newton=True``, below) inside numba and
-returns to Python only when Python must act: a snapshot, the progress bar's tick, the end
-of the run, a divergence or a CG that did not converge (the thermo log's rows go into a
-table inside). Inside the
+returns to Python only when Python must act: the progress bar's tick, the end of the
+run, a divergence or a CG that did not converge (the thermo log's rows and the snapshots
+go into buffers inside). Inside the
 loop, in the order of :meth:`HHT.step <icelattice.integrators.hht.HHT.step>` and of the
 Python loop of :func:`icelattice.simulate.simulate` (which stays the reference: same
 kernels, same order, so the same bits):
@@ -211,7 +211,8 @@ def run_steps(stop_step,
               f_fric, f_broken, friction_state, friction_applied, f_applied,
               is_cand, lcand, lx_ref, contact_len, adj_ptr, adj, pairs, pair_d, pblk, pfr,
               porder, known, is_new, new_nodes, both_a, both_b, brk_idx,
-              x_old, reaction_old, peak_x, hist, thermo, brk_step, brk_t, brk_e, brk_mid,
+              x_old, reaction_old, peak_x, hist, thermo, snap_steps, snap_t, snap_x, brk_step,
+              brk_t, brk_e, brk_mid,
               fpar, ipar, fs, ist, mq, mbooks, body_idx, body_c, segments0, xs,
               no_limit, da, sq, npar, nist, ne_ptr, ne_idx, ne_mark, ne_buf, chg, bstart,
               rmark, rows, app_rows, wrows, ct_prev, lean_n):
@@ -598,13 +599,15 @@ def run_steps(stop_step,
                                      cand_old, cand_keep, cand_merged, contact_out, x_old,
                                      peak_x, moved2, strain, iters,
                                      pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo,
+                                     snap_steps, snap_t, snap_x,
                                      mq, mbooks, fpar, ipar, fs, ist)
         else:
             code = end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate,
                                cseg, slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep,
                                cand_merged, contact_out, x_old, peak_x, moved2, strain,
                                iters, pushed_idx, edge_buf, sum_stack,
-                               sum_vals, hist, thermo, fpar, ipar, fs, ist)
+                               sum_vals, hist, thermo, snap_steps, snap_t, snap_x, fpar, ipar, fs,
+                               ist)
         if code != REACHED:
             return code, pairs, pair_d, pblk, pfr, porder
         # -- the contact update moved or stopped nodes: the next step's matrix and g redone
@@ -677,7 +680,8 @@ class HhtLoop(CompiledLoop):
                            np.zeros(e, dtype=np.int64), np.zeros(e, dtype=np.int64),
                            np.zeros(e, dtype=np.int64))
         self._book_args = (books["x_old"], books["reaction_old"], books["peak_x"], self.hist,
-                           self.thermo, self.brk_step, self.brk_t, self.brk_e, self.brk_mid,
+                           self.thermo, self.snap_steps, self.snap_t, self.snap_x, self.brk_step,
+                           self.brk_t, self.brk_e, self.brk_mid,
                            fpar, ipar, self.fs, self.ist)
         npar, nist = np.zeros(N_NPAR), np.zeros(N_NIST, dtype=np.int64)
         if integ.newton:

@@ -83,10 +83,11 @@ I_L_ACTIVE, I_L_DIRTY, I_L_PENDING, I_L_SINCE, I_L_NPAIRS, I_L_NCAND = 6, 7, 8, 
 I_L_BUILDS, I_L_LOCAL, I_N_BREAKS = 12, 13, 14
 I_CG_ITERS, I_N_MAT_PAIRS, I_N_PORDER = 15, 16, 17  # HHT: CG iterations, lip pairs in the matrix
 I_THERMO = 18  # thermo rows written
-N_IST = 19
+I_SNAP = 19  # snapshots taken
+N_IST = 20
 # -- the thermo table's columns (the loop writes a row where Recorder.thermo_due says, the
-# values recording.thermo_line formats: the log is written from the table, so a run with
-# no snapshot and no progress bar returns to Python once)
+# values recording.thermo_line formats: the log is written from the table and the
+# snapshots from their buffer, so a run without a progress bar returns to Python once)
 T_STEP, T_T, T_FNORM, T_N_BROKEN, T_KE, T_STRAIN, T_WORK, T_RESID, T_ITERS = range(9)
 N_THERMO = 9
 
@@ -473,7 +474,7 @@ def maintain_lips(x, n_fresh, n_both, elements, alive, is_cand, lcand, lx_ref, c
 def end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate, cseg,
                 slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep, cand_merged,
                 contact_out, x_old, peak_x, moved2, strain, iters, pushed_idx, edge_buf,
-                sum_stack, sum_vals, hist, thermo, fpar, ipar, fs, ist):
+                sum_stack, sum_vals, hist, thermo, snap_steps, snap_t, snap_x, fpar, ipar, fs, ist):
     """The end of step ``step`` (time t) after the integrator's update and the step's
     energy books: the structure's candidate refresh (``moved2``, the largest squared
     displacement since the candidates were taken, against margin/2 squared) and contact
@@ -495,7 +496,8 @@ def end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate, c
         cs.update_contacts(x, v, a, f, mass, cand, n_cand, cstate, cseg, slip_sign, lam_n,
                            segments, normals, fpar[P_MU_S], fpar[P_DEPTH], contact_out)
     return step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters,
-                     pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo, fpar, ipar, fs,
+                     pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo, snap_steps, snap_t,
+                     snap_x, fpar, ipar, fs,
                      ist, False, contact_out, contact_out)
 
 
@@ -503,7 +505,8 @@ def end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate, c
 def end_of_step_mount(step, t, x, v, a, f, mass, movable, segments, normals, cstate, cseg,
                       slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep, cand_merged,
                       contact_out, x_old, peak_x, moved2, strain, iters, pushed_idx, edge_buf,
-                      sum_stack, sum_vals, hist, thermo, mq, mbooks, fpar, ipar, fs, ist):
+                      sum_stack, sum_vals, hist, thermo, snap_steps, snap_t, snap_x, mq, mbooks,
+                      fpar, ipar, fs, ist):
     """:func:`end_of_step` with a spring-mounted structure (``segments`` at its position,
     ``mq`` = MountState.q, ``mbooks`` = MountState.books, updated in place): the candidate
     refresh of the relative motion (``ConstraintSet.refresh_candidates``: nodes and
@@ -516,7 +519,8 @@ def end_of_step_mount(step, t, x, v, a, f, mass, movable, segments, normals, cst
                    lam_n, cand, cand_x_ref, cand_old, cand_keep, cand_merged, contact_out,
                    moved2, mq, fpar, ipar, fs, ist)
     return step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters,
-                     pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo, fpar, ipar, fs,
+                     pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo, snap_steps, snap_t,
+                     snap_x, fpar, ipar, fs,
                      ist, True, mq, mbooks)
 
 
@@ -549,7 +553,8 @@ def mount_contacts(x, v, a, f, mass, movable, segments, normals, cstate, cseg, s
 
 @njit(cache=True)
 def step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters, pushed_idx,
-              edge_buf, sum_stack, sum_vals, hist, thermo, fpar, ipar, fs, ist, mount_on, mq,
+              edge_buf, sum_stack, sum_vals, hist, thermo, snap_steps, snap_t, snap_x, fpar, ipar,
+              fs, ist, mount_on, mq,
               mbooks):
     """What follows the contact update (:func:`end_of_step`, :func:`end_of_step_mount`):
     the impact and stick books, the peak, the kinetic energy, the stops and the history
@@ -560,7 +565,10 @@ def step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters, pu
     read (any float64 arrays). Then, every ``ipar[Q_THERMO_EVERY]`` steps and at the last,
     a row of the thermo table ``thermo`` (rows, N_THERMO) at ``ist[I_THERMO]``: the
     scalars the log's thermo line shows (``iters`` the solver iterations so far, the
-    residual that of the last history row, as :meth:`Recorder.on_step` writes them)."""
+    residual that of the last history row, as :meth:`Recorder.on_step` writes them). At
+    the steps ``snap_steps`` (ascending), the snapshot ``ist[I_SNAP]``: x (m) into
+    ``snap_x`` (n_snap, N, 2) and the time (s) into ``snap_t``, as :meth:`Recorder.on_step`
+    takes it, so that a run returns to Python for its end and the progress bar only."""
     n_nodes = x.shape[0]
     n_pushed = pushed_idx.shape[0]
     fnorm = contact_out[0]
@@ -671,6 +679,13 @@ def step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters, pu
         thermo[r, T_RESID] = hist[ist[I_ROW] - 1, 17]
         thermo[r, T_ITERS] = iters
         ist[I_THERMO] = r + 1
+    k = ist[I_SNAP]
+    if k < snap_steps.shape[0] and step == snap_steps[k]:
+        snap_t[k] = fs[F_T]
+        for i in range(n_nodes):
+            snap_x[k, i, 0] = x[i, 0]
+            snap_x[k, i, 1] = x[i, 1]
+        ist[I_SNAP] = k + 1
     return REACHED
 
 
@@ -734,6 +749,9 @@ class CompiledLoop:
         ipar[Q_THERMO_EVERY] = books["thermo_every"]
         self.fpar, self.ipar = fpar, ipar
         self.thermo = np.zeros((books["n_steps"] // books["thermo_every"] + 2, N_THERMO))
+        self.snap_steps = np.asarray(sorted(books["snap_steps"]), dtype=np.int64)
+        self.snap_t = np.zeros(self.snap_steps.size)
+        self.snap_x = np.zeros((self.snap_steps.size, m.n, 2))
         acc = books["acc"]
         fs = np.zeros(N_FS)
         fs[F_T] = s.t
@@ -790,7 +808,8 @@ class CompiledLoop:
     def write_back(self):
         """The loop's scalars and lip list into the state, the model, its LipContacts,
         a spring-mounted structure's candidate reference u, the stepper's iteration count
-        and the model's break list (``Model.breaks``: one entry per step with breaks)."""
+        and the model's break list (``Model.breaks``: one entry for the call's breaks, with
+        the step and time of each)."""
         m, lp, fs, ist = self.m, self.m.lips, self.fs, self.ist
         self.s.t = float(fs[F_T])
         m.n_cand = int(ist[I_N_CAND])
@@ -808,14 +827,10 @@ class CompiledLoop:
         lp.n_local_adds = int(ist[I_L_LOCAL])
         self.integ.cg_iterations = int(ist[I_CG_ITERS])
         n_done, n_now = self._n_breaks_done, int(ist[I_N_BREAKS])
-        q = n_done
-        while q < n_now:
-            r = q
-            while r < n_now and self.brk_step[r] == self.brk_step[q]:
-                r += 1
-            m.breaks.append((int(self.brk_step[q]), float(self.brk_t[q]),
-                             self.brk_e[q:r].copy(), self.brk_mid[q:r].copy()))
-            q = r
+        if n_now > n_done:  # not grouped by step: 1-2 us of Python a group on cold caches
+            new = slice(n_done, n_now)
+            m.breaks.append((self.brk_step[new].copy(), self.brk_t[new].copy(),
+                             self.brk_e[new].copy(), self.brk_mid[new].copy()))
         self._n_breaks_done = n_now
 
     # -- the loop's scalars, for the log, the summary and the stops --------------------
@@ -831,6 +846,12 @@ class CompiledLoop:
     def n_thermo(self) -> int:
         """Rows of :attr:`thermo` written so far."""
         return int(self.ist[I_THERMO])
+
+    @property
+    def n_snapshots(self) -> int:
+        """Snapshots taken so far: rows of :attr:`snap_steps`, :attr:`snap_t`,
+        :attr:`snap_x`."""
+        return int(self.ist[I_SNAP])
 
     @property
     def n_broken(self) -> int:
