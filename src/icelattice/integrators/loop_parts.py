@@ -342,6 +342,8 @@ def log_breaks(step, t, x, vel, elements, k, c, l0, break_flags, brk_idx, contac
         if break_flags[e]:
             brk_idx[m] = e
             m += 1
+            if m == nb:  # the rest of the flags are clear
+                break
     row_b = ist[I_N_BREAKS]
     dmax = -np.inf
     l_active = ist[I_L_ACTIVE] != 0
