@@ -285,7 +285,7 @@ def _run_compiled(loop, n_steps, rec, scene):
     loop writes the history rows, the thermo table, the snapshots and the peak itself;
     after each call ``rec`` (a :class:`~icelattice.recording.Recorder`) takes the
     snapshots and the log lines of the thermo rows it wrote (also before a divergence
-    is raised). A return costs ~0.1-0.2 ms of Python on cold caches: a 300-step run
+    is raised). A return costs ~0.1-0.4 ms of Python on cold caches: a 300-step run
     returning for each of its 5 snapshots spent ~4 % of its time there."""
     from .integrators import loop_parts as lp
 
@@ -330,7 +330,7 @@ def _log_thermo_rows(loop, rec, logged: int) -> int:
     from .integrators import loop_parts as lp
 
     n = loop.n_thermo
-    for r in loop.thermo[logged:n].tolist():  # Python floats: 10x faster to format
+    for r in loop.thermo[logged:n].tolist():  # Python floats format ~1.5x faster
         rec.log.append(thermo_line(int(r[lp.T_STEP]), r[lp.T_T], r[lp.T_FNORM],
                                    int(r[lp.T_N_BROKEN]), r[lp.T_KE], r[lp.T_STRAIN],
                                    r[lp.T_WORK], r[lp.T_RESID], int(r[lp.T_ITERS])))

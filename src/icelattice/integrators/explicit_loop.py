@@ -429,8 +429,7 @@ def run_steps(stop_step,
                                cseg, slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep,
                                cand_merged, contact_out, x_old, peak_x, moved2, strain, 0.0,
                                pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo,
-                               snap_steps, snap_t, snap_x, fpar,
-                               ipar, fs, ist)
+                               snap_steps, snap_t, snap_x, fpar, ipar, fs, ist)
         if code != REACHED:
             return code, pairs, pair_d
     return REACHED, pairs, pair_d
@@ -532,8 +531,7 @@ def end_of_step_mount_explicit(step, t, x, v, a, f, mass, movable, segments, nor
                                cseg, slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep,
                                cand_merged, contact_out, x_old, peak_x, moved2, strain, f_fric,
                                pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo,
-                               snap_steps, snap_t, snap_x, mq,
-                               mbooks, fpar, ipar, fs, ist):
+                               snap_steps, snap_t, snap_x, mq, mbooks, fpar, ipar, fs, ist):
     """The end of an explicit step with a spring-mounted structure: the candidate refresh
     and the contact update against the moving structure
     (:func:`~icelattice.integrators.loop_parts.mount_contacts`, as in the HHT loop's
@@ -552,8 +550,7 @@ def end_of_step_mount_explicit(step, t, x, v, a, f, mass, movable, segments, nor
                                         fpar[P_C_S], mq, a)
     return step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, 0.0, pushed_idx,
                      edge_buf, sum_stack, sum_vals, hist, thermo, snap_steps, snap_t, snap_x,
-                     fpar, ipar, fs, ist, True, mq,
-                     mbooks)
+                     fpar, ipar, fs, ist, True, mq, mbooks)
 
 
 class ExplicitLoop(CompiledLoop):

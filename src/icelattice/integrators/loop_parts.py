@@ -476,7 +476,8 @@ def maintain_lips(x, n_fresh, n_both, elements, alive, is_cand, lcand, lx_ref, c
 def end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate, cseg,
                 slip_sign, lam_n, cand, cand_x_ref, cand_old, cand_keep, cand_merged,
                 contact_out, x_old, peak_x, moved2, strain, iters, pushed_idx, edge_buf,
-                sum_stack, sum_vals, hist, thermo, snap_steps, snap_t, snap_x, fpar, ipar, fs, ist):
+                sum_stack, sum_vals, hist, thermo, snap_steps, snap_t, snap_x, fpar, ipar, fs,
+                ist):
     """The end of step ``step`` (time t) after the integrator's update and the step's
     energy books: the structure's candidate refresh (``moved2``, the largest squared
     displacement since the candidates were taken, against margin/2 squared) and contact
@@ -499,8 +500,7 @@ def end_of_step(step, t, x, v, a, f, mass, movable, segments, normals, cstate, c
                            segments, normals, fpar[P_MU_S], fpar[P_DEPTH], contact_out)
     return step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters,
                      pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo, snap_steps, snap_t,
-                     snap_x, fpar, ipar, fs,
-                     ist, False, contact_out, contact_out)
+                     snap_x, fpar, ipar, fs, ist, False, contact_out, contact_out)
 
 
 @njit(cache=True)
@@ -522,8 +522,7 @@ def end_of_step_mount(step, t, x, v, a, f, mass, movable, segments, normals, cst
                    moved2, mq, fpar, ipar, fs, ist)
     return step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters,
                      pushed_idx, edge_buf, sum_stack, sum_vals, hist, thermo, snap_steps, snap_t,
-                     snap_x, fpar, ipar, fs,
-                     ist, True, mq, mbooks)
+                     snap_x, fpar, ipar, fs, ist, True, mq, mbooks)
 
 
 @njit(cache=True)
@@ -556,8 +555,7 @@ def mount_contacts(x, v, a, f, mass, movable, segments, normals, cstate, cseg, s
 @njit(cache=True)
 def step_tail(step, t, x, v, mass, contact_out, x_old, peak_x, strain, iters, pushed_idx,
               edge_buf, sum_stack, sum_vals, hist, thermo, snap_steps, snap_t, snap_x, fpar, ipar,
-              fs, ist, mount_on, mq,
-              mbooks):
+              fs, ist, mount_on, mq, mbooks):
     """What follows the contact update (:func:`end_of_step`, :func:`end_of_step_mount`):
     the impact and stick books, the peak, the kinetic energy, the stops and the history
     row. ``mount_on``: the structure's energies (:func:`icelattice.contact.mount.energies`
