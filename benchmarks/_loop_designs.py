@@ -405,6 +405,16 @@ def vector_gathers(fn) -> int:
     return sum(asm.count("vgather") for asm in fn.inspect_asm().values())
 
 
+def packed_sqrts(fn) -> int:
+    """The number of packed (vector) square roots in ``fn``'s compiled code (its first
+    signature; a ValueError before its first call): > 0 when LLVM vectorised a loop with a
+    square root, whether it loads the lanes with gathers (Intel's AVX2 cores) or one by one
+    (its cost model for AMD's Zen 3, where gathers are slow)."""
+    if not fn.signatures:
+        raise ValueError(f"{fn.__name__} is not compiled yet: call it once")
+    return sum(asm.count("sqrtpd") for asm in fn.inspect_asm().values())  # vsqrtpd too
+
+
 def two_phase_element_forces(elements: np.ndarray, n_nodes: int):
     """A stand-in for ``forces.element_forces`` (its signature) over this sheet's elements:
     :func:`element_pass_simd`, then :func:`gather_node_forces`, then the break flags. For

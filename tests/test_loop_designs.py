@@ -129,8 +129,9 @@ def test_two_phase_element_pass_is_element_forces_to_round_off(ld, state):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/cpuinfo")
 def test_two_phase_pass_is_vectorised_where_the_noalias_option_exists(ld, state):
-    """What design (d) times is a vectorised loop: with the noalias option, LLVM emits
-    vector gathers for phase 1 (on a CPU with AVX2's gathers)."""
+    """What design (d) times is a vectorised loop: with the noalias option, LLVM vectorises
+    phase 1, its square root packed (on a CPU with AVX2; with vector gathers where LLVM's
+    cost model takes them, Intel's cores, and lane by lane loads on AMD's Zen 3)."""
     if not ld.HAS_NOALIAS:
         pytest.skip("this numba has no noalias flag to register")
     with open("/proc/cpuinfo") as fh:
@@ -142,6 +143,8 @@ def test_two_phase_pass_is_vectorised_where_the_noalias_option_exists(ld, state)
     ld.element_pass_simd(x, v, np.ascontiguousarray(sh.elements[:, 0]),
                          np.ascontiguousarray(sh.elements[:, 1]), sh.k_N_m, sh.c_N_s_m,
                          sh.l0_m, sh.dl_lim_m, alive.copy(), fe_x, fe_y)
-    assert ld.vector_gathers(ld.element_pass_simd) > 0
+    assert ld.packed_sqrts(ld.element_pass_simd) > 0
+    with pytest.raises(ValueError, match="not compiled"):
+        ld.packed_sqrts(njit(lambda a: a))
     with pytest.raises(ValueError, match="not compiled"):
         ld.vector_gathers(njit(lambda a: a))
