@@ -31,6 +31,7 @@ from .assembly import SystemMatrix
 from .contact import mount as cmount
 from .contact import structure as cs
 from .contact.lips import LipContacts, lip_friction_at
+from .element_slots import ElementSlots, element_forces_slots, sync_weights
 from .forces import (bond_start_local, broken_element_forces, element_forces,
                      element_forces_assemble, node_elements, predicted_forces_local,
                      reassemble_local)
@@ -60,6 +61,10 @@ class Bonds:
     ``breaks`` (one entry per evaluation with breaks: step, time (s), element ids, (k, 2)
     midpoints at the break, m; a compiled loop appends one entry per call instead, with
     the step and time as (k,) arrays, one per break).
+
+    Explicit (``implicit=False``): ``slots``, the elements in direction-major slots
+    (:class:`~icelattice.element_slots.ElementSlots`; None for a sheet that is not a
+    lattice), over which :meth:`forces` runs the element pass when it assembles nothing.
 
     Implicit (``implicit=True``): ``matrix`` (:class:`~icelattice.assembly.SystemMatrix`),
     the element directions ``u`` (E, 2) and lengths ``length`` (E,) of the last assembly
@@ -99,6 +104,24 @@ class Bonds:
         self.ne_mark = np.zeros(sheet.n_nodes if implicit else 0, dtype=np.uint8)
         self.ne_buf = np.zeros(sheet.n_nodes if implicit else 0, dtype=np.int64)
         self.breaks: list[tuple] = []
+        # the explicit element pass over direction-major slots (element_slots); the implicit
+        # passes keep the element order
+        self.slots = None if implicit else ElementSlots.for_sheet(
+            sheet.n_nodes, sheet.elements, self.k, self.c, self.l0, self.dl_lim)
+        self._slot_no_limit = (None if self.slots is None
+                               else np.full_like(self.slots.dl_lim, np.inf))
+
+    def slot_args(self, allow_break=True):
+        """The arrays :func:`icelattice.element_slots.element_forces_slots` takes after
+        (x, v), in its order (the limits +inf without ``allow_break``); with no slots (an
+        implicit pass, or a sheet that is not a lattice) empty arrays: zero directions."""
+        sl = self.slots
+        if sl is None:
+            e2, e1 = np.zeros((0, 0)), np.zeros(0)
+            return (np.zeros(0, dtype=np.int64), np.zeros((0, 0), dtype=np.int64), e2, e2,
+                    e2, e2, e2, e1, e1, e1)
+        lim = sl.dl_lim if allow_break else self._slot_no_limit
+        return (sl.dirs, sl.element, sl.k, sl.c, sl.l0, lim, sl.w, sl.f0, sl.f1, sl.dl)
 
     def warm_up(self, x):
         """Dispatch the break-closing kernel once (cache load at set-up)."""
@@ -122,7 +145,12 @@ class Bonds:
         their force just before the break is then in ``f_broken`` (``has_broken_force``).
         """
         limit = self.dl_lim if allow_break else self.no_limit
-        if matrix is None:
+        if matrix is None and self.slots is not None:
+            sync_weights(self.alive, self.slots.element, self.slots.w)
+            se, dp, fe, nb = element_forces_slots(x, v, *self.slot_args(allow_break),
+                                                  self.alive, f, self.break_flags)
+            dw = 0.0
+        elif matrix is None:
             se, dp, fe, nb = element_forces(x, v, self.elements, self.k, self.c, self.l0, limit,
                                             self.alive, f, self.break_flags)
             dw = 0.0

@@ -96,6 +96,7 @@ from ..constants import FULLY_FIXED
 from ..contact import lips as cl
 from ..contact import mount as cmount
 from ..contact import structure as cs
+from ..element_slots import element_forces_slots, sync_weights
 from ..forces import element_forces
 from .kernels import (add_friction_and_applied, add_into, axpby, constrained_accel,
                       explicit_accel, max_displacement2, step_books)
@@ -118,6 +119,8 @@ from .loop_parts import (  # noqa: F401  (the codes and the state layout, shared
 def run_steps(stop_step,
               x, v, a, f, vh,
               mass, elements, k, c, l0, dl_lim, alive, break_flags,
+              slot_dirs, slot_el, slot_k, slot_c, slot_l0, slot_lim, slot_w, slot_f0, slot_f1,
+              slot_dl,
               pushed, movable, pushed_idx, edge_buf, sum_stack, sum_vals, ctype, ctype_base,
               cnorm,
               segments, normals, cstate, cseg, slip_sign, lam_n, cand, cand_x_ref,
@@ -132,7 +135,10 @@ def run_steps(stop_step,
     """Advance the run from step ``ist[I_STEP]`` to ``stop_step`` (or a divergence).
 
     Arrays as in :class:`~icelattice.model.Model`, :class:`~icelattice.model.State` and
-    :class:`~icelattice.contact.lips.LipContacts`; scratch buffers ``cand_old``,
+    :class:`~icelattice.contact.lips.LipContacts`; ``slot_*`` the element slots
+    (:meth:`icelattice.forcefield.Bonds.slot_args`: the element pass runs over them,
+    :func:`~icelattice.element_slots.element_forces_slots`, unless ``slot_dirs`` is empty;
+    their weights are synced from ``alive`` at every call); scratch buffers ``cand_old``,
     ``cand_keep``, ``cand_merged`` (N,) int64, ``new_nodes`` (N,) int64, ``both_a``,
     ``both_b``, ``brk_idx`` (E,) int64, ``edge_buf`` (n_pushed,), ``sum_stack``,
     ``sum_vals`` (see :func:`numpy_sum`); the lean passes' row lists (a rigid structure,
@@ -159,6 +165,11 @@ def run_steps(stop_step,
     n_nodes = x.shape[0]
     n_pushed = pushed_idx.shape[0]
     step = ist[I_STEP]
+    # the element pass over direction-major slots (element_slots) where the sheet has them;
+    # their weights follow alive, which Python may have changed since the last call
+    n_slot_dirs = slot_dirs.shape[0]
+    if n_slot_dirs != 0:
+        sync_weights(alive, slot_el, slot_w)
     # flat (2N,) views of the (N, 2) node arrays for the node passes: row i is [2i, 2i + 1]
     # (an (N, 2) array's row length is a run-time value to the compiler, and ~15 of them
     # in one loop cost a stride per array per node)
@@ -257,8 +268,13 @@ def run_steps(stop_step,
             cs.friction_forces(cand, n_cand, cstate, cseg, normals, slip_sign, lam_n, mu_s,
                                f_fric)
         # -- Model.total_force at (x_{n+1}, v_{n+1/2}) --------------------------------
-        se, dp, fe, nb = element_forces(x, vh, elements, k, c, l0, dl_lim, alive, f,
-                                        break_flags)
+        if n_slot_dirs:
+            se, dp, fe, nb = element_forces_slots(x, vh, slot_dirs, slot_el, slot_k, slot_c,
+                                                  slot_l0, slot_lim, slot_w, slot_f0,
+                                                  slot_f1, slot_dl, alive, f, break_flags)
+        else:
+            se, dp, fe, nb = element_forces(x, vh, elements, k, c, l0, dl_lim, alive, f,
+                                            break_flags)
         strain = se
         damping_w = dp
         has_broken = False
@@ -576,6 +592,7 @@ class ExplicitLoop(CompiledLoop):
         self._args = (
             s.x, s.v, s.a, s.f, integ.vh,
             m.mass, m.elements, m.k, m.c, m.l0, m.dl_lim, m.alive, m.break_flags,
+            *m.forcefield.bonds.slot_args(allow_break=True),
             m.pushed, m.movable, pushed_idx, np.zeros(pushed_idx.size),
             np.zeros((64, 3), dtype=np.int64), np.zeros(64), m.ctype,
             m.ctype_base, m.cnorm,
