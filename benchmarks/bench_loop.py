@@ -8,9 +8,12 @@ discarded warm-up round:
   element kernels take them), repeated inside numba: the floor; ``plain signed``: the same
   loop with signed indices (``plain_forces_signed``), the floor of the ratios printed before
   2026-12-16 20:15, for continuity;
-- ``elements``: ``forces.element_forces`` (failure rule + energy terms) repeated inside numba;
+- ``elements``: the explicit loop's element pass (failure rule + energy terms),
+  ``element_slots.element_forces_slots`` over the sheet's direction-major slots, repeated
+  inside numba; ``elements, element order``: ``forces.element_forces``, the pass the loop
+  ran until 2026-12-17 20:00 (the same forces to rounding), for continuity;
 - ``verlet floor``: the least an explicit step of this model does (:func:`repeat_verlet_floor`:
-  kick and drift, ``element_forces``, closing half-kick, kinetic energy; no contact, lips,
+  kick and drift, the slot element pass, closing half-kick, kinetic energy; no contact, lips,
   constraints, books), inside numba: the whole step against it says what contact, lips and
   books cost above the unavoidable, and 1.5 x plain - floor what a 1.5x target leaves them;
 - ``compiled on`` / ``compiled no lips`` / ``compiled off``: ``simulate`` of the paper scene
@@ -54,6 +57,7 @@ from bench_kernels import (plain_forces, repeat_ours, repeat_plain,  # noqa: E40
 from numba import njit  # noqa: E402
 
 from icelattice import forces  # noqa: E402
+from icelattice.element_slots import ElementSlots, element_forces_slots, sync_weights  # noqa: E402
 from icelattice.assembly import SystemMatrix  # noqa: E402
 from icelattice.linsolve import pcg  # noqa: E402
 
@@ -71,10 +75,23 @@ def repeat_assemble(n, x, v, elements, k, c, l0, dl_lim, alive, f, bf, u, length
     return s
 
 
+@njit(cache=True)
+def repeat_slots(n, x, v, dirs, slot_el, k_s, c_s, l0_s, lim_s, w_s, f0, f1, dl_s, alive, f,
+                 bf):
+    """``element_slots.element_forces_slots`` n times (the explicit loop's element pass)."""
+    s = 0.0
+    for _ in range(n):
+        s += element_forces_slots(x, v, dirs, slot_el, k_s, c_s, l0_s, lim_s, w_s, f0, f1,
+                                  dl_s, alive, f, bf)[0]
+    return s
+
+
 @njit(cache=True, boundscheck=False)
-def repeat_verlet_floor(n, x, v, a, vh, mass, elements, k, c, l0, dl_lim, alive, f, bf, dt):
+def repeat_verlet_floor(n, x, v, a, vh, mass, dirs, slot_el, k_s, c_s, l0_s, lim_s, w_s, f0,
+                        f1, dl_s, alive, f, bf, dt):
     """The least a velocity-Verlet step of this model does, n times: the kick and drift
-    (v_{n+1/2}, x_{n+1}), ``forces.element_forces`` at (x_{n+1}, v_{n+1/2}) (the failure rule
+    (v_{n+1/2}, x_{n+1}), the loop's element pass (``element_slots.element_forces_slots``,
+    over the slot arrays) at (x_{n+1}, v_{n+1/2}) (the failure rule
     and the strain/damping energies the books need), a = f/m, the closing half-kick and the
     kinetic energy, in two node passes over flat (2N,) views. No contact, no crack lips, no
     constraints, no energy books, no break log, no history: the floor under the whole
@@ -92,7 +109,8 @@ def repeat_verlet_floor(n, x, v, a, vh, mass, elements, k, c, l0, dl_lim, alive,
             w = 1.0 * vf[p] + h * af[p]
             vhf[p] = w
             xf[p] = 1.0 * xf[p] + dt * w
-        se, dp, fe, nb = forces.element_forces(x, vh, elements, k, c, l0, dl_lim, alive, f, bf)
+        se, dp, fe, nb = element_forces_slots(x, vh, dirs, slot_el, k_s, c_s, l0_s, lim_s, w_s,
+                                              f0, f1, dl_s, alive, f, bf)
         ke = 0.0
         for i in range(x.shape[0]):
             mi = mass[i]
@@ -168,7 +186,17 @@ def main(argv=None):
             repeat_plain_signed(inner, x, v, el, k, c, l0, alive, f)
         return sw.cpu / inner
 
+    slots = ElementSlots.for_sheet(n, el, k, c, l0, dl)
+    sync_weights(alive, slots.element, slots.w)
+    slot_args = (slots.dirs, slots.element, slots.k, slots.c, slots.l0, slots.dl_lim, slots.w,
+                 slots.f0, slots.f1, slots.dl)
+
     def elements():
+        with bu.Stopwatch() as sw:
+            repeat_slots(inner, x, v, *slot_args, alive, f, bf)
+        return sw.cpu / inner
+
+    def elements_element_order():
         with bu.Stopwatch() as sw:
             repeat_ours(inner, x, v, el, k, c, l0, dl, alive, f, bf)
         return sw.cpu / inner
@@ -181,12 +209,12 @@ def main(argv=None):
 
     def verlet_floor():
         with bu.Stopwatch() as sw:
-            repeat_verlet_floor(inner, xv, vv, av, vhv, sheet.mass_kg, el, k, c, l0, dl,
-                                alive_v, fv, bfv, 1e-9)
+            repeat_verlet_floor(inner, xv, vv, av, vhv, sheet.mass_kg, *slot_args, alive_v, fv,
+                                bfv, 1e-9)
         return sw.cpu / inner
 
     tasks = {"plain": plain, "plain signed": plain_signed, "elements": elements,
-             "verlet floor": verlet_floor}
+             "elements, element order": elements_element_order, "verlet floor": verlet_floor}
     if args.hht:
         hsc = scenes["hht compiled on"][0]
         dt, al = hsc.dt_s, hsc.alpha

@@ -18,7 +18,8 @@ per block: cycles a step and us a step (min over the runs; the cycle counter's r
 taken against ``time.perf_counter`` over each run), its share of the step, and the whole
 step and the plain loop (thread-CPU us, min) for the ratio.
 
-Then the element pass and the cache: ``forces.element_forces`` alone on the benchmark state,
+Then the element pass and the cache: the loop's element pass
+(``element_slots.element_forces_slots``) alone on the benchmark state,
 repeated with :data:`STREAM_KB` kB of a buffer streamed (read and written) between calls,
 minus the streaming alone, against its block inside the loop; and the bytes of the arrays
 the loop is given (what a step may touch), beside the core's L2 (read from the OS). Until
@@ -51,7 +52,7 @@ from _cycles import compile_instrumented  # noqa: E402
 from numba import njit  # noqa: E402
 
 from bench_kernels import repeat_plain, strained_state  # noqa: E402
-from icelattice import forces  # noqa: E402
+from icelattice.element_slots import ElementSlots, element_forces_slots, sync_weights  # noqa: E402
 from icelattice.integrators import explicit_loop as el  # noqa: E402
 
 #: kB streamed between two element passes in the cache rows (0: the pass alone, hot cache)
@@ -67,12 +68,15 @@ def _stream(buf):
 
 
 @njit(cache=True)
-def repeat_pass_streamed(n, with_pass, buf, x, v, elements, k, c, l0, dl_lim, alive, f, bf):
-    """``n`` times: ``forces.element_forces`` (if ``with_pass``), then ``buf`` streamed."""
+def repeat_pass_streamed(n, with_pass, buf, x, v, dirs, slot_el, k_s, c_s, l0_s, lim_s, w_s,
+                         f0, f1, dl_s, alive, f, bf):
+    """``n`` times: the loop's element pass (``element_slots.element_forces_slots``; if
+    ``with_pass``), then ``buf`` streamed."""
     s = 0.0
     for _ in range(n):
         if with_pass:
-            s += forces.element_forces(x, v, elements, k, c, l0, dl_lim, alive, f, bf)[0]
+            s += element_forces_slots(x, v, dirs, slot_el, k_s, c_s, l0_s, lim_s, w_s, f0, f1,
+                                      dl_s, alive, f, bf)[0]
         s += _stream(buf)
     return s
 
@@ -83,7 +87,7 @@ MARKERS = (
     ("kick/drift pass (dense)", "n_cand = ist[I_N_CAND]"),
     ("constraint-type and friction-book resets (their rows)", "reset_constraint_types(ctype, ctype_base, ct_prev, ct_n)"),
     ("contact constraints, pushed nodes, structure friction", "ct_n = 0"),
-    ("element pass (forces.element_forces)", "se, dp, fe, nb = element_forces("),
+    ("element pass (element_slots.element_forces_slots)", "if n_slot_dirs:"),
     ("break log, lip candidates, broken force (log_breaks)", "strain = se"),
     ("lip-list upkeep (maintain_lips)", "if lips_on:"),
     ("lip forces (lips.lip_forces)", "pot, ldp, lfp, nact = cl.lip_forces("),
@@ -135,24 +139,28 @@ _AGAIN_AT = "strain = se"
 
 
 def _again_source():
-    """The source of ``run_steps_again(tsc, alive2, f2, bf2, ...)``: :func:`_timed_source`'s
-    copy with the element pass called once more right after the first, on the same x and
-    v_{n+1/2}, into ``alive2`` (a copy of ``alive`` taken before the first call), ``f2``,
-    ``bf2``; its cycles in ``tsc[step, N_BLOCKS + 1]`` and left out of the step's blocks."""
+    """The source of ``run_steps_again(tsc, alive2, w2, f2, bf2, ...)``:
+    :func:`_timed_source`'s copy with the element pass called once more right after the
+    first, on the same x and v_{n+1/2}, into ``alive2`` and ``w2`` (copies of ``alive`` and
+    the slots' weights taken before the first call), ``f2``, ``bf2``; its cycles in
+    ``tsc[step, N_BLOCKS + 1]`` and left out of the step's blocks."""
     out, n_copy, n_again = [], 0, 0
     for ln in _timed_source().splitlines():
         s = ln.strip()
         pad = ln[:len(ln) - len(ln.lstrip())]
         if ln.startswith("def run_steps_timed(tsc, "):
-            ln = ln.replace("def run_steps_timed(tsc, ", "def run_steps_again(tsc, alive2, f2, bf2, ")
+            ln = ln.replace("def run_steps_timed(tsc, ",
+                            "def run_steps_again(tsc, alive2, w2, f2, bf2, ")
         elif s.startswith(MARKERS[3][1]):
             out.append(pad + "_b0 = cycles()")
             out.append(pad + "alive2[:] = alive")
+            out.append(pad + "w2[:] = slot_w")
             out.append(pad + "_b1 = cycles(); _c0 += _b1 - _b0; _cs += _b1 - _b0")
             n_copy += 1
         elif s.startswith(_AGAIN_AT):
             out.append(pad + "_a0 = cycles()")
-            out.append(pad + "element_forces(x, vh, elements, k, c, l0, dl_lim, alive2, f2, bf2)")
+            out.append(pad + "element_forces_slots(x, vh, slot_dirs, slot_el, slot_k, slot_c, "
+                       "slot_l0, slot_lim, w2, slot_f0, slot_f1, slot_dl, alive2, f2, bf2)")
             out.append(pad + f"_a1 = cycles(); tsc[step, {N_BLOCKS + 1}] += _a1 - _a0; "
                        "_c0 += _a1 - _a0; _cs += _a1 - _a0")
             n_again += 1
@@ -194,8 +202,10 @@ def main(argv=None):
     run_steps_timed = timed_run_steps()
     run_steps_again = again_run_steps()
     tsc = np.zeros((args.steps + 1, N_BLOCKS + 2), dtype=np.int64)
-    scratch = (np.ones(sheet.n_elements, np.uint8), np.zeros((sheet.n_nodes, 2)),
-               np.zeros(sheet.n_elements, np.uint8))
+    slots = ElementSlots.for_sheet(sheet.n_nodes, sheet.elements, sheet.k_N_m, sheet.c_N_s_m,
+                                   sheet.l0_m, sheet.dl_lim_m)
+    scratch = (np.ones(sheet.n_elements, np.uint8), np.zeros_like(slots.w),
+               np.zeros((sheet.n_nodes, 2)), np.zeros(sheet.n_elements, np.uint8))
     clock = {}
 
     def timed(*a):
@@ -248,8 +258,9 @@ def main(argv=None):
 
     def streamed(kb, with_pass):
         buf = np.ones(max(1, kb * 1024 // 8))
-        el_args = (x, v, sheet.elements, sheet.k_N_m, sheet.c_N_s_m, sheet.l0_m,
-                   sheet.dl_lim_m, alive, f_pass, bf)
+        sync_weights(alive, slots.element, slots.w)
+        el_args = (x, v, slots.dirs, slots.element, slots.k, slots.c, slots.l0, slots.dl_lim,
+                   slots.w, slots.f0, slots.f1, slots.dl, alive, f_pass, bf)
 
         def task():
             with bu.Stopwatch() as sw:
@@ -306,7 +317,7 @@ def main(argv=None):
     rows.append(["sum of the blocks", total, total / ghz / 1e3, "100 %"])
     rows.append(["whole steps (per-step minima)", whole, whole / ghz / 1e3, ""])
     print(bu.table(rows, ["block (per step: min over runs)", "cycles/step", "us/step", "share"]))
-    q = BLOCKS.index("element pass (forces.element_forces)")
+    q = BLOCKS.index("element pass (element_slots.element_forces_slots)")
     rows = [[f"alone, {kb} kB streamed between calls" if kb else "alone, hot cache",
              1e6 * (min(res[f"pass + {kb} kB"]) - min(res[f"{kb} kB"])), 1e6 * min(res[f"{kb} kB"])]
             for kb in STREAM_KB]

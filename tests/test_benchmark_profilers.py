@@ -40,8 +40,11 @@ def test_every_explicit_marker_is_a_statement_of_the_loop_body():
 def test_the_explicit_profilers_second_pass_copy_is_generated():
     prof = _profiler("bench_step_parts")
     src = prof._again_source()  # raises if the pass or the statement after it is missing
-    assert src.count("element_forces(x, vh, elements, k, c, l0, dl_lim, alive2, f2, bf2)") == 1
-    assert src.count("alive2[:] = alive") == 1
-    assert src.index("alive2[:] = alive") < src.index("se, dp, fe, nb = element_forces(")
-    assert src.index("se, dp, fe, nb = element_forces(") < src.index("alive2, f2, bf2)\n")
+    again = ("element_forces_slots(x, vh, slot_dirs, slot_el, slot_k, slot_c, slot_l0, "
+             "slot_lim, w2, slot_f0, slot_f1, slot_dl, alive2, f2, bf2)")
+    assert src.count(again) == 1
+    assert src.count("alive2[:] = alive") == 1 and src.count("w2[:] = slot_w") == 1
+    first = src.index("se, dp, fe, nb = element_forces_slots(")
+    assert src.index("alive2[:] = alive") < first and src.index("w2[:] = slot_w") < first
+    assert first < src.index(again)
     compile(src, "<run_steps_again>", "exec")
