@@ -18,11 +18,13 @@ left of each pass can be read as a difference of minima:
   without the dashpot books, without the linearised force g, without the diagonal blocks;
 - the CG product's element part (``assembly.sub_couplings``) and its gathers and
   multiply-adds alone (no stores);
-- the route this points to: the plain loop and the CG product over **direction-major
-  slots** (the triangular lattice's elements (i, i + d) take three offsets d; per
-  direction, contiguous arrays over the nodes i), which LLVM vectorises, sqrt and division
-  included; the product with its vectors in components (x0, x1), and what copying the
-  element-order blocks into the slots costs.
+- the plain loop and the CG product over **direction-major slots**
+  (:class:`icelattice.element_slots.ElementSlots`: the triangular lattice's elements
+  (i, i + d) take three offsets d; per direction, contiguous arrays over the nodes i), which
+  LLVM vectorises, sqrt and division included; the product with its vectors in components
+  (x0, x1), and what copying the element-order blocks into the slots costs (the route for
+  the HHT step; the explicit pass over the slots is ``element_slots.element_forces_slots``,
+  timed in ``bench_loop.py``).
 
 The variants that must give the same bits as the loop they come from are checked, and the
 others' largest difference from it printed (another summation order: rounding).
@@ -46,6 +48,7 @@ from numba import njit  # noqa: E402
 from bench_kernels import plain_forces, strained_state  # noqa: E402
 from icelattice._numba import FASTMATH  # noqa: E402
 from icelattice.assembly import sub_couplings  # noqa: E402
+from icelattice.element_slots import ElementSlots, sync_weights  # noqa: E402
 from icelattice.forces import (bond, bond_breaks, bond_tension, dashpot_step_work,  # noqa: E402
                                element_forces, element_forces_assemble, element_rows, flat,
                                matrix_block, predicted_tension)
@@ -305,28 +308,6 @@ def product_gathers(off, elements, x, y):
 
 # -- the route: direction-major slots, vectorised --------------------------------------------
 
-def direction_slots(n_nodes, elements):
-    """The sheet's elements (i, j), i < j, in direction-major slots. Returns ``(dirs, t_of,
-    i_of)``: the offsets ``dirs`` (T,) int64, the distinct j - i (1, nx - 1 and nx on the
-    triangular lattice), and each element's slot ``(t_of[e], i_of[e])`` (E,) int64, its
-    direction and its node i. Every direction t has one slot per node i < N - dirs[t],
-    empty where node i has no element of that offset (a row's end)."""
-    d = (elements[:, 1] - elements[:, 0]).astype(np.int64)
-    dirs, t = np.unique(d, return_inverse=True)
-    return dirs, t.astype(np.int64), elements[:, 0].astype(np.int64)
-
-
-def slot_arrays(n_nodes, t_of, i_of, *per_element, fill=0.0):
-    """Per-element arrays copied into (T, N) slot arrays (``fill`` in the empty slots)."""
-    n_dirs = int(t_of.max()) + 1
-    out = []
-    for a in per_element:
-        s = np.full((n_dirs, n_nodes), fill)
-        s[t_of, i_of] = a
-        out.append(s)
-    return out
-
-
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False, error_model="numpy")
 def direction_major_forces(x, v, dirs, k_s, c_s, l0_s, w_s, f0_s, f1_s, f):
     """plain_forces over direction-major slots: per direction d, one loop over the slots i
@@ -447,10 +428,16 @@ def main():
     el32 = np.ascontiguousarray(el, dtype=np.int32)
     y = np.zeros((n, 2))
     off[:] = rng.standard_normal((ne, 3))  # any blocks: the product's cost does not see them
-    dirs, t_of, i_of = direction_slots(n, el)
-    k_s, c_s, w_s = slot_arrays(n, t_of, i_of, k, c, alive.astype(float))
-    (l0_s,) = slot_arrays(n, t_of, i_of, l0, fill=1.0)
-    bxx_s, bxy_s, byy_s = slot_arrays(n, t_of, i_of, off[:, 0], off[:, 1], off[:, 2])
+    # the production layout (icelattice.element_slots): the triangular lattice's three offsets
+    slots = ElementSlots.for_sheet(n, el, k, c, l0, dl)
+    sync_weights(alive, slots.element, slots.w)
+    dirs, k_s, c_s, l0_s, w_s = slots.dirs, slots.k, slots.c, slots.l0, slots.w
+    has = slots.element >= 0
+    t_of, i_of = np.nonzero(has)
+    slot_of = np.zeros(ne, dtype=np.uint64)
+    slot_of[slots.element[has]] = (t_of * n + i_of).astype(np.uint64)
+    bxx_s, bxy_s, byy_s = (np.where(has, off[np.maximum(slots.element, 0), q], 0.0)
+                           for q in range(3))
     f0_s, f1_s = np.zeros(n), np.zeros(n)
     x0, x1, y0, y1 = x[:, 0].copy(), x[:, 1].copy(), np.zeros(n), np.zeros(n)
     plain_args = (x, v, el, k, c, l0, alive)
@@ -479,8 +466,7 @@ def main():
         "  its loads and multiply-adds alone": (product_gathers, (off, el32, x, y)),
         "  over direction-major slots, vectors in components": (
             direction_major_product, (dirs, bxx_s, bxy_s, byy_s, x0, x1, y0, y1)),
-        "  copying off into the slots": (fill_slots, (off, (t_of * n + i_of).astype(np.uint64),
-                                                       bxx_s, bxy_s, byy_s)),
+        "  copying off into the slots": (fill_slots, (off, slot_of, bxx_s, bxy_s, byy_s)),
     }
     runs = {name: repeated(kern) for name, (kern, _) in tasks.items()}
     for name, (_, targs) in tasks.items():  # compile, and the three-pass state for the last

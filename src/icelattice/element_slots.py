@@ -8,7 +8,8 @@ into contiguous (T, N) arrays once per sheet. Over these slots the element pass 
 nodes at i and i + d with unit stride and adds the forces at i and subtracts them at
 i + d in two separate loops, so that LLVM vectorises it, square root and division
 included: ``benchmarks/bench_element_bounds.py`` measured the plain force loop over slots
-at 0.64x its element-order time.
+at 0.65x its element-order time, and ``bench_loop.py`` this pass at 0.71x
+``element_forces`` (47 against 67 us on the paper's sheet).
 
 :func:`element_forces_slots` is :func:`icelattice.forces.element_forces` over the slots:
 the same failure rule (an element whose ``|l - l0|`` exceeds ``dl_lim`` is broken before
