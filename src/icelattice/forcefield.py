@@ -108,8 +108,7 @@ class Bonds:
         # passes keep the element order
         self.slots = None if implicit else ElementSlots.for_sheet(
             sheet.n_nodes, sheet.elements, self.k, self.c, self.l0, self.dl_lim)
-        self._slot_no_limit = (None if self.slots is None
-                               else np.full_like(self.slots.dl_lim, np.inf))
+        self._slot_no_limit = None  # the slots' +inf limits, made at the first trial state
 
     def slot_args(self, allow_break=True):
         """The arrays :func:`icelattice.element_slots.element_forces_slots` takes after
@@ -120,7 +119,12 @@ class Bonds:
             e2, e1 = np.zeros((0, 0)), np.zeros(0)
             return (np.zeros(0, dtype=np.int64), np.zeros((0, 0), dtype=np.int64), e2, e2,
                     e2, e2, e2, e1, e1, e1)
-        lim = sl.dl_lim if allow_break else self._slot_no_limit
+        if allow_break:
+            lim = sl.dl_lim
+        else:
+            if self._slot_no_limit is None:
+                self._slot_no_limit = np.full_like(sl.dl_lim, np.inf)
+            lim = self._slot_no_limit
         return (sl.dirs, sl.element, sl.k, sl.c, sl.l0, lim, sl.w, sl.f0, sl.f1, sl.dl)
 
     def warm_up(self, x):
