@@ -55,7 +55,7 @@ def main():
     u, length = np.zeros((e, 2)), np.zeros(e)
     acc, g = 1e-3 * rng.standard_normal((n, 2)), np.zeros((n, 2))
     asm_args = (x, v, el, k, c, l0, dl, alive, f, bf, u, length, mat.diag, mat.off,
-                sheet.mass_kg, a_k, a_c, False, acc, c_x, c_v, g, True, np.zeros((e, 3)), True, 0.1, 0.6)
+                sheet.mass_kg, a_k, a_c, False, acc, c_x, c_v, g, True, np.zeros((e, 4)), True, 0.1, 0.6)
     forces.element_forces_assemble(*asm_args)
     ctype = np.zeros(n, np.int8)
     ctype[::7] = 1

@@ -419,7 +419,7 @@ def main():
     c_v = dt * (1.0 - gamma)
     acc, g = 1e-3 * rng.standard_normal((n, 2)), np.zeros((n, 2))
     u, length = np.zeros((ne, 2)), np.zeros(ne)
-    diag, off, bstart = np.zeros((n, 3)), np.zeros((ne, 3)), np.zeros((ne, 3))
+    diag, off, bstart = np.zeros((n, 3)), np.zeros((ne, 3)), np.zeros((ne, 4))
     hht_args = (x, v, el, k, c, l0, dl, alive, fbuf["sink"], flags, u, length, diag, off,
                 sheet.mass_kg, a_k, a_c, acc, c_x, c_v, g, bstart, al, gamma)
     prod_args = (x, v, el, k, c, l0, dl, alive, fbuf["sink"], flags, u, length, diag, off,

@@ -136,7 +136,7 @@ def part_a(sheet, repeats, quick):
     a = 1e-2 * rng.standard_normal((n, 2))
     cx = np.array([1e-3, 1e-7])
     asm_args = (x, v, el, k, c, l0, dl, alive, f3, bf, u, length, diag, off, sheet.mass_kg,
-                1e-3, 1e-4, False, a, cx, 1e-4, g, True, np.zeros((e, 3)), True, 0.1, 0.6)
+                1e-3, 1e-4, False, a, cx, 1e-4, g, True, np.zeros((e, 4)), True, 0.1, 0.6)
     # compile / load, and check the plain loop computes the same forces
     forces.element_forces(x, v, el, k, c, l0, dl, alive, f1, bf)
     plain_forces(x, v, el, k, c, l0, alive, f2)

@@ -232,7 +232,7 @@ def main(argv=None):
             with bu.Stopwatch() as sw:
                 repeat_assemble(inner, x, v, el, k, c, l0, dl, alive, f, bf, u, length,
                                 mat.diag, mat.off, mass, a_k, a_c, acc, c_x, c_v, g,
-                                np.zeros((el.shape[0], 3)))
+                                np.zeros((el.shape[0], 4)))
             return sw.cpu / inner
 
         ctype, cnorm = np.zeros(n, np.int8), np.zeros((n, 2))

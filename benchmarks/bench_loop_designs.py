@@ -141,7 +141,7 @@ def main(argv=None):
         return (x, v, el, k, c, l0, dl, np.ones(e, np.uint8), np.zeros((n, 2)),
                 np.zeros(e, np.uint8), np.zeros((e, 2)), np.zeros(e), np.zeros((n, 3)),
                 np.zeros((e, 3)), sheet.mass_kg, 1e-3, 1e-4, False, a, cx, 1e-4,
-                np.zeros((n, 2)), predict, np.zeros((e, 3)), books, 0.1, 0.6)
+                np.zeros((n, 2)), predict, np.zeros((e, 4)), books, 0.1, 0.6)
 
     full = forces.element_forces_assemble
     cases = {"full (element_forces_assemble)": (full, asm_args()),

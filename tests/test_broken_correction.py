@@ -80,7 +80,7 @@ def _assembled(sheet, rng):
     element_forces_assemble(x, v, el, sheet.k_N_m, sheet.c_N_s_m, sheet.l0_m,
                             np.full(e, np.inf), alive, np.zeros((n, 2)), np.zeros(e, np.uint8),
                             u, length, mat.diag, mat.off, sheet.mass_kg, 1e-10, 1e-5, False,
-                            a, c_x, c_v, g, True, np.zeros((e, 3)), False, 0.0, 0.5)
+                            a, c_x, c_v, g, True, np.zeros((e, 4)), False, 0.0, 0.5)
     st = dict(elements=el, k=sheet.k_N_m, c=sheet.c_N_s_m, l0=sheet.l0_m, alive=alive, u=u,
               length=length, v=v, a=a, c_x=c_x, c_v=c_v)
     return st, g

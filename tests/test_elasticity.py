@@ -51,7 +51,7 @@ def package_stiffness(positions, elements, k):
         positions, zeros_n2, elements, np.asarray(k, float), np.zeros(e), l0,
         np.full(e, np.inf), np.ones(e, np.uint8), np.zeros((n, 2)), np.zeros(e, np.uint8),
         np.zeros((e, 2)), np.zeros(e), mat.diag, mat.off, np.zeros(n), 1.0, 0.0, False,
-        zeros_n2, np.zeros(2), 0.0, np.zeros((n, 2)), False, np.zeros((e, 3)), False, 0.0, 0.5)
+        zeros_n2, np.zeros(2), 0.0, np.zeros((n, 2)), False, np.zeros((e, 4)), False, 0.0, 0.5)
     return mat.to_scipy().tocsr()
 
 

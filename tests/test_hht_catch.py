@@ -49,7 +49,7 @@ def _assemble(sheet, x, v, a, alive, geometric, c_x, c_v, a_k=1e-10, a_c=1e-5):
     element_forces_assemble(x, v, sheet.elements, sheet.k_N_m, sheet.c_N_s_m, sheet.l0_m,
                             np.full(e, np.inf), alive, np.zeros((n, 2)), np.zeros(e, np.uint8),
                             u, length, mat.diag, mat.off, sheet.mass_kg, a_k, a_c, geometric,
-                            a, c_x, c_v, g, True, np.zeros((e, 3)), True, 0.1, 0.6)
+                            a, c_x, c_v, g, True, np.zeros((e, 4)), True, 0.1, 0.6)
     return dict(u=u, length=length, diag=mat.diag, off=mat.off, g=g)
 
 

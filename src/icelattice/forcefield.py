@@ -69,7 +69,7 @@ class Bonds:
     Implicit (``implicit=True``): ``matrix`` (:class:`~icelattice.assembly.SystemMatrix`),
     the element directions ``u`` (E, 2) and lengths ``length`` (E,) of the last assembly
     and ``g`` (N, 2), the force linearised about it at the next predictor (N), and
-    ``bstart`` (E, 3), each element's length (m), elongation rate and alpha-shifted
+    ``bstart`` (E, 4), each element's length (m), elongation rate and alpha-shifted
     elongation rate (m/s) at the start of the step (of the last exact evaluation; the
     length redone by :meth:`restart_books_at`), from which the next exact evaluation books
     the dashpots' work of its step.
@@ -87,7 +87,7 @@ class Bonds:
         self.alive = np.ones(e, dtype=np.uint8)
         self.u = np.zeros((e, 2))
         self.length = sheet.l0_m.copy()
-        self.bstart = np.zeros((e, 3))
+        self.bstart = np.zeros((e, 4))
         self.bstart[:, 0] = sheet.l0_m
         self.break_flags = np.zeros(e, dtype=np.uint8)
         self.matrix = SystemMatrix.for_sheet(sheet.n_nodes, sheet.elements) if implicit else None

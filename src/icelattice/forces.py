@@ -187,16 +187,21 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
       dashpots' work over the step that ends at (x, v) (J), :func:`dashpot_step_work`
       with the scheme's ``b_alpha``, ``b_gamma`` (HHT's alpha, gamma), summed over the
       elements intact at the step's start (those that break here included: the step was
-      integrated with them), from ``bstart`` (E, 3), each element's length (m),
+      integrated with them), from ``bstart`` (E, 4), each element's length (m),
       elongation rate and alpha-shifted elongation rate (m/s) at the step's start, which
       are then overwritten with this state's (see :mod:`icelattice.books` for why this is
-      the work the HHT scheme's dashpots do).
+      the work the HHT scheme's dashpots do). The element pass leaves each element's
+      elongation rate in ``bstart[:, 3]`` and the sum is taken after it, in a vectorised
+      pass (:func:`dashpot_books`); an element broken before the step gets its start
+      length set to its length, so that its dashpot does no work there.
 
     Broken elements contribute nothing (their block is written as zero).
 
     Returns the tuple of :func:`element_forces` plus the dashpots' work of the step (J;
     0 without ``books``).
     """
+    if books and bstart.shape[1] != 4:
+        raise ValueError("element_forces_assemble: bstart must be (E, 4)")
     xf = flat(x)
     vf = flat(v)
     ff = flat(f)
@@ -236,12 +241,10 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
         length[e] = l
         oe = 3 * e
         if books:
-            dvt = (1.0 - b_alpha) * dvn + b_alpha * bf[oe + 1]
-            if alive[e] != 0:
-                dw += dashpot_step_work(c[e], bf[oe], bf[oe + 2], l, dvt, b_gamma)
-            bf[oe] = l
-            bf[oe + 1] = dvn
-            bf[oe + 2] = dvt
+            ob = 4 * e
+            if alive[e] == 0:  # broken before the step: its dashpot books no work
+                bf[ob] = l
+            bf[ob + 3] = dvn
         if alive[e] != 0 and bond_breaks(dl, dl_lim[e]):
             alive[e] = 0
             break_flags[e] = 1
@@ -282,12 +285,39 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
         df[rj] += bxx
         df[rj + one] += bxy
         df[rj + two] += byy
+    if books:
+        dw = dashpot_books(length, bstart, c, b_alpha, b_gamma)
     return 0.5 * se, dp, fe, nb, dw
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False, error_model="numpy")
+def dashpot_books(length, bstart, c, b_alpha, b_gamma):
+    """The element dashpots' work over the HHT step (J): :func:`dashpot_step_work` of every
+    element from ``bstart`` (E, 4), the start lengths (m), elongation rates and
+    alpha-shifted elongation rates (m/s), to the lengths ``length`` (E,) and the elongation
+    rates ``bstart[:, 3]`` the element pass just left; then ``bstart[:, :3]`` restarted at
+    this state. An element broken before the step starts at its length: it adds zero. One
+    pass over contiguous arrays, which LLVM vectorises (its sum in vector lanes: another
+    order than the element pass's, the same work to rounding). ``b_alpha``, ``b_gamma``:
+    the scheme's alpha and gamma."""
+    bf = flat(bstart)
+    dw = 0.0
+    for e in range(length.shape[0]):
+        ob = 4 * e
+        l = length[e]
+        dvn = bf[ob + 3]
+        dvt = (1.0 - b_alpha) * dvn + b_alpha * bf[ob + 1]
+        dw += dashpot_step_work(c[e], bf[ob], bf[ob + 2], l, dvt, b_gamma)
+        bf[ob] = l
+        bf[ob + 1] = dvn
+        bf[ob + 2] = dvt
+    return dw
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def bond_start_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, l0, bstart):
-    """The length (m) the dashpot books of the next step start from (``bstart[:, 0]``,
+    """The length (m) the dashpot books of the next step start from (``bstart[:, 0]`` of
+    the (E, 4) ``bstart``,
     :func:`element_forces_assemble`) redone at x for every element touching a node
     ``changed[:n_changed]`` (int64; repeats allowed), by the assembly's expressions and
     flags, so the bits of a full assembly at (x, v): the HHT step's redo after the contact

@@ -234,7 +234,7 @@ def run_steps(stop_step,
     consistent tangent (no linearised force). ``ne_ptr, ne_idx`` the node->element CSR
     (:func:`~icelattice.forces.node_elements`), ``ne_mark`` (N,) uint8 zeros, ``ne_buf``,
     ``chg`` (N,) int64 scratch: the broken elements' correction's local passes.
-    ``bstart`` (E, 3): the elements' length and (alpha-shifted) elongation rates at the
+    ``bstart`` (E, 4): the elements' length and (alpha-shifted) elongation rates at the
     step's start, for the dashpot books (:class:`~icelattice.forcefield.Bonds`). The lean
     passes' row lists (the one-solve step on a rigid structure; rebuilt at every call):
     ``rmark`` (N,) uint8, ``rows``, ``app_rows``, ``wrows``, ``ct_prev`` (N,) int64,

@@ -62,7 +62,7 @@ def newton_solve(x, v, a, f, xt, vt, f_old, fl, b, a_prev, r, z, p, q, dinv, dia
 
     Arrays as :func:`icelattice.integrators.hht_loop.run_steps` takes them (``da`` (N, 2)
     the increment, ``sq`` (2N,) scratch for the squares of the residual, ``no_limit`` (E,)
-    infinite breaking elongations: trial states break nothing; ``bstart`` (E, 3), the
+    infinite breaking elongations: trial states break nothing; ``bstart`` (E, 4), the
     dashpot books' start state, passed on and left: trial states book nothing); ``fric_on``: the
     structure friction ``f_fric`` acts (contact nodes and mu > 0); ``n_lip`` pairs of
     ``pairs, pblk`` in the matrix, ``n_porder`` of them in ``porder`` for the
