@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from ._numba import FASTMATH
-from .forces import flat
+from .forces import bond_breaks, bond_tension, flat
 
 #: The most element offsets a sheet may have for the slot layout; a sheet with more (not
 #: a lattice: hand-made test sheets) keeps the element-order pass.
@@ -128,15 +128,15 @@ def _chunk_forces(xf, vf, ff, lo, hi, ud, k_d, c_d, l0_d, lim_d, w_d, f0, f1, dl
         uy = dy * inv
         dvn = (vf[q] - vf[p]) * ux + (vf[q + one] - vf[p + one]) * uy
         dl = l - l0_d[i]
-        # the failure rule as element_forces has it (a NaN elongation does not break)
-        keep = w - w * (abs(dl) > lim_d[i])
-        kd = k_d[i] * dl
-        cd = c_d[i] * dvn
+        # the failure rule and eq. 5 as every element pass has them (a NaN elongation
+        # does not break); the geometry above is bond()'s, written out for the select
+        keep = w - w * bond_breaks(dl, lim_d[i])
+        st, kd, cd = bond_tension(k_d[i], c_d[i], dl, dvn)
         se += keep * (kd * dl)
         dp += keep * (cd * dvn)
         nbrk += w - keep
         dl_s[i] = dl
-        s = keep * (kd + cd)
+        s = keep * st
         fx = s * ux
         fy = s * uy
         f0[i] = fx
@@ -179,7 +179,7 @@ def element_forces_slots(x, v, dirs, element, k_s, c_s, l0_s, lim_s, w_s, f0, f1
             dp += s_dp
             if s_brk != 0.0:
                 for i in range(lo, hi):
-                    if w_d[i] != 0.0 and abs(dl_s[i]) > lim_d[i]:
+                    if w_d[i] != 0.0 and bond_breaks(dl_s[i], lim_d[i]):
                         w_d[i] = 0.0
                         e = element[t, i]
                         alive[e] = 0
