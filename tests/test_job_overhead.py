@@ -145,3 +145,33 @@ def test_a_sample_job_loads_neither_scipy_stats_nor_the_solver():
              "icelattice.integrators")
     assert _heavy_modules_loaded("import icelattice.sampling, icelattice.sheet_io, "
                                  "icelattice.study", heavy) == []
+
+
+def test_an_aggregate_job_loads_neither_scipy_stats_nor_the_solver():
+    # `icelattice aggregate` labels its tables with the code fingerprint
+    # (icelattice.provenance, not icelattice.run: that would load the solver, numba and
+    # scipy.signal, 0.7 s) and takes the t quantile from scipy.special (scipy.stats: 0.8 s)
+    heavy = ("scipy.stats", "scipy.signal", "numba", "icelattice.run", "icelattice.simulate",
+             "icelattice.integrators")
+    code = ("import numpy as np; from icelattice import study, provenance; "
+            "study.mean_ci95(np.arange(5.0)); provenance.code_fingerprint()")
+    assert _heavy_modules_loaded(code, heavy) == []
+
+
+def _workflow_imports() -> str:
+    """The package imports of the Snakefile and its rule files, one statement each."""
+    root = Path(__file__).resolve().parents[1]
+    lines = []
+    for f in [root / "Snakefile", *sorted((root / "workflow" / "rules").glob("*.smk"))]:
+        lines += [ln.strip() for ln in f.read_text().splitlines()
+                  if re.match(r"(from icelattice[\w.]* import |import icelattice)", ln)]
+    assert len(lines) >= 5, lines
+    return (f"sys.path.insert(0, {str(root / 'workflow')!r}); " + "; ".join(lines))
+
+
+def test_the_workflow_parses_without_the_solver_or_scipy_signal():
+    # Snakemake parses the Snakefile before it starts any job, on one core: the modules
+    # the rule files and the workflow's helpers import are that serial start-up
+    heavy = ("scipy.signal", "scipy.stats", "scipy.spatial", "icelattice.run",
+             "icelattice.simulate", "icelattice.integrators", "matplotlib", "seaborn", "sklearn")
+    assert _heavy_modules_loaded(_workflow_imports(), heavy) == []

@@ -109,6 +109,13 @@ def test_statistics_ci95_is_the_student_t_interval_of_the_mean():
     s = np.std([1e6, 2e6, 3e6, 4e6], ddof=1)
     t = 3.182446305284263  # t_{0.975, 3}
     assert stats.t.ppf(0.975, 3) == pytest.approx(t)
+    # mean_ci95 takes t from scipy.special.stdtrit, the function scipy.stats.t.ppf calls:
+    # the same bits for every sample size
+    rng = np.random.default_rng(1)
+    for n in (2, 3, 5, 15, 30, 151, 1000):
+        x = rng.normal(2e6, 3e5, n)
+        half = stats.t.ppf(0.975, n - 1) * x.std(ddof=1) / np.sqrt(n)
+        assert study.mean_ci95(x) == (x.mean(), x.mean() - half, x.mean() + half)
     assert st.loc[0.1, "peak_force_ci95_low_N"] == pytest.approx(2.5e6 - t * s / 2)
     assert st.loc[0.1, "peak_force_ci95_high_N"] == pytest.approx(2.5e6 + t * s / 2)
     # large-sample limit: close to the normal interval

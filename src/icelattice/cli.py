@@ -254,7 +254,7 @@ def cmd_run_batch(args) -> int:
 def cmd_warm_cache(args) -> int:
     from .numba_cache import warm_up
     from .atomic_io import write_text_atomic
-    from .run import code_fingerprint
+    from .provenance import code_fingerprint
 
     cfg = load_config(args.config, args.overrides)
     stats = warm_up(cfg)

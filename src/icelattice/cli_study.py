@@ -79,7 +79,7 @@ def add_study_commands(subparsers) -> None:
 
 def _provenance(cfg: dict) -> dict:
     from icelattice import __version__
-    from icelattice.run import code_fingerprint
+    from icelattice.provenance import code_fingerprint
 
     return {"icelattice_version": __version__, "icelattice_code": code_fingerprint(),
             "config_hash": config_hash(cfg), "seed": cfg["study"]["seed"], "config": cfg}

@@ -18,7 +18,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.spatial import Delaunay
 
 from .sheet import ROLE_FACE, ROLE_FREE, ROLE_PUSHED
 
@@ -324,6 +323,8 @@ def _local_cell_areas(pts: np.ndarray, origin: np.ndarray) -> np.ndarray:
     the convex hull have unbounded cells (inf); points Qhull dropped as
     duplicates get 0.
     """
+    from scipy.spatial import Delaunay  # here: the Snakefile imports this module (0.3 s)
+
     p = pts - origin  # local coordinates for accuracy
     tri = Delaunay(p)
     s = tri.simplices

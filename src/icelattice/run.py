@@ -26,13 +26,11 @@ study; see :func:`injected_fault`. Never set it for real studies.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import os
 import re
 import time
 import traceback
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +41,7 @@ from .config import config_hash
 from .parquet_io import (read_parquet_checked, read_parquet_metadata, write_parquet_atomic,
                          write_text_atomic)
 from .preflight import Estimate, preflight
+from .provenance import code_fingerprint
 from .scene import build_scene
 from .sheet import Sheet
 from .simulate import Result, simulate
@@ -64,22 +63,6 @@ FAULT_INJECTION_ENV = "ICELATTICE_FAULT_INJECTION"
 REUSABLE_STATUSES = ("ok", "diverged")
 #: The files a finished run folder holds (summary.parquet last).
 RUN_FILES = ("history.parquet", "breaks.parquet", "snapshots.parquet", "run.log", "summary.parquet")
-
-
-@lru_cache(maxsize=1)
-def code_fingerprint() -> str:
-    """Short SHA-256 of the package's source and data files: which code computed a result.
-
-    The package version does not change with every edit; this does. A resumed
-    batch reuses a finished realisation only when it was computed by the same code.
-    """
-    root = Path(__file__).resolve().parent
-    h = hashlib.sha256()
-    for p in sorted(root.rglob("*")):
-        if p.is_file() and p.suffix in (".py", ".yaml") and "__pycache__" not in p.parts:
-            h.update(p.relative_to(root).as_posix().encode() + b"\0")
-            h.update(p.read_bytes() + b"\0")
-    return h.hexdigest()[:16]
 
 
 def injected_fault(velocity_index: int, realisation: int) -> str | None:

@@ -34,7 +34,6 @@ from typing import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
-from scipy import stats as _st
 
 from .config import ConfigError
 from .atomic_io import save_figure_atomic
@@ -74,6 +73,8 @@ def _boot_shift(x, r, q, rng, n_boot):
 
 def shift_table(summary: pd.DataFrame, *, bootstrap: int = 2000, seed: int = 0) -> pd.DataFrame:
     """The shift table (:data:`TABLE_COLUMNS`) of a summary with a ``setting`` column."""
+    from scipy import stats as _st  # here: the Snakefile imports this module (0.8 s)
+
     rng = np.random.default_rng(seed)
     ref = summary[summary["setting"] == REFERENCE]
     rows = []

@@ -189,8 +189,9 @@ def mean_ci95(values) -> tuple[float, float, float]:
     """Mean of ``values`` and the two-sided 95 % confidence interval of the mean.
 
     ``mean -/+ t_{0.975, n-1} * s / sqrt(n)`` with ``s`` the sample standard
-    deviation (ddof=1) and ``t`` Student's t quantile (scipy.stats); the
-    interval is NaN for fewer than two values.
+    deviation (ddof=1) and ``t`` Student's t quantile (``scipy.special.stdtrit``,
+    which ``scipy.stats.t.ppf`` calls, bit for bit; scipy.stats would cost each
+    aggregate job ~0.8 s of import); the interval is NaN for fewer than two values.
     """
     x = np.asarray(values, dtype=float)
     n = x.size
@@ -199,9 +200,9 @@ def mean_ci95(values) -> tuple[float, float, float]:
     mean = float(x.mean())
     if n < 2:
         return mean, math.nan, math.nan
-    from scipy import stats  # here: a sample job imports this module, and scipy.stats costs it 0.3 s
+    from scipy.special import stdtrit
 
-    half = float(stats.t.ppf(0.975, n - 1) * x.std(ddof=1) / math.sqrt(n))
+    half = float(stdtrit(n - 1, 0.975) * x.std(ddof=1) / math.sqrt(n))
     return mean, mean - half, mean + half
 
 

@@ -31,7 +31,7 @@ import icelattice_jobs as icejobs
 
 from icelattice import study as icestudy
 from icelattice.config import config_hash, physics_config, resolve_config, run_numbers_config
-from icelattice.run import code_fingerprint
+from icelattice.provenance import code_fingerprint
 from icelattice.scene import end_time
 
 RESULTS = "results"

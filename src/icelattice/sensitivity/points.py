@@ -27,7 +27,6 @@ import numpy as np
 import pandas as pd
 
 from ..config import config_hash
-from ..run import reusable_summary, run_realisation, summary_row
 from ..study import realisation_seed, statistics
 from .parameters import Parameter, point_config, point_values
 
@@ -78,6 +77,10 @@ def run_points(design: pd.DataFrame, parameters: Sequence[Parameter], base: Mapp
     plus ``point``, ``run_dir`` and the parameter values. A run that diverges or fails is a row
     with its status and reason; a point whose config cannot be built fails all its runs.
     """
+    # here, not at the top: the Snakefile imports this module, and the solver (numba,
+    # scipy.signal) would cost its serial start-up ~1.4 s
+    from ..run import reusable_summary, run_realisation, summary_row
+
     from ..sampling import sample_sheet
 
     rows = []
