@@ -175,3 +175,36 @@ def test_the_workflow_parses_without_the_solver_or_scipy_signal():
     heavy = ("scipy.signal", "scipy.stats", "scipy.spatial", "icelattice.run",
              "icelattice.simulate", "icelattice.integrators", "matplotlib", "seaborn", "sklearn")
     assert _heavy_modules_loaded(_workflow_imports(), heavy) == []
+
+
+def test_a_workflow_sample_job_writes_what_icelattice_sample_writes(tmp_path):
+    # the sample rule calls icelattice_jobs.sample_job in Snakemake's own process (no new
+    # Python); its sheets must be the command line's, file for file, data and metadata
+    import pyarrow.parquet as pq
+
+    sys.path.insert(0, str(REPO / "workflow"))
+    try:
+        import icelattice_jobs
+    finally:
+        sys.path.remove(str(REPO / "workflow"))
+    from icelattice.cli import main
+
+    assert main(["sample", "--config", str(SMOKE), "--velocity-index", "1", "--first", "1",
+                 "--count", "2", "--out", str(tmp_path / "cli")]) == 0
+    log = tmp_path / "logs" / "v1_b0.log"
+    log.parent.mkdir()
+    icelattice_jobs.sample_job(str(SMOKE), "1", 1, 2, str(tmp_path / "job" / "v1_b0"), str(log),
+                               "key")
+    names = sorted(p.name for p in (tmp_path / "cli").iterdir())
+    assert names == ["r00001.parquet", "r00002.parquet"]
+    assert sorted(p.name for p in (tmp_path / "job" / "v1_b0").iterdir()) == names
+    for name in names:
+        a = pq.read_table(tmp_path / "cli" / name)
+        b = pq.read_table(tmp_path / "job" / "v1_b0" / name)
+        assert a.equals(b) and a.schema.metadata == b.schema.metadata, name
+    assert log.read_text().splitlines() == ["sample v1_b0: realisations 1+2, physics key key",
+                                            f"2 sheets -> {tmp_path / 'job' / 'v1_b0'}"]
+    # an error fails the job with the reason in its log, and leaves no folder
+    with pytest.raises(ValueError):
+        icelattice_jobs.sample_job(str(SMOKE), "1", -1, 2, str(tmp_path / "bad"), str(log), "key")
+    assert "failed: ValueError" in log.read_text() and not (tmp_path / "bad").exists()

@@ -8,6 +8,8 @@ by the tests. Everything here knows about Snakemake (wildcards, resources, job p
   stopped with one line naming the key (no traceback);
 - :func:`write_config_job`: what the config jobs do (a config as YAML, atomically,
   and a one-line log), refusing a config whose hash is not the one in the file name;
+- :func:`sample_job`: what a sample job does (a batch's sheets, in a thread of Snakemake's
+  own process: no new Python, no imports, ~1.3 s a job less than the command line);
 - :func:`recover_stale_locks`, :func:`record_run`, :func:`forget_run`: removing the lock
   files a killed (SIGKILL) Snakemake left behind, the one case Snakemake's own options
   do not cover;
@@ -57,6 +59,31 @@ def write_config_job(config_json: str, path: str, log_path: str, expected_hash: 
                             f"{current or f'hash {h}'}); request the study targets instead")
     write_config_atomic(cfg, path, what="resolved (defaults filled in); written by the workflow")
     write_text_atomic(f"icelattice {__version__}, config hash {h} -> {path}\n", log_path)
+
+
+# ---------------------------------------------------------------- sample jobs
+
+def sample_job(config_path: str, velocity_index: int, first: int, count: int, out: str,
+               log_path: str, physics_key: str) -> None:
+    """Sample the sheets of one (velocity, batch) job into ``out``
+    (:func:`icelattice.sampling.sample_batch`, what ``icelattice sample --velocity-index``
+    does), logging what it did to ``log_path``; an error is logged and raised (the job fails).
+
+    Run by the sample rule's ``run:`` block: with the profile's ``force-use-threads`` in a
+    thread of Snakemake's process, which has the package imported already. A job that only
+    samples (~0.7 s of work) then does not pay a Python start and ~1.3 s of imports.
+    """
+    from icelattice.config import load_config
+    from icelattice.sampling import sample_batch
+
+    head = (f"sample {os.path.basename(os.path.normpath(out))}: realisations {first}+{count}, "
+            f"physics key {physics_key}\n")
+    try:
+        sample_batch(load_config(config_path), int(velocity_index), int(first), int(count), out)
+    except Exception as exc:
+        write_text_atomic(head + f"failed: {type(exc).__name__}: {exc}\n", log_path)
+        raise
+    write_text_atomic(head + f"{count} sheets -> {out}\n", log_path)
 
 
 # ---------------------------------------------------------------- a killed Snakemake's locks

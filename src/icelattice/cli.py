@@ -19,9 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 from . import __version__
@@ -117,16 +115,14 @@ def cmd_run(args) -> int:
 
 
 def cmd_sample(args) -> int:
-    from .sampling import sample_sheet
+    from .sampling import sample_batch, sample_sheet
     from .sheet_io import write_sheet
-    from .study import realisation_seed, sheet_file_name
 
     cfg = load_config(args.config, args.overrides)
-    h = config_hash(cfg)
     if args.velocity_index is None:
         seed = _non_negative("--seed", int(args.seed if args.seed is not None
                                            else cfg["study"]["seed"]))
-        write_sheet(sample_sheet(cfg, seed), args.out, {"seed": seed, "config_hash": h})
+        write_sheet(sample_sheet(cfg, seed), args.out, {"seed": seed, "config_hash": config_hash(cfg)})
         return 0
     vi = args.velocity_index
     nv = len(cfg["study"]["velocities_m_s"])
@@ -136,29 +132,7 @@ def cmd_sample(args) -> int:
     if args.first < 0 or args.count < 1:
         raise ConfigError(f"--first = {args.first}, --count = {args.count} are invalid: allowed "
                           f"--first >= 0 and --count >= 1")
-    out = Path(args.out)
-    # A new folder appears only when complete: the sheets go into a temporary sibling that is
-    # renamed at the end, so a killed job leaves no half-filled folder under the final name.
-    out.parent.mkdir(parents=True, exist_ok=True)
-    for stale in out.parent.glob(f".{out.name}.tmp-*"):
-        shutil.rmtree(stale, ignore_errors=True)
-    fresh = not out.exists() or (out.is_dir() and not any(out.iterdir()))
-    target = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-")) if fresh else out
-    if fresh:
-        from .atomic_io import default_mode
-
-        target.chmod(default_mode(directory=True))  # mkdtemp's 0o700 -> what the umask allows
-    try:
-        for ri in range(args.first, args.first + args.count):
-            seed = realisation_seed(cfg["study"]["seed"], vi, ri)
-            write_sheet(sample_sheet(cfg, seed), target / sheet_file_name(ri),
-                        {"seed": seed, "config_hash": h, "velocity_index": vi, "realisation": ri})
-        if fresh:
-            os.replace(target, out)  # onto a missing or empty folder: atomic
-    except BaseException:
-        if fresh:
-            shutil.rmtree(target, ignore_errors=True)
-        raise
+    sample_batch(cfg, vi, args.first, args.count, args.out)
     return 0
 
 

@@ -1,13 +1,18 @@
 """Sampling one random ice sheet: geometry, masses, material, in a fixed order."""
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
 import numpy as np
 
 from .geometry import perturb_positions, triangular_lattice, voronoi_masses
 from .material import sample_material
 from .sheet import Sheet
 
-__all__ = ["build_sheet", "sample_sheet"]
+__all__ = ["build_sheet", "sample_batch", "sample_sheet"]
 
 
 def build_sheet(*, length_m: float, width_m: float, spacing_m: float, orientation: str = "y",
@@ -74,3 +79,47 @@ def sample_sheet(config: dict, rng) -> Sheet:
                        orientation=sh["orientation"], perturbation=sh["perturbation"],
                        flat_faces=sh["flat_faces"], thickness_m=sh["thickness_m"], rng=rng,
                        **mat)
+
+
+def sample_batch(config: dict, velocity_index: int, first: int, count: int, out) -> Path:
+    """Sample the sheets of realisations ``first .. first + count - 1`` at ``velocity_index``
+    into the folder ``out``, one ``r{ri:05d}.parquet`` file each (:mod:`icelattice.sheet_io`).
+
+    Realisation ri is drawn with ``realisation_seed(study.seed, velocity_index, ri)``
+    (:func:`icelattice.study.realisation_seed`); each file's metadata holds its seed, the
+    config hash, the velocity index and the realisation. A new folder appears only when
+    complete: the sheets go into a temporary sibling that is renamed at the end, so a killed
+    job leaves no half-filled folder under the final name (an existing, non-empty folder is
+    written into). What ``icelattice sample --velocity-index`` and the workflow's sample
+    jobs do. Returns ``out`` as a Path.
+    """
+    from .atomic_io import default_mode
+    from .config import config_hash
+    from .sheet_io import write_sheet
+    from .study import realisation_seed, sheet_file_name
+
+    if first < 0 or count < 1:
+        raise ValueError(f"sample_batch: first = {first}, count = {count}: allowed first >= 0, "
+                         f"count >= 1")
+    h = config_hash(config)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for stale in out.parent.glob(f".{out.name}.tmp-*"):
+        shutil.rmtree(stale, ignore_errors=True)
+    fresh = not out.exists() or (out.is_dir() and not any(out.iterdir()))
+    target = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-")) if fresh else out
+    if fresh:
+        target.chmod(default_mode(directory=True))  # mkdtemp's 0o700 -> what the umask allows
+    try:
+        for ri in range(first, first + count):
+            seed = realisation_seed(config["study"]["seed"], velocity_index, ri)
+            write_sheet(sample_sheet(config, seed), target / sheet_file_name(ri),
+                        {"seed": seed, "config_hash": h, "velocity_index": velocity_index,
+                         "realisation": ri})
+        if fresh:
+            os.replace(target, out)  # onto a missing or empty folder: atomic
+    except BaseException:
+        if fresh:
+            shutil.rmtree(target, ignore_errors=True)
+        raise
+    return out

@@ -45,14 +45,12 @@ rule sample:
         "results/benchmarks/sample/v{vi}_b{b}.tsv"
     threads: 1
     priority: batch_priority
-    conda:
-        "../envs/icelattice.yaml"
     resources:
         mem_mb=1000,
         runtime=sample_runtime_min,
-    shell:
-        "export NUMBA_NUM_THREADS={threads} OMP_NUM_THREADS={threads} OPENBLAS_NUM_THREADS={threads}; "
-        "echo 'sample v{wildcards.vi}_b{wildcards.b}: realisations {params.first}+{params.n}, "
-        "physics key {params.physics_key}' > {log}; "
-        "icelattice sample --config {input.cfg} --velocity-index {wildcards.vi} "
-        "--first {params.first} --count {params.n} --out {output} >> {log} 2>&1"
+    # Python, not `icelattice sample` in a shell: with the profile's force-use-threads the
+    # job runs in a thread of this process, which has the package imported (a new process
+    # would start Python and import numpy, pandas, scipy.spatial: ~1.3 s of each job's ~2 s)
+    run:
+        icejobs.sample_job(input.cfg, wildcards.vi, params.first, params.n, output[0], log[0],
+                           params.physics_key)
