@@ -317,13 +317,12 @@ def dashpot_books(length, bstart, c, b_alpha, b_gamma):
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def bond_start_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, l0, bstart):
     """The length (m) the dashpot books of the next step start from (``bstart[:, 0]`` of
-    the (E, 4) ``bstart``,
-    :func:`element_forces_assemble`) redone at x for every element touching a node
-    ``changed[:n_changed]`` (int64; repeats allowed), by the assembly's expressions and
-    flags, so the bits of a full assembly at (x, v): the HHT step's redo after the contact
-    update moved or stopped nodes (both variants), whose displacement the next step starts
-    from. The elongation rates (``bstart[:, 1:]``) stay those of the exact evaluation
-    before the update: the next step's alpha share is the force F_n of that evaluation
+    the (E, 4) ``bstart``, :func:`element_forces_assemble`) redone at x for every element
+    touching a node ``changed[:n_changed]`` (int64; repeats allowed), by the assembly's
+    expressions and flags, so the bits of a full assembly at (x, v): the HHT step's redo
+    after the contact update moved or stopped nodes (both variants), whose displacement
+    the next step starts from. The elongation rates (``bstart[:, 1:3]``; column 3 is the
+    element pass's scratch) stay those of the exact evaluation before the update: the next step's alpha share is the force F_n of that evaluation
     (:meth:`icelattice.integrators.hht.HHT.after_contact`)."""
     xf = flat(x)
     vf = flat(v)
