@@ -30,14 +30,16 @@ structure contact (``compiled no lips`` - ``compiled off``) and crack lips (``co
 HHT (``--hht``, the default; ``--no-hht`` skips it): ``hht compiled on`` / ``hht compiled
 no lips`` / ``hht compiled off`` and ``hht python on``, the same runs with integrator hht
 (the compiled loop of :mod:`icelattice.integrators.hht_loop`, and the Python loop);
-``assemble``: ``forces.element_forces_assemble`` (the exact forces, the failure rule, the
-matrix and the linearised force at the next predictor) repeated inside numba; ``cg
-iteration``: ``linsolve.pcg`` on that matrix (no lips) with tolerance 0 for a fixed number
-of iterations, per iteration. Printed as well: CG iterations per step of each HHT run and
-the breakdown of the compiled HHT step: element pass + assembly (``assemble``), CG
-(iterations per step of ``hht compiled off`` + 1, the set-up's product, x ``cg
-iteration``), the rest of the step and the books (``hht compiled off`` minus both),
-structure contact, crack lips (the lip pairs' extra CG iterations included).
+``assemble``: ``stencil_matrix.element_forces_assemble_slots`` (the exact forces, the
+failure rule, the matrix into the lattice's stencil and the linearised force at the next
+predictor, as the one-solve loop calls it since 2026-12-18) repeated inside numba;
+``cg 1`` / ``cg 21``: ``stencil_pcg.pcg_stencil`` on that matrix (no lips) with tolerance 0
+for 1 and 21 iterations (an iteration is the difference / 20, the set-up ``cg 1`` minus
+one iteration). Printed as well: CG iterations per step of each HHT run and the breakdown
+of the compiled HHT step: element pass + assembly (``assemble``), CG (the set-up plus the
+iterations per step of ``hht compiled off`` x one iteration), the rest of the step and the
+books (``hht compiled off`` minus both), structure contact, crack lips (the lip pairs'
+extra CG iterations included).
 
 Run:  python benchmarks/bench_loop.py [--repeats 5] [--steps 300] [--no-hht]
 """
@@ -56,21 +58,20 @@ from bench_kernels import (plain_forces, repeat_ours, repeat_plain,  # noqa: E40
                            repeat_plain_signed, strained_state)
 from numba import njit  # noqa: E402
 
-from icelattice import forces  # noqa: E402
 from icelattice.element_slots import ElementSlots, element_forces_slots, sync_weights  # noqa: E402
-from icelattice.assembly import SystemMatrix  # noqa: E402
-from icelattice.linsolve import pcg  # noqa: E402
+from icelattice.stencil_matrix import StencilPattern, element_forces_assemble_slots  # noqa: E402
+from icelattice.stencil_pcg import pcg_stencil  # noqa: E402
 
 
 @njit(cache=True)
-def repeat_assemble(n, x, v, elements, k, c, l0, dl_lim, alive, f, bf, u, length, diag, off,
-                    mass, a_k, a_c, a, c_x, c_v, g, bstart):
-    """``forces.element_forces_assemble`` n times, as the HHT step calls it."""
+def repeat_assemble(n, x, v, elements, k, c, l0, dl_lim, alive, f, bf, u, length, dirs,
+                    sbase, pad, blk, nod, mass, a_k, a_c, a, c_x, c_v, g, bstart):
+    """``stencil_matrix.element_forces_assemble_slots`` n times, as the HHT step calls it."""
     s = 0.0
     for _ in range(n):
-        r = forces.element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, bf, u,
-                                           length, diag, off, mass, a_k, a_c, False, a, c_x,
-                                           c_v, g, True, bstart, True, 0.1, 0.6)
+        r = element_forces_assemble_slots(x, v, elements, k, c, l0, dl_lim, alive, f, bf, u,
+                                          length, dirs, sbase, pad, blk, nod, mass, a_k, a_c,
+                                          False, a, c_x, c_v, g, True, bstart, True, 0.1, 0.6)
         s += r[0]
     return s
 
@@ -222,35 +223,36 @@ def main(argv=None):
         a_k, a_c = (1.0 - al) * beta * dt * dt, (1.0 - al) * gamma * dt
         c_x = np.array([dt, 0.5 * dt * dt * (1.0 - 2.0 * beta)])
         c_v = dt * (1.0 - gamma)
-        mat = SystemMatrix.for_sheet(n, el)
+        pat = StencilPattern.for_sheet(n, el)
         u, length = np.zeros((e, 2)), np.zeros(e)
         acc, g = 1e-3 * rng.standard_normal((n, 2)), np.zeros((n, 2))
         mass = sheet.mass_kg
-        cg_iters = 20
 
         def assemble():
             with bu.Stopwatch() as sw:
                 repeat_assemble(inner, x, v, el, k, c, l0, dl, alive, f, bf, u, length,
-                                mat.diag, mat.off, mass, a_k, a_c, acc, c_x, c_v, g,
+                                *pat.args()[:5], mass, a_k, a_c, acc, c_x, c_v, g,
                                 np.zeros((el.shape[0], 4)))
             return sw.cpu / inner
 
         ctype, cnorm = np.zeros(n, np.int8), np.zeros((n, 2))
         rhs = rng.standard_normal((n, 2))
-        work = [np.zeros((n, 2)) for _ in range(5)]
-        dinv = np.zeros((n, 3))
+        sol = np.zeros((n, 2))
+        no_pairs, no_blocks, no_order = (np.zeros((0, 2), np.int64), np.zeros((0, 3)),
+                                         np.zeros(0, np.int64))
 
-        def cg_iteration():
-            sol = work[0]
-            with bu.Stopwatch() as sw:
-                for _ in range(20):
-                    sol[:] = 0.0
-                    it, _res = pcg(mat.diag, mat.off, mat.elements, ctype, cnorm, rhs, sol, 0.0,
-                                   cg_iters, *work[1:], dinv)
-                    assert it == -1  # tolerance 0: all cg_iters iterations done
-            return sw.cpu / (20 * cg_iters)
+        def cg(cg_iters):
+            def task():
+                with bu.Stopwatch() as sw:
+                    for _ in range(20):
+                        sol[:] = 0.0
+                        it, _res = pcg_stencil(*pat.args(), no_pairs, no_blocks, 0, no_order,
+                                               0, ctype, cnorm, rhs, sol, 0.0, cg_iters)
+                        assert it == -1  # tolerance 0: all cg_iters iterations done
+                return sw.cpu / 20
+            return task
 
-        tasks.update({"assemble": assemble, "cg iteration": cg_iteration})
+        tasks.update({"assemble": assemble, "cg 1": cg(1), "cg 21": cg(21)})
     tasks.update({kk: run(kk) for kk in scenes})
     res = bu.interleave(tasks, args.repeats)
     assert alive.all()
@@ -299,13 +301,16 @@ def main(argv=None):
           f"{mn['hht compiled on'] / mn['compiled on']:.2f}; whole compiled HHT step / plain "
           f"with signed indices (the floor before 2026-12-16 20:15): "
           f"{mn['hht compiled on'] / mn['plain signed']:.2f}")
-    cg = (its["hht compiled off"] + 1.0) * mn["cg iteration"]
-    print(f"    HHT: the solve's floor (assembly + the run's CG products, {its['hht compiled on']:.2f} "
-          f"+ 1 a step x cg iteration, nothing else) / plain (min): "
-          f"{(mn['assemble'] + (its['hht compiled on'] + 1.0) * mn['cg iteration']) / mn['plain']:.2f}")
+    cg_it = (mn["cg 21"] - mn["cg 1"]) / 20.0
+    cg_setup = mn["cg 1"] - cg_it
+    cg = cg_setup + its["hht compiled off"] * cg_it
+    print(f"    HHT: one CG iteration {1e6 * cg_it:.1f} us, the solve's set-up {1e6 * cg_setup:.1f} us; "
+          f"the solve's floor (assembly + set-up + the run's {its['hht compiled on']:.2f} "
+          f"iterations a step, nothing else) / plain (min): "
+          f"{(mn['assemble'] + cg_setup + its['hht compiled on'] * cg_it) / mn['plain']:.2f}")
     hparts = [("element pass + assembly (failure rule, matrix, linearised force)",
                mn["assemble"]),
-              (f"CG ({its['hht compiled off']:.2f} + 1 products x cg iteration)", cg),
+              (f"CG (set-up + {its['hht compiled off']:.2f} iterations)", cg),
               ("predictor, rhs, corrections, books, checks, history",
                mn["hht compiled off"] - mn["assemble"] - cg),
               ("structure contact (candidates, constraints, multipliers)",

@@ -45,9 +45,11 @@ def system():
     def spy(self, rhs, x):
         if self.n_lip and self.n_porder >= MIN_PAIRS:
             m, lp = self.m, self.m.lips
-            diag = np.zeros_like(m.matrix.diag)
-            pair_diag(m.matrix.diag, lp.pairs, lp.pblk, self.n_lip, diag)
-            cap.update(diag=diag, off=m.matrix.off.copy(), el=m.matrix.elements.copy(),
+            # in the element order (the one-solve step keeps them on the lattice's stencil)
+            diag_e, off_e = m.matrix.element_blocks()
+            diag = np.zeros_like(diag_e)
+            pair_diag(diag_e, lp.pairs, lp.pblk, self.n_lip, diag)
+            cap.update(diag=diag, off=off_e.copy(), el=m.matrix.elements.copy(),
                        pairs=lp.pairs[: self.n_lip].copy(), pblk=lp.pblk[: self.n_lip].copy(),
                        ctype=m.ctype.copy(), cnorm=m.cnorm.copy(), b=rhs.copy(),
                        x0=x.copy())

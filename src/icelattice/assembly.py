@@ -31,11 +31,15 @@ from .forces import element_rows, flat
 @dataclass
 class SystemMatrix:
     """diag : (N, 3) and off : (E, 3) float64 block values (xx, xy, yy);
-    elements : (E, 2) int32, the pattern."""
+    elements : (E, 2) int32, the pattern. With ``stencil`` (a
+    :class:`~icelattice.stencil_matrix.StencilPattern`: the one-solve HHT on a lattice
+    sheet, ``HHT.stencil``) the values live in its slots instead, and ``diag``, ``off``
+    are not written; :meth:`element_blocks` gives them in either case."""
 
     diag: np.ndarray
     off: np.ndarray
     elements: np.ndarray
+    stencil: object = None
 
     @classmethod
     def for_sheet(cls, n_nodes: int, elements: np.ndarray) -> "SystemMatrix":
@@ -46,8 +50,15 @@ class SystemMatrix:
     def n_nodes(self) -> int:
         return self.diag.shape[0]
 
+    def element_blocks(self):
+        """(diag (N, 3), off (E, 3)): the current values in the element order."""
+        if self.stencil is not None:
+            return self.stencil.element_blocks()
+        return self.diag, self.off
+
     def to_scipy(self) -> sp.csr_matrix:
         """The current values as a ``scipy.sparse.csr_matrix`` (2N x 2N)."""
+        diag, off = self.element_blocks()
         n = self.n_nodes
         ei = self.elements[:, 0].astype(np.int64)
         ej = self.elements[:, 1].astype(np.int64)
@@ -60,9 +71,9 @@ class SystemMatrix:
                 cols.append(2 * c_nodes + b)
                 vals.append(sign * blocks[:, q])
 
-        put(nodes, nodes, self.diag, 1.0)
-        put(ei, ej, self.off, -1.0)
-        put(ej, ei, self.off, -1.0)
+        put(nodes, nodes, diag, 1.0)
+        put(ei, ej, off, -1.0)
+        put(ej, ei, off, -1.0)
         rows, cols, vals = map(np.concatenate, (rows, cols, vals))
         return sp.csr_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n))
 

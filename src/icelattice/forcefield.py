@@ -32,6 +32,7 @@ from .contact import mount as cmount
 from .contact import structure as cs
 from .contact.lips import LipContacts, lip_friction_at
 from .element_slots import ElementSlots, element_forces_slots, sync_weights
+from .stencil_matrix import element_forces_assemble_slots, reassemble_local_slots
 from .forces import (bond_start_local, broken_element_forces, element_forces,
                      element_forces_assemble, node_elements, predicted_forces_local,
                      reassemble_local)
@@ -167,11 +168,15 @@ class Bonds:
                 predict = True
             else:
                 c_x, c_v, predict, a = _NO_PREDICT, 0.0, False, self._zero_a
-            se, dp, fe, nb, dw = element_forces_assemble(
-                x, v, self.elements, self.k, self.c, self.l0, limit, self.alive, f,
-                self.break_flags, self.u, self.length, mat.diag, mat.off,
-                self.mass, a_k, a_c, geometric, a, c_x, c_v, self.g, predict,
-                self.bstart, bool(allow_break and books is not None), b_al, b_gam)
+            head = (x, v, self.elements, self.k, self.c, self.l0, limit, self.alive, f,
+                    self.break_flags, self.u, self.length)
+            tail = (self.mass, a_k, a_c, geometric, a, c_x, c_v, self.g, predict,
+                    self.bstart, bool(allow_break and books is not None), b_al, b_gam)
+            if mat.stencil is not None:
+                se, dp, fe, nb, dw = element_forces_assemble_slots(
+                    *head, *mat.stencil.args()[:5], *tail)
+            else:
+                se, dp, fe, nb, dw = element_forces_assemble(*head, mat.diag, mat.off, *tail)
         terms.damping_step_J = dw
         terms.strain_J = se
         terms.damping_W = dp
@@ -221,12 +226,14 @@ class Bonds:
         c_x, c_v = predictor
         changed = np.ascontiguousarray(changed, dtype=np.int64)
         mat = self.matrix
-        return reassemble_local(changed, changed.size, self.ne_ptr, self.ne_idx, x, v,
-                                self.elements, self.k, self.c, self.l0, self.alive, self.u,
-                                self.length, mat.diag, mat.off, self.mass, float(a_k),
-                                float(a_c), bool(geometric), a,
-                                np.ascontiguousarray(c_x, dtype=np.float64), float(c_v),
-                                self.g, self.ne_mark, self.ne_buf)
+        head = (changed, changed.size, self.ne_ptr, self.ne_idx, x, v, self.elements,
+                self.k, self.c, self.l0, self.alive, self.u, self.length)
+        tail = (self.mass, float(a_k), float(a_c), bool(geometric), a,
+                np.ascontiguousarray(c_x, dtype=np.float64), float(c_v), self.g,
+                self.ne_mark, self.ne_buf)
+        if mat.stencil is not None:
+            return reassemble_local_slots(*head, *mat.stencil.args()[:5], *tail)
+        return reassemble_local(*head, mat.diag, mat.off, *tail)
 
     def restart_books_at(self, x, v, changed):
         """``bstart`` redone at (x, v) around the nodes ``changed`` (int array; a superset

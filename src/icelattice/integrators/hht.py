@@ -36,6 +36,8 @@ import numpy as np
 from ..contact import mount as cmount
 from ..contact.lips import pair_apply, pair_diag
 from ..linsolve import _NO_BLOCKS, _NO_ORDER, _NO_PAIRS, pair_order, pcg, pcg_pairs, project
+from ..stencil_matrix import StencilPattern
+from ..stencil_pcg import pcg_stencil
 from .kernels import add_into, axpby, hht_rhs, newmark_correct, newmark_predict, residual_hht
 
 
@@ -95,6 +97,12 @@ class HHT:
         self.n_lip = 0
         self.cg_iterations = 0
         self.newton_iterations = 0
+        # the one-solve step on a rigid structure solves over the lattice's stencil
+        # (stencil_pcg; None for Newton, a spring mount or a sheet that is not a lattice)
+        self.stencil = None
+        if not newton and cons.mount is None:
+            self.stencil = StencilPattern.for_sheet(n, ff.bonds.elements)
+            ff.matrix.stencil = self.stencil
         # every exact force evaluation also assembles M + (1-alpha)(beta dt^2 K + gamma dt C)
         # (tangent stiffness for Newton) and, for the one-solve scheme, the linearised force
         # at the next step's predictor
@@ -218,7 +226,16 @@ class HHT:
 
     def _solve(self, rhs, x):
         cons, mat = self.cons, self.ff.matrix
-        if self.n_lip:
+        if self.stencil is not None:
+            if self.n_lip:
+                pairs, pblk, _ = self.ff.lips.blocks()
+                n_l, porder, n_p = self.n_lip, self.porder, self.n_porder
+            else:
+                pairs, pblk, n_l, porder, n_p = _NO_PAIRS, _NO_BLOCKS, 0, _NO_ORDER, 0
+            it, res = pcg_stencil(*self.stencil.args(), pairs, pblk, n_l, porder, n_p,
+                                  cons.ctype, cons.cnorm, rhs, x, self.cg_tol,
+                                  self.cg_max_iter)
+        elif self.n_lip:
             pairs, pblk, _ = self.ff.lips.blocks()
             # the element matrix is re-assembled between Newton iterations: diagonal share
             # of the pairs each solve

@@ -89,6 +89,9 @@ from ..contact import structure as cs
 from ..forces import (bond_start_local, element_forces_assemble, predicted_forces_local,
                       reassemble_local)
 from ..linsolve import pair_order, pcg, pcg_pairs, project_row
+from ..stencil_matrix import (element_forces_assemble_slots, no_pattern,
+                              reassemble_local_slots)
+from ..stencil_pcg import pcg_stencil
 from .hht import cg_failure
 from .kernels import add_friction_and_applied, hht_rhs, max_displacement2, step_books
 from .loop_parts import (CG_FAILED, F_A_S_PREV, F_CG_RES, F_DAMP, F_DAMP_W, F_FRAC, F_FRIC,
@@ -215,7 +218,8 @@ def run_steps(stop_step,
               brk_t, brk_e, brk_mid,
               fpar, ipar, fs, ist, mq, mbooks, body_idx, body_c, segments0, xs,
               no_limit, da, sq, npar, nist, ne_ptr, ne_idx, ne_mark, ne_buf, chg, bstart,
-              rmark, rows, app_rows, wrows, ct_prev, lean_n):
+              rmark, rows, app_rows, wrows, ct_prev, lean_n,
+              st_dirs, st_sbase, st_pad, st_blk, st_nod, st_vec, use_stencil):
     """Advance the run from step ``ist[I_STEP]`` to ``stop_step`` (or a stop).
 
     Arrays as in :class:`~icelattice.model.Model`, :class:`~icelattice.model.State`,
@@ -240,6 +244,12 @@ def run_steps(stop_step,
     ``rmark`` (N,) uint8, ``rows``, ``app_rows``, ``wrows``, ``ct_prev`` (N,) int64,
     ``lean_n`` (2,) int64 out, as in the explicit loop, with the lip buffers ``fl``, ``ffl``
     among the arrays the friction rows cover (:func:`lean_rows`).
+    ``st_dirs ... st_vec``: :meth:`~icelattice.stencil_matrix.StencilPattern.args`; with
+    ``use_stencil`` (the one-solve step on a rigid structure, a lattice sheet:
+    ``HHT.stencil``) the matrix is assembled into the stencil's slots
+    (:func:`~icelattice.stencil_matrix.element_forces_assemble_slots`,
+    :func:`~icelattice.stencil_matrix.reassemble_local_slots`) and solved there
+    (:func:`~icelattice.stencil_pcg.pcg_stencil`); ``diag``, ``off`` are not written.
     Returns ``(code, pairs, pair_d, pblk, pfr, porder)``: REACHED, NON_FINITE, RESIDUAL, MECHANICAL, CG_FAILED
     (the step ``ist[I_STEP]`` stopped in its solve, ``fs[F_CG_RES]`` the relative
     residual; the state as the solve left it) or NEWTON_FAILED (Newton did not converge,
@@ -437,6 +447,10 @@ def run_steps(stop_step,
                 it, res = cmount.pcg_bordered(diag, off, mat_elements, pairs, pblk, porder, 0,
                                               ctype, cnorm, b, a, cg_tol, cg_max, r, z, p, q,
                                               dinv, body_idx, body_c, nbody, s_ss, b_s, xs)
+        elif use_stencil:  # (no pair in the matrix: n_lip = 0, the pair arrays not read)
+            it, res = pcg_stencil(st_dirs, st_sbase, st_pad, st_blk, st_nod, st_vec, pairs,
+                                  pblk, n_lip, porder, ist[I_N_PORDER] if n_lip else 0,
+                                  ctype, cnorm, b, a, cg_tol, cg_max)
         elif n_lip:
             cl.pair_diag(diag, pairs, pblk, n_lip, diag_w)
             it, res = pcg_pairs(diag_w, off, mat_elements, pairs, pblk, porder,
@@ -507,10 +521,16 @@ def run_steps(stop_step,
         t = fs[F_T] + dt
         fs[F_T] = t
         # -- exact forces at the new state, failure rule; the next matrix (total_force) --
-        se, dp, fe, nb, dw = element_forces_assemble(
-            x, v, elements, k, c, l0, dl_lim, alive, f, break_flags, u, length, diag, off,
-            mass, a_k, a_c, newton_on, a, c_x, c_v, g, not newton_on, bstart, True, al,
-            gamma)
+        if use_stencil:
+            se, dp, fe, nb, dw = element_forces_assemble_slots(
+                x, v, elements, k, c, l0, dl_lim, alive, f, break_flags, u, length, st_dirs,
+                st_sbase, st_pad, st_blk, st_nod, mass, a_k, a_c, False, a, c_x, c_v, g,
+                True, bstart, True, al, gamma)
+        else:
+            se, dp, fe, nb, dw = element_forces_assemble(
+                x, v, elements, k, c, l0, dl_lim, alive, f, break_flags, u, length, diag,
+                off, mass, a_k, a_c, newton_on, a, c_x, c_v, g, not newton_on, bstart, True,
+                al, gamma)
         strain = se
         damping_w = dp
         lip_dw = 0.0
@@ -616,7 +636,12 @@ def run_steps(stop_step,
         n_cand = ist[I_N_CAND]
         if n_cand and (contact_out[2] > 0.0 or contact_out[4] != 0.0):
             bond_start_local(cand, n_cand, ne_ptr, ne_idx, x, v, elements, l0, bstart)
-            if not newton_on:
+            if use_stencil:
+                reassemble_local_slots(cand, n_cand, ne_ptr, ne_idx, x, v, elements, k, c,
+                                       l0, alive, u, length, st_dirs, st_sbase, st_pad,
+                                       st_blk, st_nod, mass, a_k, a_c, False, a, c_x, c_v, g,
+                                       ne_mark, ne_buf)
+            elif not newton_on:
                 reassemble_local(cand, n_cand, ne_ptr, ne_idx, x, v, elements, k, c, l0,
                                  alive, u, length, diag, off, mass, a_k, a_c, False, a, c_x,
                                  c_v, g, ne_mark, ne_buf)
@@ -701,6 +726,9 @@ class HhtLoop(CompiledLoop):
         self.lean_n = np.zeros(2, dtype=np.int64)
         self._lean_args = (self.rmark, self.rows, np.zeros(n, dtype=np.int64),
                            np.zeros(n, dtype=np.int64), self.ct_prev, self.lean_n)
+        st = integ.stencil
+        self._stencil_args = ((*st.args(), True) if st is not None
+                              else (*no_pattern(), False))
         ms = m.mount
         if ms is None:  # the mount's arrays are not read
             self._mount_args = (np.zeros(5), np.zeros(4), np.zeros(0, dtype=np.int64),
@@ -722,7 +750,8 @@ class HhtLoop(CompiledLoop):
         code, self.pairs, self.pair_d, self.pblk, self.pfr, self.porder = run_steps(
             stop_step, *self._args, *self._lip_args, self.pairs, self.pair_d, self.pblk,
             self.pfr, self.porder, *self._lip_args2, *self._book_args, *self._mount_args,
-            *self._newton_args, self.integ.ff.bonds.bstart, *self._lean_args)
+            *self._newton_args, self.integ.ff.bonds.bstart, *self._lean_args,
+            *self._stencil_args)
         self.write_back()
         return int(code)
 

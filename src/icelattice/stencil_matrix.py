@@ -1,0 +1,190 @@
+"""The one-solve HHT matrix on the triangular lattice's stencil: its slots and its assembly.
+
+On the triangular lattice every element (i, j), i < j, has one of three offsets
+d = j - i (1, nx - 1 and nx for rows of nx nodes; :mod:`icelattice.element_slots`). Here
+the off-diagonal block ``B_e`` of element (i, i + d_t) (``A_ij = -B_e``,
+:mod:`icelattice.assembly`) is kept at slot (t, i) of three arrays by direction, one per
+component (xx, xy, yy), zero where there is no intact element, and the diagonal blocks in
+components too. Node n sits at ``pad + n`` (``pad`` = the largest offset, so that
+``n - d`` and ``n + d`` stay inside; the padding is zero and never written). Then
+
+    A_nn = m_n I + sum_t (B_t[n] + B_t[n - d_t])
+    (A x)_n = A_nn x_n - sum_t (B_t[n] x_{n + d_t} + B_t[n - d_t] x_{n - d_t})
+
+are loops over the nodes with unit-stride loads only, which LLVM vectorises, where the
+element order gathers and scatters one element at a time (:func:`icelattice.assembly.matvec`,
+and the assembly's sums of the diagonal blocks, six read-modify-writes an element).
+:mod:`icelattice.stencil_pcg` solves over these arrays.
+
+:func:`element_forces_assemble_slots` is :func:`icelattice.forces.element_forces_assemble`
+writing its blocks into the slots (the same pass, :func:`icelattice.forces.assemble_pass`)
+and then summing the diagonal blocks from them; :func:`reassemble_local_slots` is
+:func:`icelattice.forces.reassemble_local` likewise (the diagonal blocks redone at the nodes
+it reached, by the same expression, so the bits of a full assembly). The forces, the
+directions, lengths, the linearised force and the books are those of the element-order
+assembly, bit for bit; the diagonal blocks are its sums in another order.
+
+:class:`StencilPattern` holds the slot map and the arrays of one sheet (None for a sheet
+whose elements take more than three offsets: hand-made test sheets keep the element
+order). The one-solve HHT on a rigid structure uses it (``HHT.stencil``); Newton's
+tangent and the spring mount's bordered system keep the element order.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ._numba import FASTMATH
+from .forces import assemble_pass, reassemble_pass
+
+#: The offsets a stencil sheet may have (the triangular lattice's three).
+N_DIRECTIONS = 3
+#: The rows of the (4, 3, Np) node array: the diagonal blocks, the same with the crack-lip
+#: pairs' share (the solve's), the preconditioner's blocks, the projectors.
+DIAG, DIAG_W, DINV, PROJ = range(4)
+
+
+@dataclass
+class StencilPattern:
+    """The slot map of a lattice sheet and the stencil's arrays.
+
+    dirs : (3,) int64, the element offsets d_t (a sheet with fewer has zero directions of
+    offset 1 added); sbase : (E,) int64, the flat index in ``blk`` of element e's xx value
+    (``3 t Np + pad + i`` for element (i, i + d_t); xy and yy follow at + Np, + 2 Np);
+    pad : the largest offset; blk : (3, 3, Np) the blocks by direction and component (xx,
+    xy, yy; kg); nod : (4, 3, Np) by node the rows :data:`DIAG`, :data:`DIAG_W`,
+    :data:`DINV`, :data:`PROJ` (xx, xy, yy); vec : (6, 2, Np) the solve's vectors x, b,
+    r, z, p, q in components. Np = N + 2 pad.
+    """
+
+    dirs: np.ndarray
+    sbase: np.ndarray
+    pad: int
+    blk: np.ndarray
+    nod: np.ndarray
+    vec: np.ndarray
+
+    @classmethod
+    def for_sheet(cls, n_nodes, elements):
+        """The pattern of a sheet's elements ((E, 2), i < j), or None when they take more
+        than :data:`N_DIRECTIONS` offsets or two share a slot."""
+        el = np.asarray(elements, dtype=np.int64)
+        if el.shape[0] == 0:
+            return None
+        offset = el[:, 1] - el[:, 0]
+        if (offset <= 0).any():
+            return None
+        dirs, t_of = np.unique(offset, return_inverse=True)
+        if dirs.size > N_DIRECTIONS:
+            return None
+        t_of = t_of.reshape(-1)
+        if np.unique(t_of * n_nodes + el[:, 0]).size != el.shape[0]:
+            return None
+        dirs = np.concatenate([dirs, np.ones(N_DIRECTIONS - dirs.size, dtype=np.int64)])
+        pad = int(dirs.max())
+        n_p = n_nodes + 2 * pad
+        sbase = (3 * t_of * n_p + pad + el[:, 0]).astype(np.int64)
+        return cls(dirs.astype(np.int64), sbase, pad, np.zeros((N_DIRECTIONS, 3, n_p)),
+                   np.zeros((4, 3, n_p)), np.zeros((6, 2, n_p)))
+
+    @property
+    def n_nodes(self) -> int:
+        return self.nod.shape[2] - 2 * self.pad
+
+    def args(self):
+        """``(dirs, sbase, pad, blk, nod, vec)``, as the kernels take them."""
+        return self.dirs, self.sbase, self.pad, self.blk, self.nod, self.vec
+
+    def element_blocks(self):
+        """(diag (N, 3), off (E, 3)): the current values in the element order of
+        :class:`~icelattice.assembly.SystemMatrix` (copies)."""
+        n_p = self.blk.shape[2]
+        bf = self.blk.reshape(-1)
+        off = np.stack([bf[self.sbase + q * n_p] for q in range(3)], axis=1)
+        diag = self.nod[DIAG, :, self.pad:self.pad + self.n_nodes].T.copy()
+        return diag, off
+
+
+_NO_DIAG = np.zeros((0, 3))  # the element-order diagonal, not written on the stencil
+
+
+def no_pattern():
+    """Empty stand-ins for :meth:`StencilPattern.args` (a compiled loop's arguments when
+    the sheet has no stencil)."""
+    return (np.ones(N_DIRECTIONS, dtype=np.int64), np.zeros(0, dtype=np.int64), 1,
+            np.zeros((N_DIRECTIONS, 3, 0)), np.zeros((4, 3, 0)), np.zeros((6, 2, 0)))
+
+
+@njit(inline="always")
+def _node_diag(n, m, ua, ub, uc, blk):
+    """A_nn = m I + sum_t (B_t[n] + B_t[n - d_t]) as (xx, xy, yy); n, the offsets unsigned."""
+    a0, a1, a2 = blk[0, 0], blk[0, 1], blk[0, 2]
+    b0, b1, b2 = blk[1, 0], blk[1, 1], blk[1, 2]
+    c0, c1, c2 = blk[2, 0], blk[2, 1], blk[2, 2]
+    la = n - ua
+    lb = n - ub
+    lc = n - uc
+    s0 = m + ((a0[n] + a0[la]) + (b0[n] + b0[lb]) + (c0[n] + c0[lc]))
+    s1 = (a1[n] + a1[la]) + (b1[n] + b1[lb]) + (c1[n] + c1[lc])
+    s2 = m + ((a2[n] + a2[la]) + (b2[n] + b2[lb]) + (c2[n] + c2[lc]))
+    return s0, s1, s2
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False, error_model="numpy")
+def stencil_diag(mass, dirs, pad, blk, nod):
+    """``nod[DIAG]`` = every node's diagonal block from ``mass`` (N,) kg and the slots."""
+    ua = np.uint64(dirs[0])
+    ub = np.uint64(dirs[1])
+    uc = np.uint64(dirs[2])
+    d0, d1, d2 = nod[DIAG, 0], nod[DIAG, 1], nod[DIAG, 2]
+    up = np.uint64(pad)
+    for i in range(np.uint64(mass.shape[0])):
+        n = i + up
+        s0, s1, s2 = _node_diag(n, mass[i], ua, ub, uc, blk)
+        d0[n] = s0
+        d1[n] = s1
+        d2[n] = s2
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def element_forces_assemble_slots(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags,
+                                  u, length, dirs, sbase, pad, blk, nod, mass, a_k, a_c,
+                                  geometric, a, c_x, c_v, g, predict, bstart, books, b_alpha,
+                                  b_gamma):
+    """:func:`icelattice.forces.element_forces_assemble` with the matrix into the stencil
+    (:class:`StencilPattern`'s ``dirs, sbase, pad, blk, nod``; in place of ``diag, off``):
+    the same arguments otherwise, the same returns."""
+    if books and bstart.shape[1] != 4:
+        raise ValueError("element_forces_assemble_slots: bstart must be (E, 4)")
+    r = assemble_pass(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags, u, length,
+                      _NO_DIAG, blk, sbase, np.uint64(blk.shape[2]), True, mass, a_k, a_c,
+                      geometric, a, c_x, c_v, g, predict, bstart, books, b_alpha, b_gamma)
+    stencil_diag(mass, dirs, pad, blk, nod)
+    return r
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def reassemble_local_slots(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l0,
+                           alive, u, length, dirs, sbase, pad, blk, nod, mass, a_k, a_c,
+                           geometric, a, c_x, c_v, g, mark, rbuf):
+    """:func:`icelattice.forces.reassemble_local` on the stencil (``dirs ... nod`` in place
+    of ``diag, off``): the blocks of the elements touching ``changed[:n_changed]`` redone
+    in their slots, and the diagonal blocks of their nodes by :func:`stencil_diag`'s
+    expression, so the bits of a full assembly. Returns the number of nodes redone."""
+    nr = reassemble_pass(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l0,
+                         alive, u, length, _NO_DIAG, blk, sbase, np.uint64(blk.shape[2]), True,
+                         mass, a_k, a_c, geometric, a, c_x, c_v, g, mark, rbuf)
+    ua = np.uint64(dirs[0])
+    ub = np.uint64(dirs[1])
+    uc = np.uint64(dirs[2])
+    d0, d1, d2 = nod[DIAG, 0], nod[DIAG, 1], nod[DIAG, 2]
+    for r in range(nr):
+        i = rbuf[r]
+        n = np.uint64(i + pad)
+        s0, s1, s2 = _node_diag(n, mass[i], ua, ub, uc, blk)
+        d0[n] = s0
+        d1[n] = s1
+        d2[n] = s2
+    return nr
