@@ -6,8 +6,8 @@
 the next predictor), ``predicted_forces`` (that linearised force alone), and ``pcg`` with tolerance 0 for 1 and for 21
 iterations (one CG iteration = the difference / 20); the same for the stencil
 (:mod:`icelattice.stencil_matrix`, :mod:`icelattice.stencil_pcg`, what the one-solve HHT
-runs on a lattice sheet since 2026-12-18): the slot assembly, the stencil product and
-``pcg_stencil`` for 1 and 21 iterations. Thread CPU per call, min of 5 x 200
+runs on a lattice sheet since 2026-12-18): the slot pass (``assemble_slots``), the stencil
+product and ``pcg_stencil`` for 1 and 21 iterations. Thread CPU per call, min of 5 x 200
 calls (20 / 50 for pcg), one process: compare trees by running it in each, ratios only.
 
 Run:  python benchmarks/bench_cg_kernels.py
@@ -26,7 +26,8 @@ import numpy as np  # noqa: E402
 from icelattice import assembly, forces, linsolve  # noqa: E402
 from icelattice.assembly import SystemMatrix  # noqa: E402
 from icelattice import stencil_pcg  # noqa: E402
-from icelattice.stencil_matrix import StencilPattern, element_forces_assemble_slots  # noqa: E402
+from icelattice.stencil_assembly import assemble_slots, sync_slot_weights  # noqa: E402
+from icelattice.stencil_matrix import StencilPattern  # noqa: E402
 
 
 def best_of(fn, reps: int, rounds: int = 5) -> float:
@@ -97,11 +98,11 @@ def main():
         ("pcg, 21 iterations", best_of(cg(21), 20)),
     ]
     rows.append(("one CG iteration ((21 - 1) / 20)", (rows[-1][1] - rows[-2][1]) / 20))
-    pat = StencilPattern.for_sheet(n, el)
-    slot_args = (x, v, el, k, c, l0, dl, alive, f, bf, u, length, *pat.args()[:5],
-                 sheet.mass_kg, a_k, a_c, False, acc, c_x, c_v, g, True, np.zeros((e, 4)),
-                 True, 0.1, 0.6)
-    element_forces_assemble_slots(*slot_args)
+    pat = StencilPattern.for_sheet(n, el, k, c, l0, dl)
+    sync_slot_weights(alive, pat.element, pat.sf)
+    slot_args = (x, v, acc, f, g, alive, bf, pat.dirs, pat.pad, pat.blk, pat.nod, pat.element,
+                 pat.sf, pat.scr, sheet.mass_kg, a_k, a_c, c_x, c_v, True, True, 0.1, 0.6)
+    assemble_slots(*slot_args)
     no_pairs = (linsolve._NO_PAIRS, linsolve._NO_BLOCKS, 0, linsolve._NO_ORDER, 0)
 
     def scg(iters):
@@ -113,8 +114,8 @@ def main():
         return fn
 
     srows = [
-        ("stencil_matrix.element_forces_assemble_slots",
-         best_of(lambda: element_forces_assemble_slots(*slot_args), 200)),
+        ("stencil_assembly.assemble_slots",
+         best_of(lambda: assemble_slots(*slot_args), 200)),
         ("stencil product (stencil_pcg._product)",
          best_of(lambda: stencil_pcg._product(pat.dirs, pat.pad, n, pat.blk, pat.nod, 0,
                                               pat.vec, 4, False), 200)),

@@ -30,9 +30,10 @@ structure contact (``compiled no lips`` - ``compiled off``) and crack lips (``co
 HHT (``--hht``, the default; ``--no-hht`` skips it): ``hht compiled on`` / ``hht compiled
 no lips`` / ``hht compiled off`` and ``hht python on``, the same runs with integrator hht
 (the compiled loop of :mod:`icelattice.integrators.hht_loop`, and the Python loop);
-``assemble``: ``stencil_matrix.element_forces_assemble_slots`` (the exact forces, the
-failure rule, the matrix into the lattice's stencil and the linearised force at the next
-predictor, as the one-solve loop calls it since 2026-12-18) repeated inside numba;
+``assemble``: ``stencil_assembly.assemble_slots`` (the exact forces, the failure rule,
+the matrix into the lattice's stencil, the linearised force at the next predictor and the
+dashpot books, over the lattice's slots, as the one-solve loop calls it since 2026-12-18)
+repeated inside numba;
 ``cg 1`` / ``cg 21``: ``stencil_pcg.pcg_stencil`` on that matrix (no lips) with tolerance 0
 for 1 and 21 iterations (an iteration is the difference / 20, the set-up ``cg 1`` minus
 one iteration). Printed as well: CG iterations per step of each HHT run and the breakdown
@@ -59,19 +60,19 @@ from bench_kernels import (plain_forces, repeat_ours, repeat_plain,  # noqa: E40
 from numba import njit  # noqa: E402
 
 from icelattice.element_slots import ElementSlots, element_forces_slots, sync_weights  # noqa: E402
-from icelattice.stencil_matrix import StencilPattern, element_forces_assemble_slots  # noqa: E402
+from icelattice.stencil_assembly import assemble_slots, sync_slot_weights  # noqa: E402
+from icelattice.stencil_matrix import StencilPattern  # noqa: E402
 from icelattice.stencil_pcg import pcg_stencil  # noqa: E402
 
 
 @njit(cache=True)
-def repeat_assemble(n, x, v, elements, k, c, l0, dl_lim, alive, f, bf, u, length, dirs,
-                    sbase, pad, blk, nod, mass, a_k, a_c, a, c_x, c_v, g, bstart):
-    """``stencil_matrix.element_forces_assemble_slots`` n times, as the HHT step calls it."""
+def repeat_assemble(n, x, v, a, f, g, alive, bf, dirs, pad, blk, nod, element, sf, scr, mass,
+                    a_k, a_c, c_x, c_v):
+    """``stencil_assembly.assemble_slots`` n times, as the HHT step calls it."""
     s = 0.0
     for _ in range(n):
-        r = element_forces_assemble_slots(x, v, elements, k, c, l0, dl_lim, alive, f, bf, u,
-                                          length, dirs, sbase, pad, blk, nod, mass, a_k, a_c,
-                                          False, a, c_x, c_v, g, True, bstart, True, 0.1, 0.6)
+        r = assemble_slots(x, v, a, f, g, alive, bf, dirs, pad, blk, nod, element, sf, scr,
+                           mass, a_k, a_c, c_x, c_v, True, True, 0.1, 0.6)
         s += r[0]
     return s
 
@@ -223,16 +224,17 @@ def main(argv=None):
         a_k, a_c = (1.0 - al) * beta * dt * dt, (1.0 - al) * gamma * dt
         c_x = np.array([dt, 0.5 * dt * dt * (1.0 - 2.0 * beta)])
         c_v = dt * (1.0 - gamma)
-        pat = StencilPattern.for_sheet(n, el)
+        pat = StencilPattern.for_sheet(n, el, k, c, l0, dl)
+        sync_slot_weights(alive, pat.element, pat.sf)
         u, length = np.zeros((e, 2)), np.zeros(e)
         acc, g = 1e-3 * rng.standard_normal((n, 2)), np.zeros((n, 2))
         mass = sheet.mass_kg
 
         def assemble():
             with bu.Stopwatch() as sw:
-                repeat_assemble(inner, x, v, el, k, c, l0, dl, alive, f, bf, u, length,
-                                *pat.args()[:5], mass, a_k, a_c, acc, c_x, c_v, g,
-                                np.zeros((el.shape[0], 4)))
+                repeat_assemble(inner, x, v, acc, f, g, alive, bf, pat.dirs, pat.pad,
+                                pat.blk, pat.nod, pat.element, pat.sf, pat.scr, mass, a_k,
+                                a_c, c_x, c_v)
             return sw.cpu / inner
 
         ctype, cnorm = np.zeros(n, np.int8), np.zeros((n, 2))

@@ -32,7 +32,8 @@ from .contact import mount as cmount
 from .contact import structure as cs
 from .contact.lips import LipContacts, lip_friction_at
 from .element_slots import ElementSlots, element_forces_slots, sync_weights
-from .stencil_matrix import element_forces_assemble_slots, reassemble_local_slots
+from .stencil_assembly import assemble_slots, bond_start_local_slots, sync_slot_weights
+from .stencil_matrix import S_BDT, S_BDV, S_L, S_UX, S_UY, reassemble_local_slots
 from .forces import (bond_start_local, broken_element_forces, element_forces,
                      element_forces_assemble, node_elements, predicted_forces_local,
                      reassemble_local)
@@ -172,9 +173,21 @@ class Bonds:
                     self.break_flags, self.u, self.length)
             tail = (self.mass, a_k, a_c, geometric, a, c_x, c_v, self.g, predict,
                     self.bstart, bool(allow_break and books is not None), b_al, b_gam)
-            if mat.stencil is not None:
-                se, dp, fe, nb, dw = element_forces_assemble_slots(
-                    *head, *mat.stencil.args()[:5], *tail)
+            st = mat.stencil
+            if st is not None and not geometric and allow_break:
+                sync_slot_weights(self.alive, st.element, st.sf)
+                se, dp, fe, nb, dw = assemble_slots(
+                    x, v, a, f, self.g, self.alive, self.break_flags, st.dirs, st.pad, st.blk,
+                    st.nod, st.element, st.sf, st.scr, self.mass, a_k, a_c, c_x, c_v, predict,
+                    bool(books is not None), b_al, b_gam)
+                # the directions and lengths in the element order, for the local redos and
+                # Python readers (the compiled loop fills them where a redo reads them)
+                self.u[:, 0] = st.element_values(S_UX)
+                self.u[:, 1] = st.element_values(S_UY)
+                self.length[:] = st.element_values(S_L)
+            elif st is not None:
+                raise ValueError("the stencil matrix takes the one-solve step's exact "
+                                 "evaluations only")
             else:
                 se, dp, fe, nb, dw = element_forces_assemble(*head, mat.diag, mat.off, *tail)
         terms.damping_step_J = dw
@@ -235,14 +248,35 @@ class Bonds:
             return reassemble_local_slots(*head, *mat.stencil.args()[:5], *tail)
         return reassemble_local(*head, mat.diag, mat.off, *tail)
 
+    @property
+    def stencil(self):
+        """The :class:`~icelattice.stencil_matrix.StencilPattern` the one-solve HHT assembles
+        into, or None."""
+        return self.matrix.stencil if self.matrix is not None else None
+
+    def start_books_at_rates(self):
+        """The dashpot books' alpha-shifted start rate set to the start rate (``bstart[:, 2]
+        = bstart[:, 1]``, in the slots on the stencil): the first HHT step, whose state 0
+        has no alpha share."""
+        st = self.stencil
+        if st is not None:
+            st.sf[S_BDT] = st.sf[S_BDV]
+        else:
+            self.bstart[:, 2] = self.bstart[:, 1]
+
     def restart_books_at(self, x, v, changed):
         """``bstart`` redone at (x, v) around the nodes ``changed`` (int array; a superset
         will do; :func:`icelattice.forces.bond_start_local`): the HHT step's redo after the
         contact update moved or stopped nodes, so the next step books its dashpots' work
         from the state that update left."""
         changed = np.ascontiguousarray(changed, dtype=np.int64)
-        bond_start_local(changed, changed.size, self.ne_ptr, self.ne_idx, x, v,
-                         self.elements, self.l0, self.bstart)
+        st = self.stencil
+        if st is not None:
+            bond_start_local_slots(changed, changed.size, self.ne_ptr, self.ne_idx, x, v,
+                                   self.elements, self.l0, st.slot_of, st.sf)
+        else:
+            bond_start_local(changed, changed.size, self.ne_ptr, self.ne_idx, x, v,
+                             self.elements, self.l0, self.bstart)
 
     @property
     def n_broken(self) -> int:

@@ -167,107 +167,6 @@ def element_forces(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags):
 _NO_SLOT_BASE = np.zeros(0, dtype=np.int64)
 
 
-@njit(inline="always")
-def assemble_pass(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags, u, length, diag,
-                  off, slot_base, ostride, slots, mass, a_k, a_c, geometric, a, c_x, c_v, g,
-                  predict, bstart, books, b_alpha, b_gamma):
-    """The pass of :func:`element_forces_assemble`, written once for both matrix layouts:
-    element e's block (xx, xy, yy) goes to ``off`` (flat) at ``3 e`` + 0, 1, 2 (the
-    element order, ``slots`` False: the diagonal blocks ``diag`` (N, 3) are summed here) or
-    at ``slot_base[e]`` + 0, ``ostride``, 2 ``ostride`` (``slots`` True: the lattice's
-    stencil slots, :mod:`icelattice.stencil_matrix`, which sums the diagonal blocks from
-    them after the pass; ``diag`` is not touched). ``ostride`` uint64."""
-    xf = flat(x)
-    vf = flat(v)
-    ff = flat(f)
-    af = flat(a)
-    gf = flat(g)
-    df = flat(diag)
-    of = flat(off)
-    uf = flat(u)
-    bf = flat(bstart)
-    one = np.uint64(1)
-    two = np.uint64(2)
-    three = np.uint64(3)
-    for i in range(mass.shape[0]):  # f = 0, g = 0 (if predict), diag = M: one pass
-        p = 2 * i
-        ff[p] = 0.0
-        ff[p + 1] = 0.0
-        if predict:
-            gf[p] = 0.0
-            gf[p + 1] = 0.0
-        if not slots:
-            r = 3 * i
-            df[r] = mass[i]
-            df[r + 1] = 0.0
-            df[r + 2] = mass[i]
-    se = 0.0
-    dp = 0.0
-    fe = 0.0
-    dw = 0.0
-    nb = 0
-    cx0 = c_x[0]
-    cx1 = c_x[1]
-    for e in range(elements.shape[0]):
-        i, j, p, q = element_rows(elements, e)
-        l, ux, uy, dl, dvn = bond(xf, vf, p, q, l0[e])
-        ue = 2 * e
-        uf[ue] = ux
-        uf[ue + 1] = uy
-        length[e] = l
-        oe = np.uint64(slot_base[e]) if slots else three * np.uint64(e)
-        if books:
-            ob = 4 * e
-            if alive[e] == 0:  # broken before the step: its dashpot books no work
-                bf[ob] = l
-            bf[ob + 3] = dvn
-        if alive[e] != 0 and bond_breaks(dl, dl_lim[e]):
-            alive[e] = 0
-            break_flags[e] = 1
-            fe += 0.5 * k[e] * dl * dl
-            nb += 1
-        if alive[e] == 0:
-            of[oe] = 0.0
-            of[oe + ostride] = 0.0
-            of[oe + ostride + ostride] = 0.0
-            continue
-        s, kd, cd = bond_tension(k[e], c[e], dl, dvn)
-        se += kd * dl
-        dp += cd * dvn
-        fx = s * ux
-        fy = s * uy
-        ff[p] += fx
-        ff[p + one] += fy
-        ff[q] -= fx
-        ff[q + one] -= fy
-        if predict:
-            dax = af[q] - af[p]
-            day = af[q + one] - af[p + one]
-            dan = dax * ux + day * uy
-            sp = predicted_tension(k[e], c[e], dl, dvn, dan, cx0, cx1, c_v)
-            gf[p] += sp * ux
-            gf[p + one] += sp * uy
-            gf[q] -= sp * ux
-            gf[q + one] -= sp * uy
-        bxx, bxy, byy = matrix_block(k[e], c[e], a_k, a_c, geometric, l, ux, uy, dl)
-        of[oe] = bxx
-        of[oe + ostride] = bxy
-        of[oe + ostride + ostride] = byy
-        if slots:  # the diagonal blocks follow from the slots (stencil_matrix)
-            continue
-        ri = three * i
-        rj = three * j
-        df[ri] += bxx
-        df[ri + one] += bxy
-        df[ri + two] += byy
-        df[rj] += bxx
-        df[rj + one] += bxy
-        df[rj + two] += byy
-    if books:
-        dw = dashpot_books(length, bstart, c, b_alpha, b_gamma)
-    return 0.5 * se, dp, fe, nb, dw
-
-
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags,
                             u, length, diag, off, mass, a_k, a_c, geometric,
@@ -306,9 +205,92 @@ def element_forces_assemble(x, v, elements, k, c, l0, dl_lim, alive, f, break_fl
     """
     if books and bstart.shape[1] != 4:
         raise ValueError("element_forces_assemble: bstart must be (E, 4)")
-    return assemble_pass(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags, u, length,
-                         diag, off, _NO_SLOT_BASE, np.uint64(1), False, mass, a_k, a_c,
-                         geometric, a, c_x, c_v, g, predict, bstart, books, b_alpha, b_gamma)
+    xf = flat(x)
+    vf = flat(v)
+    ff = flat(f)
+    af = flat(a)
+    gf = flat(g)
+    df = flat(diag)
+    of = flat(off)
+    uf = flat(u)
+    bf = flat(bstart)
+    one = np.uint64(1)
+    two = np.uint64(2)
+    three = np.uint64(3)
+    for i in range(mass.shape[0]):  # f = 0, g = 0 (if predict), diag = M: one pass
+        p = 2 * i
+        ff[p] = 0.0
+        ff[p + 1] = 0.0
+        if predict:
+            gf[p] = 0.0
+            gf[p + 1] = 0.0
+        r = 3 * i
+        df[r] = mass[i]
+        df[r + 1] = 0.0
+        df[r + 2] = mass[i]
+    se = 0.0
+    dp = 0.0
+    fe = 0.0
+    dw = 0.0
+    nb = 0
+    cx0 = c_x[0]
+    cx1 = c_x[1]
+    for e in range(elements.shape[0]):
+        i, j, p, q = element_rows(elements, e)
+        l, ux, uy, dl, dvn = bond(xf, vf, p, q, l0[e])
+        ue = 2 * e
+        uf[ue] = ux
+        uf[ue + 1] = uy
+        length[e] = l
+        oe = 3 * e
+        if books:
+            ob = 4 * e
+            if alive[e] == 0:  # broken before the step: its dashpot books no work
+                bf[ob] = l
+            bf[ob + 3] = dvn
+        if alive[e] != 0 and bond_breaks(dl, dl_lim[e]):
+            alive[e] = 0
+            break_flags[e] = 1
+            fe += 0.5 * k[e] * dl * dl
+            nb += 1
+        if alive[e] == 0:
+            of[oe] = 0.0
+            of[oe + 1] = 0.0
+            of[oe + 2] = 0.0
+            continue
+        s, kd, cd = bond_tension(k[e], c[e], dl, dvn)
+        se += kd * dl
+        dp += cd * dvn
+        fx = s * ux
+        fy = s * uy
+        ff[p] += fx
+        ff[p + one] += fy
+        ff[q] -= fx
+        ff[q + one] -= fy
+        if predict:
+            dax = af[q] - af[p]
+            day = af[q + one] - af[p + one]
+            dan = dax * ux + day * uy
+            sp = predicted_tension(k[e], c[e], dl, dvn, dan, cx0, cx1, c_v)
+            gf[p] += sp * ux
+            gf[p + one] += sp * uy
+            gf[q] -= sp * ux
+            gf[q + one] -= sp * uy
+        bxx, bxy, byy = matrix_block(k[e], c[e], a_k, a_c, geometric, l, ux, uy, dl)
+        of[oe] = bxx
+        of[oe + 1] = bxy
+        of[oe + 2] = byy
+        ri = three * i
+        rj = three * j
+        df[ri] += bxx
+        df[ri + one] += bxy
+        df[ri + two] += byy
+        df[rj] += bxx
+        df[rj + one] += bxy
+        df[rj + two] += byy
+    if books:
+        dw = dashpot_books(length, bstart, c, b_alpha, b_gamma)
+    return 0.5 * se, dp, fe, nb, dw
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False, error_model="numpy")
@@ -504,9 +486,12 @@ def reassemble_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l
 def reassemble_pass(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l0, alive,
                     u, length, diag, off, slot_base, ostride, slots, mass, a_k, a_c,
                     geometric, a, c_x, c_v, g, mark, rbuf):
-    """The pass of :func:`reassemble_local` for both matrix layouts (``off``, ``slot_base``,
-    ``ostride``, ``slots`` as :func:`assemble_pass` takes them; with ``slots`` the
-    diagonal blocks are left to the caller, at the nodes ``rbuf[:nr]``)."""
+    """The pass of :func:`reassemble_local`, written once for both matrix layouts: element
+    e's block (xx, xy, yy) goes to ``off`` (flat) at ``3 e`` + 0, 1, 2 (the element order,
+    ``slots`` False, the diagonal blocks ``diag`` (N, 3) redone here) or at
+    ``slot_base[e]`` + 0, ``ostride`` (uint64), 2 ``ostride`` (``slots`` True: the
+    lattice's stencil, :func:`icelattice.stencil_matrix.reassemble_local_slots`, which
+    redoes the diagonal blocks at the nodes ``rbuf[:nr]``; ``diag`` not touched)."""
     cx0 = c_x[0]
     cx1 = c_x[1]
     xf = flat(x)

@@ -16,13 +16,12 @@ element order gathers and scatters one element at a time (:func:`icelattice.asse
 and the assembly's sums of the diagonal blocks, six read-modify-writes an element).
 :mod:`icelattice.stencil_pcg` solves over these arrays.
 
-:func:`element_forces_assemble_slots` is :func:`icelattice.forces.element_forces_assemble`
-writing its blocks into the slots (the same pass, :func:`icelattice.forces.assemble_pass`)
-and then summing the diagonal blocks from them; :func:`reassemble_local_slots` is
-:func:`icelattice.forces.reassemble_local` likewise (the diagonal blocks redone at the nodes
-it reached, by the same expression, so the bits of a full assembly). The forces, the
-directions, lengths, the linearised force and the books are those of the element-order
-assembly, bit for bit; the diagonal blocks are its sums in another order.
+The exact evaluation that assembles the matrix runs over the same slots
+(:func:`icelattice.stencil_assembly.assemble_slots`) and sums the diagonal blocks from
+them (:func:`stencil_diag`); :func:`reassemble_local_slots` is
+:func:`icelattice.forces.reassemble_local` writing into the slots (the same pass,
+:func:`icelattice.forces.reassemble_pass`), with the diagonal blocks redone at the nodes it
+reached by :func:`stencil_diag`'s expression.
 
 :class:`StencilPattern` holds the slot map and the arrays of one sheet (None for a sheet
 whose elements take more than three offsets: hand-made test sheets keep the element
@@ -37,13 +36,22 @@ import numpy as np
 from numba import njit
 
 from ._numba import FASTMATH
-from .forces import assemble_pass, reassemble_pass
+from .forces import reassemble_pass
 
 #: The offsets a stencil sheet may have (the triangular lattice's three).
 N_DIRECTIONS = 3
 #: The rows of the (4, 3, Np) node array: the diagonal blocks, the same with the crack-lip
 #: pairs' share (the solve's), the preconditioner's blocks, the projectors.
 DIAG, DIAG_W, DINV, PROJ = range(4)
+#: The rows of the (14, 3, N) slot array ``sf``: the elements' stiffness (N/m), dashpot
+#: (N s/m), rest length (m), breaking elongation (m; 0, 0, 1, +inf in an empty slot), weight
+#: (1.0 intact, 0.0 broken or empty); the last assembly's direction (ux, uy), length and
+#: elongation (m), elongation rate (m/s) and kept weight (0.0 where it broke); the dashpot
+#: books' start state (length, elongation rate, alpha-shifted elongation rate;
+#: ``Bonds.bstart``).
+(S_K, S_C, S_L0, S_LIM, S_W, S_UX, S_UY, S_L, S_DL, S_DVN, S_KEEP, S_BL, S_BDV,
+ S_BDT) = range(14)
+N_SLOT_ROWS = 14
 
 
 @dataclass
@@ -56,7 +64,10 @@ class StencilPattern:
     pad : the largest offset; blk : (3, 3, Np) the blocks by direction and component (xx,
     xy, yy; kg); nod : (4, 3, Np) by node the rows :data:`DIAG`, :data:`DIAG_W`,
     :data:`DINV`, :data:`PROJ` (xx, xy, yy); vec : (6, 2, Np) the solve's vectors x, b,
-    r, z, p, q in components. Np = N + 2 pad.
+    r, z, p, q in components. Np = N + 2 pad. The element pass over the slots
+    (:mod:`icelattice.stencil_assembly`): element : (3, N) int64, the element in slot
+    (t, i) or -1; slot_of : (E,) int64, element e's flat index ``t N + i`` there; sf :
+    (14, 3, N) float64, the rows ``S_*``; scr : (4, N) the pass's scratch.
     """
 
     dirs: np.ndarray
@@ -65,11 +76,16 @@ class StencilPattern:
     blk: np.ndarray
     nod: np.ndarray
     vec: np.ndarray
+    element: np.ndarray
+    slot_of: np.ndarray
+    sf: np.ndarray
+    scr: np.ndarray
 
     @classmethod
-    def for_sheet(cls, n_nodes, elements):
-        """The pattern of a sheet's elements ((E, 2), i < j), or None when they take more
-        than :data:`N_DIRECTIONS` offsets or two share a slot."""
+    def for_sheet(cls, n_nodes, elements, k, c, l0, dl_lim):
+        """The pattern of a sheet's elements ((E, 2), i < j) with their (E,) properties
+        (N/m, N s/m, m, m), or None when they take more than :data:`N_DIRECTIONS` offsets or
+        two share a slot."""
         el = np.asarray(elements, dtype=np.int64)
         if el.shape[0] == 0:
             return None
@@ -86,8 +102,18 @@ class StencilPattern:
         pad = int(dirs.max())
         n_p = n_nodes + 2 * pad
         sbase = (3 * t_of * n_p + pad + el[:, 0]).astype(np.int64)
+        slot_of = (t_of * n_nodes + el[:, 0]).astype(np.int64)
+        element = np.full(N_DIRECTIONS * n_nodes, -1, dtype=np.int64)
+        element[slot_of] = np.arange(el.shape[0])
+        sf = np.zeros((N_SLOT_ROWS, N_DIRECTIONS * n_nodes))
+        sf[S_L0] = 1.0
+        sf[S_LIM] = np.inf
+        for row, values in ((S_K, k), (S_C, c), (S_L0, l0), (S_LIM, dl_lim), (S_BL, l0)):
+            sf[row, slot_of] = values
         return cls(dirs.astype(np.int64), sbase, pad, np.zeros((N_DIRECTIONS, 3, n_p)),
-                   np.zeros((4, 3, n_p)), np.zeros((6, 2, n_p)))
+                   np.zeros((4, 3, n_p)), np.zeros((6, 2, n_p)),
+                   element.reshape(N_DIRECTIONS, n_nodes), slot_of,
+                   sf.reshape(N_SLOT_ROWS, N_DIRECTIONS, n_nodes), np.zeros((4, n_nodes)))
 
     @property
     def n_nodes(self) -> int:
@@ -96,6 +122,14 @@ class StencilPattern:
     def args(self):
         """``(dirs, sbase, pad, blk, nod, vec)``, as the kernels take them."""
         return self.dirs, self.sbase, self.pad, self.blk, self.nod, self.vec
+
+    def slot_args(self):
+        """``(element, slot_of, sf, scr)``, as the slot pass takes them."""
+        return self.element, self.slot_of, self.sf, self.scr
+
+    def element_values(self, row):
+        """Slot row ``row`` (``S_*``) in the element order, (E,) (a copy)."""
+        return self.sf[row].reshape(-1)[self.slot_of]
 
     def element_blocks(self):
         """(diag (N, 3), off (E, 3)): the current values in the element order of
@@ -111,10 +145,12 @@ _NO_DIAG = np.zeros((0, 3))  # the element-order diagonal, not written on the st
 
 
 def no_pattern():
-    """Empty stand-ins for :meth:`StencilPattern.args` (a compiled loop's arguments when
-    the sheet has no stencil)."""
+    """Empty stand-ins for :meth:`StencilPattern.args` and :meth:`StencilPattern.slot_args`
+    (a compiled loop's arguments when the sheet has no stencil)."""
     return (np.ones(N_DIRECTIONS, dtype=np.int64), np.zeros(0, dtype=np.int64), 1,
-            np.zeros((N_DIRECTIONS, 3, 0)), np.zeros((4, 3, 0)), np.zeros((6, 2, 0)))
+            np.zeros((N_DIRECTIONS, 3, 0)), np.zeros((4, 3, 0)), np.zeros((6, 2, 0)),
+            np.zeros((N_DIRECTIONS, 0), dtype=np.int64), np.zeros(0, dtype=np.int64),
+            np.zeros((N_SLOT_ROWS, N_DIRECTIONS, 0)), np.zeros((4, 0)))
 
 
 @njit(inline="always")
@@ -149,30 +185,17 @@ def stencil_diag(mass, dirs, pad, blk, nod):
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
-def element_forces_assemble_slots(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags,
-                                  u, length, dirs, sbase, pad, blk, nod, mass, a_k, a_c,
-                                  geometric, a, c_x, c_v, g, predict, bstart, books, b_alpha,
-                                  b_gamma):
-    """:func:`icelattice.forces.element_forces_assemble` with the matrix into the stencil
-    (:class:`StencilPattern`'s ``dirs, sbase, pad, blk, nod``; in place of ``diag, off``):
-    the same arguments otherwise, the same returns."""
-    if books and bstart.shape[1] != 4:
-        raise ValueError("element_forces_assemble_slots: bstart must be (E, 4)")
-    r = assemble_pass(x, v, elements, k, c, l0, dl_lim, alive, f, break_flags, u, length,
-                      _NO_DIAG, blk, sbase, np.uint64(blk.shape[2]), True, mass, a_k, a_c,
-                      geometric, a, c_x, c_v, g, predict, bstart, books, b_alpha, b_gamma)
-    stencil_diag(mass, dirs, pad, blk, nod)
-    return r
-
-
-@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def reassemble_local_slots(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l0,
                            alive, u, length, dirs, sbase, pad, blk, nod, mass, a_k, a_c,
                            geometric, a, c_x, c_v, g, mark, rbuf):
     """:func:`icelattice.forces.reassemble_local` on the stencil (``dirs ... nod`` in place
     of ``diag, off``): the blocks of the elements touching ``changed[:n_changed]`` redone
     in their slots, and the diagonal blocks of their nodes by :func:`stencil_diag`'s
-    expression, so the bits of a full assembly. Returns the number of nodes redone."""
+    expression; ``u`` and ``length`` of the elements around them must be current (the
+    compiled loop fills them from the slots first,
+    :func:`~icelattice.stencil_assembly.gather_geometry`). The scalar geometry here and the
+    slot pass's vectorised one differ by a few ulps (FMA contraction), so the redo is a
+    full pass at the new state to that. Returns the number of nodes redone."""
     nr = reassemble_pass(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l0,
                          alive, u, length, _NO_DIAG, blk, sbase, np.uint64(blk.shape[2]), True,
                          mass, a_k, a_c, geometric, a, c_x, c_v, g, mark, rbuf)

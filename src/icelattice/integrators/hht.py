@@ -101,7 +101,8 @@ class HHT:
         # (stencil_pcg; None for Newton, a spring mount or a sheet that is not a lattice)
         self.stencil = None
         if not newton and cons.mount is None:
-            self.stencil = StencilPattern.for_sheet(n, ff.bonds.elements)
+            b = ff.bonds
+            self.stencil = StencilPattern.for_sheet(n, b.elements, b.k, b.c, b.l0, b.dl_lim)
             ff.matrix.stencil = self.stencil
         # every exact force evaluation also assembles M + (1-alpha)(beta dt^2 K + gamma dt C)
         # (tangent stiffness for Newton) and, for the one-solve scheme, the linearised force
@@ -161,8 +162,7 @@ class HHT:
         terms = self.forces(s.x, s.v, s.f, step=0, t=s.t, terms=terms, a=s.a)
         # the dashpot books' start: M a_0 = F_0 has no alpha share, so the first step's
         # alpha-shifted elongation rate at state 0 is the elongation rate there
-        bst = self.ff.bonds.bstart
-        bst[:, 2] = bst[:, 1]
+        self.ff.bonds.start_books_at_rates()
         return terms
 
     # -- spring-mounted structure ---------------------------------------------------------

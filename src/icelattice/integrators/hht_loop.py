@@ -89,8 +89,9 @@ from ..contact import structure as cs
 from ..forces import (bond_start_local, element_forces_assemble, predicted_forces_local,
                       reassemble_local)
 from ..linsolve import pair_order, pcg, pcg_pairs, project_row
-from ..stencil_matrix import (element_forces_assemble_slots, no_pattern,
-                              reassemble_local_slots)
+from ..stencil_assembly import (assemble_slots, bond_start_local_slots, gather_geometry,
+                                sync_slot_weights)
+from ..stencil_matrix import no_pattern, reassemble_local_slots
 from ..stencil_pcg import pcg_stencil
 from .hht import cg_failure
 from .kernels import add_friction_and_applied, hht_rhs, max_displacement2, step_books
@@ -219,7 +220,8 @@ def run_steps(stop_step,
               fpar, ipar, fs, ist, mq, mbooks, body_idx, body_c, segments0, xs,
               no_limit, da, sq, npar, nist, ne_ptr, ne_idx, ne_mark, ne_buf, chg, bstart,
               rmark, rows, app_rows, wrows, ct_prev, lean_n,
-              st_dirs, st_sbase, st_pad, st_blk, st_nod, st_vec, use_stencil):
+              st_dirs, st_sbase, st_pad, st_blk, st_nod, st_vec, st_element, st_slot_of, st_sf,
+              st_scr, use_stencil):
     """Advance the run from step ``ist[I_STEP]`` to ``stop_step`` (or a stop).
 
     Arrays as in :class:`~icelattice.model.Model`, :class:`~icelattice.model.State`,
@@ -244,12 +246,15 @@ def run_steps(stop_step,
     ``rmark`` (N,) uint8, ``rows``, ``app_rows``, ``wrows``, ``ct_prev`` (N,) int64,
     ``lean_n`` (2,) int64 out, as in the explicit loop, with the lip buffers ``fl``, ``ffl``
     among the arrays the friction rows cover (:func:`lean_rows`).
-    ``st_dirs ... st_vec``: :meth:`~icelattice.stencil_matrix.StencilPattern.args`; with
-    ``use_stencil`` (the one-solve step on a rigid structure, a lattice sheet:
-    ``HHT.stencil``) the matrix is assembled into the stencil's slots
-    (:func:`~icelattice.stencil_matrix.element_forces_assemble_slots`,
-    :func:`~icelattice.stencil_matrix.reassemble_local_slots`) and solved there
-    (:func:`~icelattice.stencil_pcg.pcg_stencil`); ``diag``, ``off`` are not written.
+    ``st_dirs ... st_scr``: :meth:`~icelattice.stencil_matrix.StencilPattern.args` and
+    ``slot_args``; with ``use_stencil`` (the one-solve step on a rigid structure, a lattice
+    sheet: ``HHT.stencil``) the exact evaluation runs over the slots
+    (:func:`~icelattice.stencil_assembly.assemble_slots`, the books' start state there,
+    ``u`` and ``length`` filled from them where a local redo reads them,
+    :func:`~icelattice.stencil_assembly.gather_geometry`), the matrix is redone there after a
+    catch (:func:`~icelattice.stencil_matrix.reassemble_local_slots`) and solved there
+    (:func:`~icelattice.stencil_pcg.pcg_stencil`); ``diag``, ``off``, ``bstart`` are not
+    used.
     Returns ``(code, pairs, pair_d, pblk, pfr, porder)``: REACHED, NON_FINITE, RESIDUAL, MECHANICAL, CG_FAILED
     (the step ``ist[I_STEP]`` stopped in its solve, ``fs[F_CG_RES]`` the relative
     residual; the state as the solve left it) or NEWTON_FAILED (Newton did not converge,
@@ -316,6 +321,8 @@ def run_steps(stop_step,
         if has_applied:
             n_app = nonzero_rows(fappf, app_rows)
         n_work = merge_rows(pushed_idx, n_pushed, app_rows, n_app, wrows)
+    if use_stencil:  # the slots' weights follow alive (the pass keeps them after)
+        sync_slot_weights(alive, st_element, st_sf)
     ct_n = -1  # the candidates constrained in the step before (-1: reset every row)
     lip_keys = np.array([-1, -1, 0])  # the lip list when its nodes were last marked
     step = ist[I_STEP]
@@ -522,10 +529,9 @@ def run_steps(stop_step,
         fs[F_T] = t
         # -- exact forces at the new state, failure rule; the next matrix (total_force) --
         if use_stencil:
-            se, dp, fe, nb, dw = element_forces_assemble_slots(
-                x, v, elements, k, c, l0, dl_lim, alive, f, break_flags, u, length, st_dirs,
-                st_sbase, st_pad, st_blk, st_nod, mass, a_k, a_c, False, a, c_x, c_v, g,
-                True, bstart, True, al, gamma)
+            se, dp, fe, nb, dw = assemble_slots(
+                x, v, a, f, g, alive, break_flags, st_dirs, st_pad, st_blk, st_nod,
+                st_element, st_sf, st_scr, mass, a_k, a_c, c_x, c_v, True, True, al, gamma)
         else:
             se, dp, fe, nb, dw = element_forces_assemble(
                 x, v, elements, k, c, l0, dl_lim, alive, f, break_flags, u, length, diag,
@@ -592,6 +598,9 @@ def run_steps(stop_step,
             if mount_on and n_cand:
                 # the contact nodes keep the structure's acceleration
                 cmount.set_body_components(cand, n_cand, cstate, cseg, normals, mq[2], a)
+            if use_stencil:  # the directions and lengths the redo reads, from the slots
+                gather_geometry(chg, n_ch, ne_ptr, ne_idx, elements, st_slot_of, st_sf, u,
+                                length, ne_mark, ne_buf)
             if not newton_on:  # (Newton has no linearised force)
                 predicted_forces_local(chg, n_ch, ne_ptr, ne_idx, elements, k, c, l0, alive,
                                        u, length, v, a, c_x, c_v, g, ne_mark, ne_buf)
@@ -635,16 +644,21 @@ def run_steps(stop_step,
         # (both variants: the dashpot books' start state, Bonds.restart_books_at)
         n_cand = ist[I_N_CAND]
         if n_cand and (contact_out[2] > 0.0 or contact_out[4] != 0.0):
-            bond_start_local(cand, n_cand, ne_ptr, ne_idx, x, v, elements, l0, bstart)
             if use_stencil:
+                bond_start_local_slots(cand, n_cand, ne_ptr, ne_idx, x, v, elements, l0,
+                                       st_slot_of, st_sf)
+                gather_geometry(cand, n_cand, ne_ptr, ne_idx, elements, st_slot_of, st_sf, u,
+                                length, ne_mark, ne_buf)
                 reassemble_local_slots(cand, n_cand, ne_ptr, ne_idx, x, v, elements, k, c,
                                        l0, alive, u, length, st_dirs, st_sbase, st_pad,
                                        st_blk, st_nod, mass, a_k, a_c, False, a, c_x, c_v, g,
                                        ne_mark, ne_buf)
-            elif not newton_on:
-                reassemble_local(cand, n_cand, ne_ptr, ne_idx, x, v, elements, k, c, l0,
-                                 alive, u, length, diag, off, mass, a_k, a_c, False, a, c_x,
-                                 c_v, g, ne_mark, ne_buf)
+            else:
+                bond_start_local(cand, n_cand, ne_ptr, ne_idx, x, v, elements, l0, bstart)
+                if not newton_on:
+                    reassemble_local(cand, n_cand, ne_ptr, ne_idx, x, v, elements, k, c, l0,
+                                     alive, u, length, diag, off, mass, a_k, a_c, False, a,
+                                     c_x, c_v, g, ne_mark, ne_buf)
     return REACHED, pairs, pair_d, pblk, pfr, porder
 
 
@@ -727,7 +741,7 @@ class HhtLoop(CompiledLoop):
         self._lean_args = (self.rmark, self.rows, np.zeros(n, dtype=np.int64),
                            np.zeros(n, dtype=np.int64), self.ct_prev, self.lean_n)
         st = integ.stencil
-        self._stencil_args = ((*st.args(), True) if st is not None
+        self._stencil_args = ((*st.args(), *st.slot_args(), True) if st is not None
                               else (*no_pattern(), False))
         ms = m.mount
         if ms is None:  # the mount's arrays are not read
