@@ -68,21 +68,13 @@ class ElementSlots:
     def for_sheet(cls, n_nodes, elements, k, c, l0, dl_lim):
         """The slots of a sheet's elements ((E, 2), i < j) with their (E,) properties, or
         None when the elements have more than :data:`MAX_DIRECTIONS` offsets."""
-        el = np.asarray(elements, dtype=np.int64)
-        if el.shape[0] == 0:
+        found = lattice_directions(n_nodes, elements, MAX_DIRECTIONS)
+        if found is None:
             return None
-        offset = el[:, 1] - el[:, 0]
-        if (offset <= 0).any():
-            return None
-        dirs, t_of = np.unique(offset, return_inverse=True)
-        if dirs.size > MAX_DIRECTIONS:
-            return None
-        t_of = t_of.reshape(-1)
+        el, dirs, t_of = found
         i_of = el[:, 0]
         n_dirs = dirs.size
         element = np.full((n_dirs, n_nodes), -1, dtype=np.int64)
-        if np.unique(t_of * n_nodes + i_of).size != el.shape[0]:
-            return None  # two elements in one slot: a duplicate element
         element[t_of, i_of] = np.arange(el.shape[0])
 
         def slot_copy(values, empty):
@@ -94,6 +86,57 @@ class ElementSlots:
                    slot_copy(l0, 1.0), slot_copy(dl_lim, np.inf),
                    np.zeros((n_dirs, n_nodes)), np.zeros(n_nodes), np.zeros(n_nodes),
                    np.zeros(n_nodes))
+
+
+def lattice_directions(n_nodes, elements, max_directions):
+    """A sheet's elements ((E, 2), i < j) by direction: ``(elements (E, 2) int64, dirs (T,)
+    the sorted offsets j - i, t_of (E,) each element's direction)``, or None when they take
+    more than ``max_directions`` offsets, one has j <= i, or two share a slot (a duplicate
+    element)."""
+    el = np.asarray(elements, dtype=np.int64)
+    if el.shape[0] == 0:
+        return None
+    offset = el[:, 1] - el[:, 0]
+    if (offset <= 0).any():
+        return None
+    dirs, t_of = np.unique(offset, return_inverse=True)
+    if dirs.size > max_directions:
+        return None
+    t_of = t_of.reshape(-1)
+    if np.unique(t_of * n_nodes + el[:, 0]).size != el.shape[0]:
+        return None
+    return el, dirs, t_of
+
+
+@njit(inline="always")
+def slot_bond(xf, vf, i, ud, w):
+    """The element in slot i of a direction of offset ud (unsigned) at the flat (2N,)
+    views x, v: ``(l, ux, uy, dvn, p)``, as :func:`icelattice.forces.bond`, with ``p`` =
+    2i the row of node i; a slot of weight ``w`` 0 (broken or empty, whose nodes may
+    touch) divides by 1 instead of l (a select, so that the loop vectorises)."""
+    one = np.uint64(1)
+    two = np.uint64(2)
+    p = two * i
+    q = two * (i + ud)
+    dx = xf[q] - xf[p]
+    dy = xf[q + one] - xf[p + one]
+    l = np.sqrt(dx * dx + dy * dy)
+    inv = 1.0 / (l if w != 0.0 else 1.0)
+    ux = dx * inv
+    uy = dy * inv
+    dvn = (vf[q] - vf[p]) * ux + (vf[q + one] - vf[p + one]) * uy
+    return l, ux, uy, dvn, p
+
+
+@njit(inline="always")
+def slot_rule(w, dl, lim, k, c, dvn):
+    """The failure rule and eq. 5 for a slot of weight ``w`` (1.0 intact, 0.0 broken or
+    empty) with elongation dl and rate dvn: ``(keep, s, strain, damping)``, the weight it
+    keeps (0 where it breaks here; a NaN elongation does not break), its axial force
+    (before ``keep``), and ``keep`` times its ``k dl^2`` and ``c dvn^2``."""
+    keep = w - w * bond_breaks(dl, lim)
+    st, kd, cd = bond_tension(k, c, dl, dvn)
+    return keep, st, keep * (kd * dl), keep * (cd * dvn)
 
 
 @njit(cache=True, boundscheck=False)
@@ -111,29 +154,16 @@ def _chunk_forces(xf, vf, ff, lo, hi, ud, k_d, c_d, l0_d, lim_d, w_d, f0, f1, dl
     at node i (f0, f1 keep it for node i + d), its elongation into dl_s; the broken-now
     ones carry no force. Returns (strain sum k dl^2, damping power, breaks found)."""
     one = np.uint64(1)
-    two = np.uint64(2)
     se = 0.0
     dp = 0.0
     nbrk = 0.0
     for i in range(lo, hi):
-        p = two * i
-        q = two * (i + ud)
-        dx = xf[q] - xf[p]
-        dy = xf[q + one] - xf[p + one]
-        l = np.sqrt(dx * dx + dy * dy)
         w = w_d[i]
-        # an empty or broken slot's nodes may touch: divide by 1 there (a select)
-        inv = 1.0 / (l if w != 0.0 else 1.0)
-        ux = dx * inv
-        uy = dy * inv
-        dvn = (vf[q] - vf[p]) * ux + (vf[q + one] - vf[p + one]) * uy
+        l, ux, uy, dvn, p = slot_bond(xf, vf, i, ud, w)
         dl = l - l0_d[i]
-        # the failure rule and eq. 5 as every element pass has them (a NaN elongation
-        # does not break); the geometry above is bond()'s, written out for the select
-        keep = w - w * bond_breaks(dl, lim_d[i])
-        st, kd, cd = bond_tension(k_d[i], c_d[i], dl, dvn)
-        se += keep * (kd * dl)
-        dp += keep * (cd * dvn)
+        keep, st, s_e, d_e = slot_rule(w, dl, lim_d[i], k_d[i], c_d[i], dvn)
+        se += s_e
+        dp += d_e
         nbrk += w - keep
         dl_s[i] = dl
         s = keep * st

@@ -39,7 +39,8 @@ import numpy as np
 from numba import njit
 
 from ._numba import FASTMATH
-from .forces import (bond, bond_breaks, bond_tension, dashpot_step_work, element_rows, flat,
+from .element_slots import slot_bond, slot_rule
+from .forces import (bond, bond_tension, dashpot_step_work, element_rows, flat,
                      predicted_tension)
 from .stencil_matrix import (S_BDT, S_BDV, S_BL, S_C, S_DL, S_DVN, S_K, S_KEEP, S_L, S_L0,
                              S_LIM, S_UX, S_UY, S_W, stencil_diag)
@@ -66,28 +67,16 @@ def _geometry(xf, vf, lo, hi, ud, k, c, l0, lim, w, ux_s, uy_s, l_s, dl_s, dvn_s
     """Loop 1 over the slots [lo, hi) of one direction (offset ud): returns (strain sum
     k dl^2, damping power, breaks found); with ``books`` an element broken before the step
     starts its books at its length (its dashpot does no work)."""
-    one = np.uint64(1)
-    two = np.uint64(2)
     se = 0.0
     dp = 0.0
     nbrk = 0.0
     for i in range(lo, hi):
-        p = two * i
-        q = two * (i + ud)
-        dx = xf[q] - xf[p]
-        dy = xf[q + one] - xf[p + one]
-        l = np.sqrt(dx * dx + dy * dy)
         wi = w[i]
-        # a broken or empty slot's nodes may touch: divide by 1 there (a select)
-        inv = 1.0 / (l if wi != 0.0 else 1.0)
-        ux = dx * inv
-        uy = dy * inv
-        dvn = (vf[q] - vf[p]) * ux + (vf[q + one] - vf[p + one]) * uy
+        l, ux, uy, dvn, p = slot_bond(xf, vf, i, ud, wi)
         dl = l - l0[i]
-        keep = wi - wi * bond_breaks(dl, lim[i])
-        st, kd, cd = bond_tension(k[i], c[i], dl, dvn)
-        se += keep * (kd * dl)
-        dp += keep * (cd * dvn)
+        keep, st, s_e, d_e = slot_rule(wi, dl, lim[i], k[i], c[i], dvn)
+        se += s_e
+        dp += d_e
         nbrk += wi - keep
         ux_s[i] = ux
         uy_s[i] = uy

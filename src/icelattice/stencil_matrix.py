@@ -36,6 +36,7 @@ import numpy as np
 from numba import njit
 
 from ._numba import FASTMATH
+from .element_slots import lattice_directions
 from .forces import reassemble_pass
 
 #: The offsets a stencil sheet may have (the triangular lattice's three).
@@ -86,18 +87,10 @@ class StencilPattern:
         """The pattern of a sheet's elements ((E, 2), i < j) with their (E,) properties
         (N/m, N s/m, m, m), or None when they take more than :data:`N_DIRECTIONS` offsets or
         two share a slot."""
-        el = np.asarray(elements, dtype=np.int64)
-        if el.shape[0] == 0:
+        found = lattice_directions(n_nodes, elements, N_DIRECTIONS)
+        if found is None:
             return None
-        offset = el[:, 1] - el[:, 0]
-        if (offset <= 0).any():
-            return None
-        dirs, t_of = np.unique(offset, return_inverse=True)
-        if dirs.size > N_DIRECTIONS:
-            return None
-        t_of = t_of.reshape(-1)
-        if np.unique(t_of * n_nodes + el[:, 0]).size != el.shape[0]:
-            return None
+        el, dirs, t_of = found
         dirs = np.concatenate([dirs, np.ones(N_DIRECTIONS - dirs.size, dtype=np.int64)])
         pad = int(dirs.max())
         n_p = n_nodes + 2 * pad

@@ -273,27 +273,25 @@ def _sweeps(pairs, pblk, order, n_act, pad, nod, vec):
     drz = 0.0
     for k in range(n_act):  # forward: w_j += D_j^+ B w_i
         o = order[k]
-        i = pairs[o, 0] + pad
-        j = pairs[o, 1] + pad
-        s0 = pblk[o, 0] * z0[i] + pblk[o, 1] * z1[i]
-        s1 = pblk[o, 1] * z0[i] + pblk[o, 2] * z1[i]
-        e0 = m0[j] * s0 + m1[j] * s1
-        e1 = m1[j] * s0 + m2[j] * s1
-        z0[j] += e0
-        z1[j] += e1
-        drz += r0[j] * e0 + r1[j] * e1
+        drz += _pair_update(o, pairs[o, 0] + pad, pairs[o, 1] + pad, pblk, m0, m1, m2, r0, r1,
+                            z0, z1)
     for k in range(n_act - 1, -1, -1):  # backward: z_i += D_i^+ B z_j
         o = order[k]
-        i = pairs[o, 0] + pad
-        j = pairs[o, 1] + pad
-        s0 = pblk[o, 0] * z0[j] + pblk[o, 1] * z1[j]
-        s1 = pblk[o, 1] * z0[j] + pblk[o, 2] * z1[j]
-        e0 = m0[i] * s0 + m1[i] * s1
-        e1 = m1[i] * s0 + m2[i] * s1
-        z0[i] += e0
-        z1[i] += e1
-        drz += r0[i] * e0 + r1[i] * e1
+        drz += _pair_update(o, pairs[o, 1] + pad, pairs[o, 0] + pad, pblk, m0, m1, m2, r0, r1,
+                            z0, z1)
     return drz
+
+
+@njit(inline="always")
+def _pair_update(o, src, dst, pblk, m0, m1, m2, r0, r1, z0, z1):
+    """z_dst += D_dst^+ B_o z_src (one pair of a sweep); returns its change of r . z."""
+    s0 = pblk[o, 0] * z0[src] + pblk[o, 1] * z1[src]
+    s1 = pblk[o, 1] * z0[src] + pblk[o, 2] * z1[src]
+    e0 = m0[dst] * s0 + m1[dst] * s1
+    e1 = m1[dst] * s0 + m2[dst] * s1
+    z0[dst] += e0
+    z1[dst] += e1
+    return r0[dst] * e0 + r1[dst] * e1
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
