@@ -3,22 +3,25 @@
 :func:`assemble_slots` is :func:`icelattice.forces.element_forces_assemble` (``geometric``
 False, as the one-solve step calls it) over the direction-major slots of
 :class:`~icelattice.stencil_matrix.StencilPattern`: per direction, per chunk of
-:data:`CHUNK` slots, four loops that LLVM vectorises (square root and division included):
+:data:`~icelattice.stencil_matrix.CHUNK` slots, five loops that LLVM vectorises (square root
+and division included):
 
-1. the geometry, the failure rule and the energy sums: each slot's direction, length,
-   elongation rate and kept weight (0 where the element breaks here or is gone) into the
-   slot rows ``S_UX ... S_KEEP``;
+1. the geometry, the failure rule and the energy sums: each slot's direction and length
+   into the slot rows ``S_UX, S_UY, S_L``, its elongation, elongation rate and kept weight
+   (0 where the element breaks here or is gone) into the chunk's scratch;
 2. eq. 5's force, added at node i and kept for node i + d;
 3. the force linearised about this state at the next Newmark predictor (g), likewise;
-4. the matrix block ``(a_k k + a_c c) u u^T`` into the stencil's slots.
+4. the matrix block ``(a_k k + a_c c) u u^T`` into the stencil's slots;
+5. the element dashpots' work of the step (:func:`_books`), the books restarted.
 
 Each loop stores to a few arrays only: LLVM checks at run time that the arrays a loop
 writes do not overlap those it reads, and gives up on a loop with too many (one loop
-doing all four measured no faster than the element order). Then, per direction, the
-forces and g subtracted at the nodes i + d, and after all directions the element dashpots'
-work of the step (:func:`slot_dashpot_books`) and the diagonal blocks
-(:func:`~icelattice.stencil_matrix.stencil_diag`). The breaks are found per chunk, as in
-:func:`icelattice.element_slots.element_forces_slots`, and set in ``alive`` and
+doing the first four measured no faster than the element order). Then, per direction, the
+forces and g subtracted at the nodes i + d, and after all directions the diagonal blocks
+(:func:`~icelattice.stencil_matrix.stencil_diag`). What only a chunk's loops read stays in
+a scratch of one chunk, in the cache: on sheets of 3e5 nodes and more the pass streams its
+rows from memory, and three rows fewer made it 5 % faster there. The breaks are found per
+chunk, as in :func:`icelattice.element_slots.element_forces_slots`, and set in ``alive`` and
 ``break_flags`` in element order.
 
 The rule is the element order's, written once (:func:`~icelattice.forces.bond_breaks`,
@@ -42,12 +45,8 @@ from ._numba import FASTMATH
 from .element_slots import slot_bond, slot_rule
 from .forces import (bond, bond_tension, dashpot_step_work, element_rows, flat,
                      predicted_tension)
-from .stencil_matrix import (S_BDT, S_BDV, S_BL, S_C, S_DL, S_DVN, S_K, S_KEEP, S_L, S_L0,
-                             S_LIM, S_UX, S_UY, S_W, stencil_diag)
-
-#: Slots a chunk of the pass covers (its loops run over a chunk; only a chunk with a break
-#: is searched slot by slot).
-CHUNK = 256
+from .stencil_matrix import (CHUNK, S_BDT, S_BDV, S_BL, S_C, S_K, S_L, S_L0, S_LIM, S_UX,
+                             S_UY, S_W, stencil_diag)
 _VEC = dict(cache=True, fastmath=FASTMATH, boundscheck=False, error_model="numpy")
 
 
@@ -62,7 +61,7 @@ def sync_slot_weights(alive, element, sf):
 
 
 @njit(**_VEC)
-def _geometry(xf, vf, lo, hi, ud, k, c, l0, lim, w, ux_s, uy_s, l_s, dl_s, dvn_s, keep_s,
+def _geometry(xf, vf, lo, hi, ud, k, c, l0, lim, w, ux_s, uy_s, l_s, dl_c, dvn_c, keep_c,
               bl, books):
     """Loop 1 over the slots [lo, hi) of one direction (offset ud): returns (strain sum
     k dl^2, damping power, breaks found); with ``books`` an element broken before the step
@@ -81,23 +80,25 @@ def _geometry(xf, vf, lo, hi, ud, k, c, l0, lim, w, ux_s, uy_s, l_s, dl_s, dvn_s
         ux_s[i] = ux
         uy_s[i] = uy
         l_s[i] = l
-        dl_s[i] = dl  # stored: the loops below must not re-form l - l0 (fastmath reassociates)
-        dvn_s[i] = dvn
-        keep_s[i] = keep
+        r = i - lo
+        dl_c[r] = dl  # stored: the loops below must not re-form l - l0 (fastmath reassociates)
+        dvn_c[r] = dvn
+        keep_c[r] = keep
         if books:
             bl[i] = bl[i] if wi != 0.0 else l
     return se, dp, nbrk
 
 
 @njit(**_VEC)
-def _forces(ff, lo, hi, k, c, ux_s, uy_s, dl_s, dvn_s, keep_s, f0, f1):
+def _forces(ff, lo, hi, k, c, ux_s, uy_s, dl_c, dvn_c, keep_c, f0, f1):
     """Loop 2: eq. 5's force of the kept slots added at node i, kept in f0, f1 for i + d."""
     one = np.uint64(1)
     two = np.uint64(2)
     for i in range(lo, hi):
         p = two * i
-        st, kd, cd = bond_tension(k[i], c[i], dl_s[i], dvn_s[i])
-        s = keep_s[i] * st
+        r = i - lo
+        st, kd, cd = bond_tension(k[i], c[i], dl_c[r], dvn_c[r])
+        s = keep_c[r] * st
         fx = s * ux_s[i]
         fy = s * uy_s[i]
         f0[i] = fx
@@ -107,7 +108,7 @@ def _forces(ff, lo, hi, k, c, ux_s, uy_s, dl_s, dvn_s, keep_s, f0, f1):
 
 
 @njit(**_VEC)
-def _predicted(af, gf, lo, hi, ud, k, c, ux_s, uy_s, dl_s, dvn_s, keep_s, g0, g1, cx0, cx1,
+def _predicted(af, gf, lo, hi, ud, k, c, ux_s, uy_s, dl_c, dvn_c, keep_c, g0, g1, cx0, cx1,
                c_v):
     """Loop 3: the linearised force at the next predictor (eq. 19's right-hand side)."""
     one = np.uint64(1)
@@ -118,7 +119,8 @@ def _predicted(af, gf, lo, hi, ud, k, c, ux_s, uy_s, dl_s, dvn_s, keep_s, g0, g1
         ux = ux_s[i]
         uy = uy_s[i]
         dan = (af[q] - af[p]) * ux + (af[q + one] - af[p + one]) * uy
-        sp = keep_s[i] * predicted_tension(k[i], c[i], dl_s[i], dvn_s[i], dan, cx0, cx1,
+        r = i - lo
+        sp = keep_c[r] * predicted_tension(k[i], c[i], dl_c[r], dvn_c[r], dan, cx0, cx1,
                                            c_v)
         gx = sp * ux
         gy = sp * uy
@@ -129,11 +131,11 @@ def _predicted(af, gf, lo, hi, ud, k, c, ux_s, uy_s, dl_s, dvn_s, keep_s, g0, g1
 
 
 @njit(**_VEC)
-def _blocks(lo, hi, k, c, ux_s, uy_s, keep_s, b0, b1, b2, upad, a_k, a_c):
+def _blocks(lo, hi, k, c, ux_s, uy_s, keep_c, b0, b1, b2, upad, a_k, a_c):
     """Loop 4: ``(a_k k + a_c c) u u^T`` of the kept slots into the stencil's blocks (their
     slot i at ``pad + i``; forces.matrix_block without the geometric stiffness)."""
     for i in range(lo, hi):
-        wk = keep_s[i] * (a_k * k[i] + a_c * c[i])
+        wk = keep_c[i - lo] * (a_k * k[i] + a_c * c[i])
         ux = ux_s[i]
         uy = uy_s[i]
         j = i + upad
@@ -154,26 +156,20 @@ def _subtract_at_far_node(ff, m, ud, f0, f1):
 
 
 @njit(**_VEC)
-def slot_dashpot_books(sf, b_alpha, b_gamma):
-    """The element dashpots' work over the HHT step (J) over every slot
-    (:func:`icelattice.forces.dashpot_books`' rule: from the books' start rows to the last
+def _books(lo, hi, c, l_s, dvn_c, bl, bdv, bdt, b_alpha, b_gamma):
+    """Loop 5: the element dashpots' work over the HHT step (J) of the slots [lo, hi)
+    (:func:`icelattice.forces.dashpot_books`' rule: from the books' start rows to this
     pass's lengths and elongation rates), then the start rows restarted there. An empty slot
     (c = 0) and an element broken before the step (started at its length) add zero."""
-    c = sf[S_C].reshape(sf[S_C].size)
-    l_s = sf[S_L].reshape(c.size)
-    dvn_s = sf[S_DVN].reshape(c.size)
-    bl = sf[S_BL].reshape(c.size)
-    bdv = sf[S_BDV].reshape(c.size)
-    bdt = sf[S_BDT].reshape(c.size)
     dw = 0.0
-    for s in range(c.size):
-        l = l_s[s]
-        dvn = dvn_s[s]
-        dvt = (1.0 - b_alpha) * dvn + b_alpha * bdv[s]
-        dw += dashpot_step_work(c[s], bl[s], bdt[s], l, dvt, b_gamma)
-        bl[s] = l
-        bdv[s] = dvn
-        bdt[s] = dvt
+    for i in range(lo, hi):
+        l = l_s[i]
+        dvn = dvn_c[i - lo]
+        dvt = (1.0 - b_alpha) * dvn + b_alpha * bdv[i]
+        dw += dashpot_step_work(c[i], bl[i], bdt[i], l, dvt, b_gamma)
+        bl[i] = l
+        bdv[i] = dvn
+        bdt[i] = dvt
     return dw
 
 
@@ -202,48 +198,49 @@ def assemble_slots(x, v, a, f, g, alive, break_flags, dirs, pad, blk, nod, eleme
     cx0 = c_x[0]
     cx1 = c_x[1]
     f0, f1, g0, g1 = scr[0], scr[1], scr[2], scr[3]
+    dl_c, dvn_c, keep_c = scr[4], scr[5], scr[6]
     se = 0.0
     dp = 0.0
     fe = 0.0
+    dw = 0.0
     nb = 0
     for t in range(dirs.shape[0]):
         ud = np.uint64(dirs[t])
         if ud >= n:
             continue
         k, c, l0, lim, w = sf[S_K, t], sf[S_C, t], sf[S_L0, t], sf[S_LIM, t], sf[S_W, t]
-        ux_s, uy_s, l_s, dl_s = sf[S_UX, t], sf[S_UY, t], sf[S_L, t], sf[S_DL, t]
-        dvn_s = sf[S_DVN, t]
-        keep_s, bl = sf[S_KEEP, t], sf[S_BL, t]
+        ux_s, uy_s, l_s = sf[S_UX, t], sf[S_UY, t], sf[S_L, t]
+        bl, bdv, bdt = sf[S_BL, t], sf[S_BDV, t], sf[S_BDT, t]
         b0, b1, b2 = blk[t, 0], blk[t, 1], blk[t, 2]
         m = n - ud
         lo = np.uint64(0)
         while lo < m:
             hi = min(lo + chunk, m)
             s_se, s_dp, s_brk = _geometry(xf, vf, lo, hi, ud, k, c, l0, lim, w, ux_s, uy_s,
-                                          l_s, dl_s, dvn_s, keep_s, bl, books)
+                                          l_s, dl_c, dvn_c, keep_c, bl, books)
             se += s_se
             dp += s_dp
             if s_brk != 0.0:
                 for i in range(lo, hi):
-                    if w[i] != 0.0 and keep_s[i] == 0.0:
+                    r = i - lo
+                    if w[i] != 0.0 and keep_c[r] == 0.0:
                         w[i] = 0.0
                         e = element[t, i]
                         alive[e] = 0
                         break_flags[e] = 1
-                        fe += 0.5 * k[i] * dl_s[i] * dl_s[i]
+                        fe += 0.5 * k[i] * dl_c[r] * dl_c[r]
                         nb += 1
-            _forces(ff, lo, hi, k, c, ux_s, uy_s, dl_s, dvn_s, keep_s, f0, f1)
+            _forces(ff, lo, hi, k, c, ux_s, uy_s, dl_c, dvn_c, keep_c, f0, f1)
             if predict:
-                _predicted(af, gf, lo, hi, ud, k, c, ux_s, uy_s, dl_s, dvn_s, keep_s, g0, g1,
+                _predicted(af, gf, lo, hi, ud, k, c, ux_s, uy_s, dl_c, dvn_c, keep_c, g0, g1,
                            cx0, cx1, c_v)
-            _blocks(lo, hi, k, c, ux_s, uy_s, keep_s, b0, b1, b2, upad, a_k, a_c)
+            _blocks(lo, hi, k, c, ux_s, uy_s, keep_c, b0, b1, b2, upad, a_k, a_c)
+            if books:
+                dw += _books(lo, hi, c, l_s, dvn_c, bl, bdv, bdt, b_alpha, b_gamma)
             lo = hi
         _subtract_at_far_node(ff, m, ud, f0, f1)
         if predict:
             _subtract_at_far_node(gf, m, ud, g0, g1)
-    dw = 0.0
-    if books:
-        dw = slot_dashpot_books(sf, b_alpha, b_gamma)
     stencil_diag(mass, dirs, pad, blk, nod)
     return 0.5 * se, dp, fe, nb, dw
 

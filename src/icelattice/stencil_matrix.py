@@ -44,15 +44,16 @@ N_DIRECTIONS = 3
 #: The rows of the (4, 3, Np) node array: the diagonal blocks, the same with the crack-lip
 #: pairs' share (the solve's), the preconditioner's blocks, the projectors.
 DIAG, DIAG_W, DINV, PROJ = range(4)
-#: The rows of the (14, 3, N) slot array ``sf``: the elements' stiffness (N/m), dashpot
+#: The rows of the (11, 3, N) slot array ``sf``: the elements' stiffness (N/m), dashpot
 #: (N s/m), rest length (m), breaking elongation (m; 0, 0, 1, +inf in an empty slot), weight
-#: (1.0 intact, 0.0 broken or empty); the last assembly's direction (ux, uy), length and
-#: elongation (m), elongation rate (m/s) and kept weight (0.0 where it broke); the dashpot
-#: books' start state (length, elongation rate, alpha-shifted elongation rate;
+#: (1.0 intact, 0.0 broken or empty); the last assembly's direction (ux, uy) and length (m);
+#: the dashpot books' start state (length, elongation rate, alpha-shifted elongation rate;
 #: ``Bonds.bstart``).
-(S_K, S_C, S_L0, S_LIM, S_W, S_UX, S_UY, S_L, S_DL, S_DVN, S_KEEP, S_BL, S_BDV,
- S_BDT) = range(14)
-N_SLOT_ROWS = 14
+(S_K, S_C, S_L0, S_LIM, S_W, S_UX, S_UY, S_L, S_BL, S_BDV, S_BDT) = range(11)
+N_SLOT_ROWS = 11
+#: Slots a chunk of the slot pass covers (:mod:`icelattice.stencil_assembly`: its loops run
+#: over a chunk, whose elongations, rates and kept weights stay in a scratch of this size).
+CHUNK = 256
 
 
 @dataclass
@@ -68,7 +69,9 @@ class StencilPattern:
     r, z, p, q in components. Np = N + 2 pad. The element pass over the slots
     (:mod:`icelattice.stencil_assembly`): element : (3, N) int64, the element in slot
     (t, i) or -1; slot_of : (E,) int64, element e's flat index ``t N + i`` there; sf :
-    (14, 3, N) float64, the rows ``S_*``; scr : (4, N) the pass's scratch.
+    (11, 3, N) float64, the rows ``S_*``; scr : (7, max(N, CHUNK)) the pass's scratch (the
+    forces and g kept for the far nodes, rows 0-3; a chunk's elongations, rates and kept
+    weights, rows 4-6).
     """
 
     dirs: np.ndarray
@@ -106,7 +109,8 @@ class StencilPattern:
         return cls(dirs.astype(np.int64), sbase, pad, np.zeros((N_DIRECTIONS, 3, n_p)),
                    np.zeros((4, 3, n_p)), np.zeros((6, 2, n_p)),
                    element.reshape(N_DIRECTIONS, n_nodes), slot_of,
-                   sf.reshape(N_SLOT_ROWS, N_DIRECTIONS, n_nodes), np.zeros((4, n_nodes)))
+                   sf.reshape(N_SLOT_ROWS, N_DIRECTIONS, n_nodes),
+                   np.zeros((7, max(n_nodes, CHUNK))))
 
     @property
     def n_nodes(self) -> int:
@@ -143,7 +147,7 @@ def no_pattern():
     return (np.ones(N_DIRECTIONS, dtype=np.int64), np.zeros(0, dtype=np.int64), 1,
             np.zeros((N_DIRECTIONS, 3, 0)), np.zeros((4, 3, 0)), np.zeros((6, 2, 0)),
             np.zeros((N_DIRECTIONS, 0), dtype=np.int64), np.zeros(0, dtype=np.int64),
-            np.zeros((N_SLOT_ROWS, N_DIRECTIONS, 0)), np.zeros((4, 0)))
+            np.zeros((N_SLOT_ROWS, N_DIRECTIONS, 0)), np.zeros((7, 0)))
 
 
 @njit(inline="always")
