@@ -226,7 +226,6 @@ def main(argv=None):
         c_v = dt * (1.0 - gamma)
         pat = StencilPattern.for_sheet(n, el, k, c, l0, dl)
         sync_slot_weights(alive, pat.element, pat.sf)
-        u, length = np.zeros((e, 2)), np.zeros(e)
         acc, g = 1e-3 * rng.standard_normal((n, 2)), np.zeros((n, 2))
         mass = sheet.mass_kg
 

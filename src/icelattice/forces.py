@@ -327,6 +327,17 @@ def bond_start_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, l0, bst
     the next step starts from. The elongation rates (``bstart[:, 1:3]``; column 3 is the
     element pass's scratch) stay those of the exact evaluation before the update: the next step's alpha share is the force F_n of that evaluation
     (:meth:`icelattice.integrators.hht.HHT.after_contact`)."""
+    bond_start_pass(changed, n_changed, ne_ptr, ne_idx, x, v, elements, l0, flat(bstart),
+                    _NO_SLOT_BASE, False)
+
+
+@njit(inline="always")
+def bond_start_pass(changed, n_changed, ne_ptr, ne_idx, x, v, elements, l0, target, slot_of,
+                    slots):
+    """The pass of :func:`bond_start_local` for both layouts of the books' start lengths:
+    element e's at ``target[4 e]`` (the flat (E, 4) ``bstart``, ``slots`` False) or at
+    ``target[slot_of[e]]`` (the lattice's slots,
+    :func:`icelattice.stencil_assembly.bond_start_local_slots`)."""
     xf = flat(x)
     vf = flat(v)
     for r in range(n_changed):
@@ -335,7 +346,7 @@ def bond_start_local(changed, n_changed, ne_ptr, ne_idx, x, v, elements, l0, bst
             e = ne_idx[pe]
             i, j, p, q = element_rows(elements, e)
             l, ux, uy, dl, dvn = bond(xf, vf, p, q, l0[e])
-            bstart[e, 0] = l
+            target[slot_of[e] if slots else 4 * e] = l
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
@@ -401,7 +412,7 @@ def predicted_forces(elements, k, c, l0, alive, u, length, v, a, c_x, c_v, g):
 
 
 @njit(cache=True, inline="always")
-def _mark_element_nodes(e, elements, mark, rbuf, nr):
+def mark_element_nodes(e, elements, mark, rbuf, nr):
     """Each node of element e not yet set in ``mark`` (N,) uint8: set there and appended to
     ``rbuf`` (N,) int64 at ``nr``. Returns the new count."""
     for s in range(2):
@@ -452,7 +463,7 @@ def predicted_forces_local(changed, n_changed, ne_ptr, ne_idx, elements, k, c, l
         ic = changed[q]
         for pe in range(ne_ptr[ic], ne_ptr[ic + 1]):
             e = ne_idx[pe]
-            nr = _mark_element_nodes(e, elements, mark, rbuf, nr)
+            nr = mark_element_nodes(e, elements, mark, rbuf, nr)
     for q in range(nr):
         nd = rbuf[q]
         mark[nd] = 0
@@ -518,7 +529,7 @@ def reassemble_pass(changed, n_changed, ne_ptr, ne_idx, x, v, elements, k, c, l0
                 of[oe] = bxx
                 of[oe + ostride] = bxy
                 of[oe + ostride + ostride] = byy
-            nr = _mark_element_nodes(e, elements, mark, rbuf, nr)
+            nr = mark_element_nodes(e, elements, mark, rbuf, nr)
     for r in range(nr):
         nd = rbuf[r]
         mark[nd] = 0

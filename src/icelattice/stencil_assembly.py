@@ -43,8 +43,8 @@ from numba import njit
 
 from ._numba import FASTMATH
 from .element_slots import slot_bond, slot_rule
-from .forces import (bond, bond_tension, dashpot_step_work, element_rows, flat,
-                     predicted_tension)
+from .forces import (bond_start_pass, bond_tension, dashpot_step_work, flat,
+                     mark_element_nodes, predicted_tension)
 from .stencil_matrix import (CHUNK, S_BDT, S_BDV, S_BL, S_C, S_K, S_L, S_L0, S_LIM, S_UX,
                              S_UY, S_W, stencil_diag)
 _VEC = dict(cache=True, fastmath=FASTMATH, boundscheck=False, error_model="numpy")
@@ -259,13 +259,7 @@ def gather_geometry(changed, n_changed, ne_ptr, ne_idx, elements, slot_of, sf, u
     for r in range(n_changed):
         ic = changed[r]
         for pe in range(ne_ptr[ic], ne_ptr[ic + 1]):
-            e = ne_idx[pe]
-            for s in range(2):
-                nd = elements[e, s]
-                if mark[nd] == 0:
-                    mark[nd] = 1
-                    rbuf[nr] = nd
-                    nr += 1
+            nr = mark_element_nodes(ne_idx[pe], elements, mark, rbuf, nr)
     for r in range(nr):
         nd = rbuf[r]
         mark[nd] = 0
@@ -281,14 +275,6 @@ def gather_geometry(changed, n_changed, ne_ptr, ne_idx, elements, slot_of, sf, u
 def bond_start_local_slots(changed, n_changed, ne_ptr, ne_idx, x, v, elements, l0, slot_of,
                            sf):
     """:func:`icelattice.forces.bond_start_local` with the books' start lengths in the
-    slots (``sf[S_BL]``)."""
-    xf = flat(x)
-    vf = flat(v)
-    bl = sf[S_BL].reshape(sf[S_BL].size)
-    for r in range(n_changed):
-        ic = changed[r]
-        for pe in range(ne_ptr[ic], ne_ptr[ic + 1]):
-            e = ne_idx[pe]
-            i, j, p, q = element_rows(elements, e)
-            l, ux, uy, dl, dvn = bond(xf, vf, p, q, l0[e])
-            bl[slot_of[e]] = l
+    slots (``sf[S_BL]``; the same pass, :func:`icelattice.forces.bond_start_pass`)."""
+    bond_start_pass(changed, n_changed, ne_ptr, ne_idx, x, v, elements, l0,
+                    sf[S_BL].reshape(sf[S_BL].size), slot_of, True)
