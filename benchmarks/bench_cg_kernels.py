@@ -26,7 +26,7 @@ import numpy as np  # noqa: E402
 from icelattice import assembly, forces, linsolve  # noqa: E402
 from icelattice.assembly import SystemMatrix  # noqa: E402
 from icelattice import stencil_pcg  # noqa: E402
-from icelattice.stencil_assembly import assemble_slots, sync_slot_weights  # noqa: E402
+from icelattice.stencil_assembly import assemble_slots  # noqa: E402
 from icelattice.stencil_matrix import StencilPattern  # noqa: E402
 
 
@@ -99,7 +99,7 @@ def main():
     ]
     rows.append(("one CG iteration ((21 - 1) / 20)", (rows[-1][1] - rows[-2][1]) / 20))
     pat = StencilPattern.for_sheet(n, el, k, c, l0, dl)
-    sync_slot_weights(alive, pat.element, pat.sf)
+    pat.sync_weights(alive)
     slot_args = (x, v, acc, f, g, alive, bf, pat.dirs, pat.pad, pat.blk, pat.nod, pat.element,
                  pat.sf, pat.scr, sheet.mass_kg, a_k, a_c, c_x, c_v, True, True, 0.1, 0.6)
     assemble_slots(*slot_args)

@@ -60,7 +60,7 @@ from bench_kernels import (plain_forces, repeat_ours, repeat_plain,  # noqa: E40
 from numba import njit  # noqa: E402
 
 from icelattice.element_slots import ElementSlots, element_forces_slots, sync_weights  # noqa: E402
-from icelattice.stencil_assembly import assemble_slots, sync_slot_weights  # noqa: E402
+from icelattice.stencil_assembly import assemble_slots  # noqa: E402
 from icelattice.stencil_matrix import StencilPattern  # noqa: E402
 from icelattice.stencil_pcg import pcg_stencil  # noqa: E402
 
@@ -225,7 +225,7 @@ def main(argv=None):
         c_x = np.array([dt, 0.5 * dt * dt * (1.0 - 2.0 * beta)])
         c_v = dt * (1.0 - gamma)
         pat = StencilPattern.for_sheet(n, el, k, c, l0, dl)
-        sync_slot_weights(alive, pat.element, pat.sf)
+        pat.sync_weights(alive)
         acc, g = 1e-3 * rng.standard_normal((n, 2)), np.zeros((n, 2))
         mass = sheet.mass_kg
 

@@ -32,7 +32,7 @@ from icelattice.contact.lips import pair_diag
 from icelattice.forces import element_forces_assemble, node_elements, predicted_forces
 from icelattice.linsolve import pair_order, pcg_pairs
 from icelattice.sampling import sample_sheet
-from icelattice.stencil_assembly import assemble_slots, sync_slot_weights
+from icelattice.stencil_assembly import assemble_slots
 from icelattice.stencil_matrix import S_BDT, S_BDV, S_BL, S_L, S_UX, S_UY, StencilPattern
 from icelattice.stencil_matrix import reassemble_local_slots
 from icelattice.stencil_pcg import _product, pcg_stencil
@@ -65,7 +65,7 @@ def _pattern(sheet):
 
 
 def _slot_pass(sheet, pat, x, v, a, alive, flags, f, g, books=True):
-    sync_slot_weights(alive, pat.element, pat.sf)
+    pat.sync_weights(alive)
     return assemble_slots(x, v, a, f, g, alive, flags, pat.dirs, pat.pad, pat.blk, pat.nod,
                           pat.element, pat.sf, pat.scr, sheet.mass_kg, A_K, A_C, C_X, C_V,
                           True, books, 0.1, 0.6)

@@ -32,7 +32,7 @@ from .contact import mount as cmount
 from .contact import structure as cs
 from .contact.lips import LipContacts, lip_friction_at
 from .element_slots import ElementSlots, element_forces_slots, sync_weights
-from .stencil_assembly import assemble_slots, bond_start_local_slots, sync_slot_weights
+from .stencil_assembly import assemble_slots, bond_start_local_slots
 from .stencil_matrix import S_BDT, S_BDV, S_L, S_UX, S_UY, reassemble_local_slots
 from .forces import (bond_start_local, broken_element_forces, element_forces,
                      element_forces_assemble, node_elements, predicted_forces_local,
@@ -169,13 +169,9 @@ class Bonds:
                 predict = True
             else:
                 c_x, c_v, predict, a = _NO_PREDICT, 0.0, False, self._zero_a
-            head = (x, v, self.elements, self.k, self.c, self.l0, limit, self.alive, f,
-                    self.break_flags, self.u, self.length)
-            tail = (self.mass, a_k, a_c, geometric, a, c_x, c_v, self.g, predict,
-                    self.bstart, bool(allow_break and books is not None), b_al, b_gam)
             st = mat.stencil
             if st is not None and not geometric and allow_break:
-                sync_slot_weights(self.alive, st.element, st.sf)
+                st.sync_weights(self.alive)
                 se, dp, fe, nb, dw = assemble_slots(
                     x, v, a, f, self.g, self.alive, self.break_flags, st.dirs, st.pad, st.blk,
                     st.nod, st.element, st.sf, st.scr, self.mass, a_k, a_c, c_x, c_v, predict,
@@ -189,7 +185,11 @@ class Bonds:
                 raise ValueError("the stencil matrix takes the one-solve step's exact "
                                  "evaluations only")
             else:
-                se, dp, fe, nb, dw = element_forces_assemble(*head, mat.diag, mat.off, *tail)
+                se, dp, fe, nb, dw = element_forces_assemble(
+                    x, v, self.elements, self.k, self.c, self.l0, limit, self.alive, f,
+                    self.break_flags, self.u, self.length, mat.diag, mat.off,
+                    self.mass, a_k, a_c, geometric, a, c_x, c_v, self.g, predict,
+                    self.bstart, bool(allow_break and books is not None), b_al, b_gam)
         terms.damping_step_J = dw
         terms.strain_J = se
         terms.damping_W = dp

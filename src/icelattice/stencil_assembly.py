@@ -47,17 +47,8 @@ from .forces import (bond_start_pass, bond_tension, dashpot_step_work, flat,
                      mark_element_nodes, predicted_tension)
 from .stencil_matrix import (CHUNK, S_BDT, S_BDV, S_BL, S_C, S_K, S_L, S_L0, S_LIM, S_UX,
                              S_UY, S_W, stencil_diag)
+
 _VEC = dict(cache=True, fastmath=FASTMATH, boundscheck=False, error_model="numpy")
-
-
-@njit(cache=True, boundscheck=False)
-def sync_slot_weights(alive, element, sf):
-    """``sf[S_W]`` = 1.0 where the slot's element is intact in ``alive`` (E,) uint8."""
-    w = sf[S_W]
-    for t in range(element.shape[0]):
-        for i in range(element.shape[1]):
-            e = element[t, i]
-            w[t, i] = 1.0 if e >= 0 and alive[e] != 0 else 0.0
 
 
 @njit(**_VEC)

@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 
 from ._numba import FASTMATH
-from .element_slots import lattice_directions
+from .element_slots import lattice_directions, sync_weights
 from .forces import reassemble_pass
 
 #: The offsets a stencil sheet may have (the triangular lattice's three).
@@ -123,6 +123,11 @@ class StencilPattern:
     def slot_args(self):
         """``(element, slot_of, sf, scr)``, as the slot pass takes them."""
         return self.element, self.slot_of, self.sf, self.scr
+
+    def sync_weights(self, alive):
+        """The slots' weights (``sf[S_W]``) from ``alive`` (E,) uint8
+        (:func:`icelattice.element_slots.sync_weights`)."""
+        sync_weights(alive, self.element, self.sf[S_W])
 
     def element_values(self, row):
         """Slot row ``row`` (``S_*``) in the element order, (E,) (a copy)."""

@@ -88,10 +88,10 @@ from ..contact import mount as cmount
 from ..contact import structure as cs
 from ..forces import (bond_start_local, element_forces_assemble, predicted_forces_local,
                       reassemble_local)
+from ..element_slots import sync_weights
 from ..linsolve import pair_order, pcg, pcg_pairs, project_row
-from ..stencil_assembly import (assemble_slots, bond_start_local_slots, gather_geometry,
-                                sync_slot_weights)
-from ..stencil_matrix import no_pattern, reassemble_local_slots
+from ..stencil_assembly import assemble_slots, bond_start_local_slots, gather_geometry
+from ..stencil_matrix import S_W, no_pattern, reassemble_local_slots
 from ..stencil_pcg import pcg_stencil
 from .hht import cg_failure
 from .kernels import add_friction_and_applied, hht_rhs, max_displacement2, step_books
@@ -322,7 +322,7 @@ def run_steps(stop_step,
             n_app = nonzero_rows(fappf, app_rows)
         n_work = merge_rows(pushed_idx, n_pushed, app_rows, n_app, wrows)
     if use_stencil:  # the slots' weights follow alive (the pass keeps them after)
-        sync_slot_weights(alive, st_element, st_sf)
+        sync_weights(alive, st_element, st_sf[S_W])
     ct_n = -1  # the candidates constrained in the step before (-1: reset every row)
     lip_keys = np.array([-1, -1, 0])  # the lip list when its nodes were last marked
     step = ist[I_STEP]
