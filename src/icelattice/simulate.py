@@ -41,7 +41,7 @@ from .integrators.hht import HHT, SolverDivergence
 from .model import ForceTerms, Model, State
 from .recording import HISTORY_COLUMNS, Recorder, thermo_line
 from .scene import Scene, refuse_push_into_structure
-from .spectra import dominant_frequency
+from .psd import dominant_frequency
 
 __all__ = ["HISTORY_COLUMNS", "Result", "SimulationDiverged", "initial_state",
            "make_integrator", "simulate", "vibration_summary"]
@@ -341,7 +341,7 @@ def vibration_summary(history: pd.DataFrame, scene: Scene, u_max: float, w_max: 
     """Summary columns of the structure's motion (every run; a rigid one has zeros and a
     NaN structure frequency): max |u| (m) and |w| (m/s) over every step, the dominant
     frequencies (Hz) of the contact force and of the structure displacement (Welch, from
-    the first contact on, mean removed: :func:`icelattice.spectra.dominant_frequency`) and
+    the first contact on, mean removed: :func:`icelattice.psd.dominant_frequency`) and
     max |w| / the ice velocity."""
     t = history["time_s"].to_numpy()
     fn = history["force_normal_N"].to_numpy()

@@ -3,11 +3,11 @@
 A run's force history (``time_s``, ``force_normal_N``, one row every
 ``solver.record_every`` steps) is resampled onto a uniform grid from its first
 contact to its end and reduced to a one-sided power spectral density by
-``scipy.signal.welch`` (Hann segments of ``segment_s`` seconds, half overlap,
-linear trend removed per segment), in N^2/Hz. Per velocity, :func:`spectrum_bands`
-gives the median PSD over the realisations with its 5-95 % band and the median
-force variance ``sigma^2 = integral of the PSD`` (the variance the spectrum
-carries).
+:func:`icelattice.psd.welch` (``scipy.signal.welch``'s estimate: Hann segments of
+``segment_s`` seconds, half overlap, linear trend removed per segment), in N^2/Hz.
+Per velocity, :func:`spectrum_bands` gives the median PSD over the realisations with
+its 5-95 % band and the median force variance ``sigma^2 = integral of the PSD`` (the
+variance the spectrum carries).
 
 Kärnä's random-crushing spectrum (Kärnä & Qu 2006; ISO 19906, A.8.2.6.3)
 
@@ -27,9 +27,11 @@ from typing import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
-from scipy import integrate, optimize, signal
+from scipy import integrate, optimize
 
 from icelattice.parquet_io import read_parquet_checked
+# dominant_frequency: the run summary's estimate, kept importable from here
+from icelattice.psd import dominant_frequency, uniform_record, welch  # noqa: F401
 
 #: Columns of the force-spectra table (``results/force_spectra.parquet``).
 SPECTRA_COLUMNS = ["velocity_m_s", "frequency_Hz", "psd_median_N2_Hz", "psd_p05_N2_Hz",
@@ -55,45 +57,12 @@ def force_psd(time_s, force_N, segment_s: float):
     t, f = t[touching[0]:], f[touching[0]:]
     if t.size < 4:
         return None
-    dt = float(np.median(np.diff(t)))
+    y, dt = uniform_record(t, f)
     if not dt > 0:
         raise ValueError("force history times must increase")
-    grid = t[0] + dt * np.arange(int(math.floor((t[-1] - t[0]) / dt + 1e-9)) + 1)
-    y = np.interp(grid, t, f)
     nperseg = int(min(y.size, max(4, round(segment_s / dt))))
-    freq, psd = signal.welch(y, fs=1.0 / dt, window="hann", nperseg=nperseg,
-                             noverlap=nperseg // 2, detrend="linear", scaling="density")
+    freq, psd = welch(y, 1.0 / dt, nperseg, detrend="linear")
     return freq, psd, dt
-
-
-def dominant_frequency(time_s, y, force_N, segment_s: float) -> float:
-    """Frequency (Hz) of the largest nonzero-frequency peak of the Welch PSD of ``y`` (any
-    unit), from the first sample with ``force_N > 0`` on (the first contact), on the
-    uniform grid and with the segments of :func:`force_psd`, the mean removed; NaN when
-    the record after the first contact is shorter than four samples or flat."""
-    t = np.asarray(time_s, dtype=float)
-    f = np.asarray(force_N, dtype=float)
-    y = np.asarray(y, dtype=float)
-    keep = np.isfinite(t) & np.isfinite(f) & np.isfinite(y)
-    t, f, y = t[keep], f[keep], y[keep]
-    touching = np.flatnonzero(f > 0.0)
-    if touching.size == 0:
-        return float("nan")
-    t, y = t[touching[0]:], y[touching[0]:]
-    if t.size < 4:
-        return float("nan")
-    dt = float(np.median(np.diff(t)))
-    if not dt > 0:
-        return float("nan")
-    grid = t[0] + dt * np.arange(int(math.floor((t[-1] - t[0]) / dt + 1e-9)) + 1)
-    yy = np.interp(grid, t, y)
-    nperseg = int(min(yy.size, max(4, round(segment_s / dt))))
-    freq, psd = signal.welch(yy, fs=1.0 / dt, window="hann", nperseg=nperseg,
-                             noverlap=nperseg // 2, detrend="constant", scaling="density")
-    psd = psd[1:]
-    if psd.size == 0 or not np.any(psd > 0):
-        return float("nan")
-    return float(freq[1:][int(np.argmax(psd))])
 
 
 def spectrum_bands(history_paths_by_velocity: Mapping[float, Sequence[str | os.PathLike]],

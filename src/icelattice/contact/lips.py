@@ -68,6 +68,17 @@ def _joining_element(i, j, adj_ptr, adj, elements):
 
 
 @njit(cache=True)
+def new_known_distances():
+    """An empty typed dict int64 -> float64 (pair key -> contact distance, m).
+
+    Made here, not by ``numba.typed.Dict.empty`` in Python: that compiles the dict's
+    helpers in every process (0.2-0.8 s; numba does not cache them), where this
+    function loads from numba's cache in a few ms.
+    """
+    return Dict.empty(key_type=types.int64, value_type=types.float64)
+
+
+@njit(cache=True)
 def _contact_distance(i, j, r, e, d_free, contact_len, n_nodes, known):
     """Contact distance of pair (i < j), remembered in ``known`` (key i*N + j -> m).
 
@@ -590,7 +601,7 @@ class LipContacts:
         #: needed for a complete list: local additions search every candidate; 0: never)
         self.full_rebuild_every = 0
         # contact distance of every pair ever listed, so it survives rebuilds
-        self.known = Dict.empty(key_type=types.int64, value_type=types.float64)
+        self.known = new_known_distances()
 
     def activate_if_fragmented(self):
         """Search from the start if the sheet already is in pieces (a pre-cracked sheet):
