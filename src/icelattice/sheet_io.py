@@ -80,9 +80,10 @@ def read_sheet(path: str | os.PathLike) -> Sheet:
         raise ValueError(f"sheet file {str(path)!r} has no nodes or no elements")
     if not np.array_equal(nodes["index"].to_numpy(), np.arange(len(nodes))):
         raise ValueError(f"sheet file {str(path)!r}: node indices must be 0..N-1 in order")
-    unknown = set(nodes["role"]) - set(ROLE_NAMES)
-    if unknown:
-        raise ValueError(f"sheet file {str(path)!r}: unknown node role(s) {sorted(unknown)}; "
+    role = pd.Index(ROLE_NAMES).get_indexer(nodes["role"])  # -1: not a role name
+    if np.any(role < 0):
+        unknown = sorted(map(str, set(nodes["role"][role < 0])))
+        raise ValueError(f"sheet file {str(path)!r}: unknown node role(s) {unknown}; "
                          f"allowed {list(ROLE_NAMES)}")
     try:
         ij = elems[["i", "j"]].to_numpy(dtype=np.int64)
@@ -112,7 +113,6 @@ def read_sheet(path: str | os.PathLike) -> Sheet:
             or np.any(values["l0_m"] <= 0) or np.any(values["dl_lim_m"] <= 0):
         raise ValueError(f"sheet file {str(path)!r}: masses, rest lengths and limits must be "
                          f"positive, stiffness and damping non-negative")
-    role = np.array([ROLE_NAMES.index(r) for r in nodes["role"]], dtype=np.int8)
     ext = {}
     for key in ("length_m", "width_m", "spacing_m"):
         if key in meta:
@@ -123,6 +123,7 @@ def read_sheet(path: str | os.PathLike) -> Sheet:
         ext["width_m"] = float(pos[:, 1].max() - pos[:, 1].min())
     if "spacing_m" not in ext:
         ext["spacing_m"] = float(np.mean(values["l0_m"]))
-    return Sheet(positions_m=pos, mass_kg=mass, role=role, elements=ij.astype(np.int32),
+    return Sheet(positions_m=pos, mass_kg=mass, role=role.astype(np.int8),
+                 elements=ij.astype(np.int32),
                  weak=weak, thickness_m=float(meta.get("thickness_m", 1.0)),
                  meta={k: v for k, v in meta.items() if k not in ext}, **values, **ext)
