@@ -10,6 +10,8 @@ by the tests. Everything here knows about Snakemake (wildcards, resources, job p
   and a one-line log), refusing a config whose hash is not the one in the file name;
 - :func:`sample_job`: what a sample job does (a batch's sheets, in a thread of Snakemake's
   own process: no new Python, no imports, ~1.3 s a job less than the command line);
+- :func:`product_job`: what the aggregate, plots, crack-gallery and spectra jobs do (the
+  commands' work, in a thread of Snakemake's process: their imports are paid once);
 - :func:`recover_stale_locks`, :func:`record_run`, :func:`forget_run`: removing the lock
   files a killed (SIGKILL) Snakemake left behind, the one case Snakemake's own options
   do not cover;
@@ -24,6 +26,7 @@ import os
 import shlex
 import socket
 import sys
+import threading
 from typing import Callable, Mapping
 
 from snakemake.exceptions import WorkflowError
@@ -84,6 +87,44 @@ def sample_job(config_path: str, velocity_index: int, first: int, count: int, ou
         write_text_atomic(head + f"failed: {type(exc).__name__}: {exc}\n", log_path)
         raise
     write_text_atomic(head + f"{count} sheets -> {out}\n", log_path)
+
+
+# ---------------------------------------------------------------- study products in-process
+# The jobs at the end of a study (aggregate, plots, crack gallery, spectra) are seconds of
+# work after ~1.5-2 s of a new Python importing pandas, matplotlib and seaborn, and the
+# aggregate -> plots chain runs after the last batch, with nothing beside it. In a thread
+# of Snakemake's process (the profile's force-use-threads) those imports are paid once.
+
+
+_FIGURES = threading.Lock()  # pyplot's figure state is global: one job draws at a time
+
+
+def product_job(what: str, log_path: str, make: Callable[..., list], config_path: str, *args,
+                figures: bool = False, **kwargs) -> None:
+    """Run ``make(config, *args, **kwargs)`` as the job ``what``: ``make`` is a function of
+    :mod:`icelattice.cli_study` or :mod:`icelattice.cli_spectra` that writes a command's
+    outputs and returns the lines the command prints, ``config`` the config file at
+    ``config_path``, loaded. Those lines and the job's time go to ``log_path``; an error is
+    logged and raised (the job fails). ``figures``: the job draws with matplotlib (Agg), so
+    it holds the figure lock while it runs.
+    """
+    import time
+
+    from icelattice.config import load_config
+
+    t0 = time.perf_counter()
+    try:
+        cfg = load_config(config_path)
+        if figures:
+            with _FIGURES:
+                lines = make(cfg, *args, **kwargs)
+        else:
+            lines = make(cfg, *args, **kwargs)
+    except Exception as exc:
+        write_text_atomic(f"{what}: failed: {type(exc).__name__}: {exc}\n", log_path)
+        raise
+    lines = list(lines) + [f"{what}: {time.perf_counter() - t0:.2f} s in Snakemake's process"]
+    write_text_atomic("".join(f"{line}\n" for line in lines), log_path)
 
 
 # ---------------------------------------------------------------- a killed Snakemake's locks

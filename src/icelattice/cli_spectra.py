@@ -19,15 +19,16 @@ def add_spectra_command(subparsers) -> None:
     p.set_defaults(func=cmd_spectra)
 
 
-def cmd_spectra(args: argparse.Namespace) -> int:
-    """Bad input (config, summary, histories, nothing to fit) is a ValueError: one line, exit 2."""
+def write_force_spectra(cfg: dict, summary_path, out, plot=None) -> list[str]:
+    """What ``icelattice spectra`` does, once the config is loaded: the force spectra table
+    ``out`` (and the figure ``plot``) from the study summary at ``summary_path``. Returns the
+    lines the command prints. Bad input (summary, histories, nothing to fit) is a ValueError."""
     from icelattice import spectra, study
     from icelattice.atomic_io import stamp_png
     from icelattice.cli_study import _provenance
     from icelattice.parquet_io import read_parquet_checked, write_parquet_atomic
 
-    cfg = load_config(args.config, args.overrides)
-    summary_path = Path(args.summary)
+    summary_path = Path(summary_path)
     summary = read_parquet_checked(summary_path, study.SUMMARY_REQUIRED + ("run_dir",))
     # run folders are stored relative to the study tables' folder
     summary["run_dir"] = [str(summary_path.parent / d) for d in summary["run_dir"]]
@@ -36,15 +37,22 @@ def cmd_spectra(args: argparse.Namespace) -> int:
     bands = spectra.add_karna(bands, fit)
     meta = _provenance(cfg) | {"table": "force_spectra",
                                "karna_fit": {k: float(v) for k, v in fit.items()}}
-    write_parquet_atomic(bands, Path(args.out), meta)
-    if args.plot:
+    write_parquet_atomic(bands, Path(out), meta)
+    if plot:
         from icelattice.spectra_plots import plot_force_spectra
 
         meta.pop("config")
-        stamp_png(plot_force_spectra(bands, fit, args.plot), meta)
+        stamp_png(plot_force_spectra(bands, fit, plot), meta)
     dom = bands.groupby("velocity_m_s")["dominant_frequency_Hz"].first()
-    print(f"icelattice spectra: Kärnä fit b = {fit['b']:.4g} s (m/s)^0.6, K_s = {fit['K_s']:.4g}, "
-          f"rms misfit {fit['rms_log10']:.3f} decades over {fit['n_points']} points "
-          f"(f <= {fit['f_max_Hz']:.3g} Hz); dominant frequency "
-          + ", ".join(f"{v:g} m/s: {f:.3g} Hz" for v, f in dom.items()), file=sys.stderr)
+    return [f"icelattice spectra: Kärnä fit b = {fit['b']:.4g} s (m/s)^0.6, K_s = {fit['K_s']:.4g}, "
+            f"rms misfit {fit['rms_log10']:.3f} decades over {fit['n_points']} points "
+            f"(f <= {fit['f_max_Hz']:.3g} Hz); dominant frequency "
+            + ", ".join(f"{v:g} m/s: {f:.3g} Hz" for v, f in dom.items())]
+
+
+def cmd_spectra(args: argparse.Namespace) -> int:
+    """Bad input (config, summary, histories, nothing to fit) is a ValueError: one line, exit 2."""
+    cfg = load_config(args.config, args.overrides)
+    for line in write_force_spectra(cfg, args.summary, args.out, args.plot):
+        print(line, file=sys.stderr)
     return 0

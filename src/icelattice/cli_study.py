@@ -138,17 +138,18 @@ def _batch_summary_paths(batch_dirs) -> list[Path]:
             for d in batch_dirs]
 
 
-def cmd_aggregate(args: argparse.Namespace) -> int:
-    """``icelattice aggregate``: write summary, statistics and history bands; return the exit code."""
+def write_study_tables(cfg: dict, batch_summaries, out_dir) -> list[str]:
+    """What ``icelattice aggregate`` does, once the config is loaded: join the batch summaries
+    (run folders or their summary.parquet files) into the study tables in ``out_dir``
+    (:data:`icelattice.study.STUDY_TABLES`). Returns the lines the command prints.
+    Bad input raises ConfigError or ValueError."""
     from icelattice import study
     from icelattice.parquet_io import write_parquet_atomic
 
-    # bad input (ConfigError, ValueError): one line, exit 2, from icelattice.cli.main
-    cfg = load_config(args.config, args.overrides)
-    out_dir = Path(args.out_dir)
+    out_dir = Path(out_dir)
     st = cfg["study"]
     adaptive = st["target_ci_halfwidth_N"] is not None  # each velocity ran its own number
-    paths = _batch_summary_paths(args.batch_dirs)
+    paths = _batch_summary_paths(batch_summaries)
     _check_batches_ran_this_config(cfg, paths)
     summary = study.aggregate(paths,
                               expected_realisations=None if adaptive else st["realisations"],
@@ -166,51 +167,76 @@ def cmd_aggregate(args: argparse.Namespace) -> int:
     for name, df in (("summary", summary), ("statistics", stats), ("history_bands", bands)):
         write_parquet_atomic(df, out_dir / study.STUDY_TABLES[name], meta | {"table": name})
     failed = summary[summary["status"] != "ok"]
-    print(f"icelattice aggregate: {n['summary']} realisations at {n['statistics']} velocities "
-          f"({len(failed)} failed, left out of the statistics) -> {out_dir}", file=sys.stderr)
-    for r in failed.itertuples(index=False):
-        print(f"  v={r.velocity_m_s:g} m/s realisation {r.realisation}: {r.status}: {getattr(r, 'reason', '')}",
-              file=sys.stderr)
+    lines = [f"icelattice aggregate: {n['summary']} realisations at {n['statistics']} velocities "
+             f"({len(failed)} failed, left out of the statistics) -> {out_dir}"]
+    lines += [f"  v={r.velocity_m_s:g} m/s realisation {r.realisation}: {r.status}: "
+              f"{getattr(r, 'reason', '')}" for r in failed.itertuples(index=False)]
+    return lines
+
+
+def write_study_plots(cfg: dict, results, out, *, sheets=None, plots=None) -> list[str]:
+    """What ``icelattice study-plots`` does, once the config is loaded: the study's PNGs
+    (:func:`icelattice.study_plots.make_study_plots`), each stamped with the provenance.
+    Returns the lines the command prints; RuntimeError when there is nothing to plot."""
+    from icelattice.study_plots import make_study_plots
+
+    paths = make_study_plots(cfg, results, out, sheets_dir=sheets, plots=plots)
+    meta = _provenance(cfg)
+    meta.pop("config")
+    for p in paths:
+        stamp_png(p, meta)
+    return [f"icelattice study-plots: wrote {len(paths)} plots -> {out}"]
+
+
+def write_crack_gallery(cfg: dict, batch_summaries, sheets, out) -> list[str]:
+    """What ``icelattice crack-gallery`` does, once the config is loaded: the gallery PNG of
+    realisation 0 of each velocity from the batch summaries that hold it (run folders are
+    taken relative to the current folder). Returns the lines the command prints;
+    RuntimeError when the gallery cannot be drawn."""
+    from icelattice import study
+    from icelattice.study_plots import make_crack_gallery
+
+    paths = [p.resolve() for p in _batch_summary_paths(batch_summaries)]
+    _check_batches_ran_this_config(cfg, paths)
+    summary = study.aggregate(paths, velocities_m_s=cfg["study"]["velocities_m_s"])
+    path = make_crack_gallery(cfg, summary, Path.cwd(), sheets, out)
+    meta = _provenance(cfg)
+    meta.pop("config")
+    stamp_png(path, meta)
+    return [f"icelattice crack-gallery: {len(summary['velocity_m_s'].unique())} velocities -> {path}"]
+
+
+def _print(lines) -> int:
+    for line in lines:
+        print(line, file=sys.stderr)
     return 0
+
+
+def cmd_aggregate(args: argparse.Namespace) -> int:
+    """``icelattice aggregate``: write summary, statistics and history bands; return the exit code."""
+    # bad input (ConfigError, ValueError): one line, exit 2, from icelattice.cli.main
+    return _print(write_study_tables(load_config(args.config, args.overrides), args.batch_dirs,
+                                     args.out_dir))
 
 
 def cmd_study_plots(args: argparse.Namespace) -> int:
     """``icelattice study-plots``: write the study's PNGs; return the exit code."""
-    from icelattice.study_plots import make_study_plots
-
     cfg = load_config(args.config, args.overrides)  # bad input: one line from icelattice.cli.main
     try:
-        paths = make_study_plots(cfg, args.results, args.out, sheets_dir=args.sheets, plots=args.plots)
-        meta = _provenance(cfg)
-        meta.pop("config")
-        for p in paths:
-            stamp_png(p, meta)
+        return _print(write_study_plots(cfg, args.results, args.out, sheets=args.sheets,
+                                        plots=args.plots))
     except RuntimeError as exc:  # e.g. nothing to plot
         return fail("study-plots", exc)
-    print(f"icelattice study-plots: wrote {len(paths)} plots -> {args.out}", file=sys.stderr)
-    return 0
 
 
 def cmd_crack_gallery(args: argparse.Namespace) -> int:
     """``icelattice crack-gallery``: write the gallery PNG from batch summaries; return the exit code."""
-    from icelattice import study
-    from icelattice.study_plots import make_crack_gallery
-
     # bad input (ConfigError, ValueError): one line, exit 2, from icelattice.cli.main
     cfg = load_config(args.config, args.overrides)
-    paths = [p.resolve() for p in _batch_summary_paths(args.batch_dirs)]
-    _check_batches_ran_this_config(cfg, paths)
-    summary = study.aggregate(paths, velocities_m_s=cfg["study"]["velocities_m_s"])
     try:
-        path = make_crack_gallery(cfg, summary, Path.cwd(), args.sheets, args.out)
-        meta = _provenance(cfg)
-        meta.pop("config")
-        stamp_png(path, meta)
+        return _print(write_crack_gallery(cfg, args.batch_dirs, args.sheets, args.out))
     except RuntimeError as exc:
         return fail("crack-gallery", exc)
-    print(f"icelattice crack-gallery: {len(summary['velocity_m_s'].unique())} velocities -> {path}",
-          file=sys.stderr)
-    return 0
 
 
 def main(argv=None) -> int:

@@ -18,10 +18,9 @@ if STUDY["target_ci_halfwidth_N"] is None:
         benchmark:
             "results/benchmarks/aggregate.tsv"
         threads: 1
-        conda:
-            "../envs/icelattice.yaml"
         resources:
             mem_mb=4000,
             runtime=30,
-        shell:
-            "icelattice aggregate --config {input.cfg} --out-dir results {input.runs} > {log} 2>&1"
+        # `icelattice aggregate`'s work, in a thread of Snakemake's process (product_job)
+        run:
+            icejobs.product_job("aggregate", log[0], write_study_tables, input.cfg, input.runs, RESULTS)

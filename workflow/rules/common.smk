@@ -30,6 +30,8 @@ sys.path.insert(0, os.path.normpath(os.path.join(workflow.current_basedir, "..")
 import icelattice_jobs as icejobs
 
 from icelattice import study as icestudy
+from icelattice.cli_spectra import write_force_spectra
+from icelattice.cli_study import write_crack_gallery, write_study_plots, write_study_tables
 from icelattice.config import config_hash, physics_config, resolve_config, run_numbers_config
 from icelattice.provenance import code_fingerprint
 from icelattice.scene import end_time
@@ -293,6 +295,15 @@ def write_precision_decision(input, output, log, wildcards, params):
     write_text_atomic(json.dumps(d, indent=1) + "\n", output[0])
     with open(log[0], "w") as fh:
         print(json.dumps(d), file=fh)
+
+
+def listed_batch_summaries(list_files):
+    """The batch summaries named in precision_final's lists, one path per line."""
+    paths = []
+    for f in list_files:
+        with open(f) as fh:
+            paths += [line.strip() for line in fh if line.strip()]
+    return paths
 
 
 def write_precision_list(input, output, log, wildcards):

@@ -41,21 +41,19 @@ rule plots:
             labels={"figure": "convergence"},
         ),
     params:
-        plots=" ".join(icestudy.DISTRIBUTION_PLOTS),  # all but the gallery (rule crack_gallery)
+        plots=list(icestudy.DISTRIBUTION_PLOTS),  # all but the gallery (rule crack_gallery)
     log:
         "results/logs/plots.log",
     benchmark:
         "results/benchmarks/plots.tsv"
     threads: 1
-    conda:
-        "../envs/icelattice.yaml"
     resources:
         mem_mb=4000,
         runtime=30,
-    shell:
-        "export MPLBACKEND=Agg; "
-        "icelattice study-plots --config {input.cfg} --results results --out results/plots "
-        "--plots {params.plots} > {log} 2>&1"
+    # `icelattice study-plots`' work, in a thread of Snakemake's process (product_job)
+    run:
+        icejobs.product_job("plots", log[0], write_study_plots, input.cfg, RESULTS,
+                            f"{RESULTS}/plots", plots=params.plots, figures=True)
 
 
 rule crack_gallery:
@@ -77,12 +75,10 @@ rule crack_gallery:
     benchmark:
         "results/benchmarks/crack_gallery.tsv"
     threads: 1
-    conda:
-        "../envs/icelattice.yaml"
     resources:
         mem_mb=4000,
         runtime=30,
-    shell:
-        "export MPLBACKEND=Agg; "
-        "icelattice crack-gallery --config {input.cfg} --sheets results/sheets "
-        "--out {output.crack_patterns} {input.runs} > {log} 2>&1"
+    # `icelattice crack-gallery`'s work, in a thread of Snakemake's process (product_job)
+    run:
+        icejobs.product_job("crack_gallery", log[0], write_crack_gallery, input.cfg, input.runs,
+                            f"{RESULTS}/sheets", output.crack_patterns, figures=True)

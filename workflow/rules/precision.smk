@@ -57,10 +57,10 @@ if PRECISION_TARGET is not None:
         benchmark:
             "results/benchmarks/aggregate.tsv"
         threads: 1
-        conda:
-            "../envs/icelattice.yaml"
         resources:
             mem_mb=4000,
             runtime=30,
-        shell:
-            "icelattice aggregate --config {input.cfg} --out-dir results $(cat {input.lists}) > {log} 2>&1"
+        # `icelattice aggregate`'s work, in a thread of Snakemake's process (product_job)
+        run:
+            icejobs.product_job("aggregate", log[0], write_study_tables, input.cfg,
+                                listed_batch_summaries(input.lists), RESULTS)

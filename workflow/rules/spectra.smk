@@ -23,12 +23,10 @@ rule spectra:
     benchmark:
         "results/benchmarks/spectra.tsv"
     threads: 1
-    conda:
-        "../envs/icelattice.yaml"
     resources:
         mem_mb=4000,
         runtime=30,
-    shell:
-        "export MPLBACKEND=Agg; "
-        "icelattice spectra --config {input.cfg} --summary {input.summary} --out {output.table} "
-        "--plot {output.plot} > {log} 2>&1"
+    # `icelattice spectra`' work, in a thread of Snakemake's process (product_job)
+    run:
+        icejobs.product_job("spectra", log[0], write_force_spectra, input.cfg, input.summary,
+                            output.table, output.plot, figures=True)
