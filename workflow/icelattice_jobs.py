@@ -105,25 +105,34 @@ def product_job(what: str, log_path: str, make: Callable[..., list], config_path
     :mod:`icelattice.cli_study` or :mod:`icelattice.cli_spectra` that writes a command's
     outputs and returns the lines the command prints, ``config`` the config file at
     ``config_path``, loaded. Those lines and the job's time go to ``log_path``; an error is
-    logged and raised (the job fails). ``figures``: the job draws with matplotlib (Agg), so
-    it holds the figure lock while it runs.
+    logged and raised (the job fails). ``figures``: the job draws with matplotlib (Agg):
+    ``make`` gets ``drawing=``, the figure lock, to hold while it draws.
     """
+    import contextlib
     import time
 
     from icelattice.config import load_config
 
+    waited = 0.0
+
+    @contextlib.contextmanager
+    def drawing():
+        nonlocal waited
+        t = time.perf_counter()
+        with _FIGURES:
+            waited += time.perf_counter() - t
+            yield
+
     t0 = time.perf_counter()
     try:
         cfg = load_config(config_path)
-        if figures:
-            with _FIGURES:
-                lines = make(cfg, *args, **kwargs)
-        else:
-            lines = make(cfg, *args, **kwargs)
+        lines = make(cfg, *args, **({"drawing": drawing()} if figures else {}), **kwargs)
     except Exception as exc:
         write_text_atomic(f"{what}: failed: {type(exc).__name__}: {exc}\n", log_path)
         raise
-    lines = list(lines) + [f"{what}: {time.perf_counter() - t0:.2f} s in Snakemake's process"]
+    took = f"{what}: {time.perf_counter() - t0:.2f} s in Snakemake's process"
+    lines = list(lines) + [took + (f", {waited:.2f} s of it waiting for another job's drawing"
+                                   if waited >= 0.005 else "")]
     write_text_atomic("".join(f"{line}\n" for line in lines), log_path)
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
@@ -19,10 +20,13 @@ def add_spectra_command(subparsers) -> None:
     p.set_defaults(func=cmd_spectra)
 
 
-def write_force_spectra(cfg: dict, summary_path, out, plot=None) -> list[str]:
+def write_force_spectra(cfg: dict, summary_path, out, plot=None, *,
+                        drawing=contextlib.nullcontext()) -> list[str]:
     """What ``icelattice spectra`` does, once the config is loaded: the force spectra table
     ``out`` (and the figure ``plot``) from the study summary at ``summary_path``. Returns the
-    lines the command prints. Bad input (summary, histories, nothing to fit) is a ValueError."""
+    lines the command prints. Bad input (summary, histories, nothing to fit) is a ValueError.
+    ``drawing``: a context manager held while the figure is drawn (the workflow's in-process
+    jobs pass a lock: pyplot's figure state is global)."""
     from icelattice import spectra, study
     from icelattice.atomic_io import stamp_png
     from icelattice.cli_study import _provenance
@@ -42,7 +46,9 @@ def write_force_spectra(cfg: dict, summary_path, out, plot=None) -> list[str]:
         from icelattice.spectra_plots import plot_force_spectra
 
         meta.pop("config")
-        stamp_png(plot_force_spectra(bands, fit, plot), meta)
+        with drawing:
+            path = plot_force_spectra(bands, fit, plot)
+        stamp_png(path, meta)
     dom = bands.groupby("velocity_m_s")["dominant_frequency_Hz"].first()
     return [f"icelattice spectra: Kärnä fit b = {fit['b']:.4g} s (m/s)^0.6, K_s = {fit['K_s']:.4g}, "
             f"rms misfit {fit['rms_log10']:.3f} decades over {fit['n_points']} points "

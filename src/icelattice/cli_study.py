@@ -21,6 +21,7 @@ sets ``func`` to a function of the parsed namespace returning the exit code.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -174,13 +175,17 @@ def write_study_tables(cfg: dict, batch_summaries, out_dir) -> list[str]:
     return lines
 
 
-def write_study_plots(cfg: dict, results, out, *, sheets=None, plots=None) -> list[str]:
+def write_study_plots(cfg: dict, results, out, *, sheets=None, plots=None,
+                      drawing=contextlib.nullcontext()) -> list[str]:
     """What ``icelattice study-plots`` does, once the config is loaded: the study's PNGs
     (:func:`icelattice.study_plots.make_study_plots`), each stamped with the provenance.
-    Returns the lines the command prints; RuntimeError when there is nothing to plot."""
+    Returns the lines the command prints; RuntimeError when there is nothing to plot.
+    ``drawing``: a context manager held while the figures are drawn (the workflow's
+    in-process jobs pass a lock: pyplot's figure state is global)."""
     from icelattice.study_plots import make_study_plots
 
-    paths = make_study_plots(cfg, results, out, sheets_dir=sheets, plots=plots)
+    with drawing:
+        paths = make_study_plots(cfg, results, out, sheets_dir=sheets, plots=plots)
     meta = _provenance(cfg)
     meta.pop("config")
     for p in paths:
@@ -188,18 +193,21 @@ def write_study_plots(cfg: dict, results, out, *, sheets=None, plots=None) -> li
     return [f"icelattice study-plots: wrote {len(paths)} plots -> {out}"]
 
 
-def write_crack_gallery(cfg: dict, batch_summaries, sheets, out) -> list[str]:
+def write_crack_gallery(cfg: dict, batch_summaries, sheets, out, *,
+                        drawing=contextlib.nullcontext()) -> list[str]:
     """What ``icelattice crack-gallery`` does, once the config is loaded: the gallery PNG of
     realisation 0 of each velocity from the batch summaries that hold it (run folders are
     taken relative to the current folder). Returns the lines the command prints;
-    RuntimeError when the gallery cannot be drawn."""
+    RuntimeError when the gallery cannot be drawn. ``drawing``: as
+    :func:`write_study_plots`'."""
     from icelattice import study
     from icelattice.study_plots import make_crack_gallery
 
     paths = [p.resolve() for p in _batch_summary_paths(batch_summaries)]
     _check_batches_ran_this_config(cfg, paths)
     summary = study.aggregate(paths, velocities_m_s=cfg["study"]["velocities_m_s"])
-    path = make_crack_gallery(cfg, summary, Path.cwd(), sheets, out)
+    with drawing:
+        path = make_crack_gallery(cfg, summary, Path.cwd(), sheets, out)
     meta = _provenance(cfg)
     meta.pop("config")
     stamp_png(path, meta)

@@ -11,5 +11,5 @@ printshellcmds: true
 show-failed-logs: true           # print a failed job's log (results/logs/...)
 keep-going: true                 # finish the other batches when one job fails
 rerun-incomplete: true           # redo a job an interrupted run left half-done
-force-use-threads: true          # run: jobs (the configs) in a thread, not a new Snakemake (2.3 s)
+force-use-threads: true          # run: jobs (configs, samples, tables, plots) in a thread, not a new Snakemake (2.3 s)
 rerun-triggers: [mtime, params, input, code]

@@ -16,7 +16,7 @@ keep-going: true
 rerun-incomplete: true
 printshellcmds: true
 show-failed-logs: true
-force-use-threads: true          # the submit host's run: jobs (the configs) in a thread, not a new Snakemake
+force-use-threads: true          # the submit host's run: jobs (configs, samples, tables, plots) in a thread, not a new Snakemake
 rerun-triggers: [mtime, params, input, code]
 
 # Resources of every job unless its rule or set-resources says otherwise.
