@@ -7,12 +7,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .contact.structure import Structure, make_structure
 from .material import regular_stiffness
 from .sheet import ROLE_FACE, ROLE_PUSHED, Sheet
+
+# contact.structure (its kernels, numba) is imported where a scene is built: the workflow's
+# Snakefile reads end_time from here while it parses, and importing numba is 0.25 s of that
+if TYPE_CHECKING:
+    from .contact.structure import Structure
 
 
 @dataclass
@@ -92,6 +97,8 @@ def structure_for_sheet(config: dict, sheet: Sheet) -> Structure:
         face = sheet.positions_m[sheet.positions_m[:, 0] >= sheet.positions_m[:, 0].max() - 1e-9]
     y0 = float(sheet.positions_m[:, 1].min())
     yc = 0.5 * sheet.width_m if st["center_y_m"] is None else st["center_y_m"]
+    from .contact.structure import make_structure  # numba: not at import (see above)
+
     return make_structure(st["kind"], face_x_m=float(face[:, 0].max()), width_m=sheet.width_m,
                           gap_m=lo["gap_m"], structure_width_m=st["width_m"],
                           center_y_m=y0 + yc, angle_deg=st["angle_deg"],
