@@ -172,9 +172,95 @@ def _workflow_imports() -> str:
 def test_the_workflow_parses_without_the_solver_or_scipy_signal():
     # Snakemake parses the Snakefile before it starts any job, on one core: the modules
     # the rule files and the workflow's helpers import are that serial start-up
+    # (numba: icelattice.scene imports contact.structure's kernels where a scene is built)
     heavy = ("scipy.signal", "scipy.stats", "scipy.spatial", "icelattice.run",
-             "icelattice.simulate", "icelattice.integrators", "matplotlib", "seaborn", "sklearn")
+             "icelattice.simulate", "icelattice.integrators", "matplotlib", "seaborn", "sklearn",
+             "numba")
     assert _heavy_modules_loaded(_workflow_imports(), heavy) == []
+
+
+def _icelattice_jobs():
+    sys.path.insert(0, str(REPO / "workflow"))
+    try:
+        import icelattice_jobs
+    finally:
+        sys.path.remove(str(REPO / "workflow"))
+    return icelattice_jobs
+
+
+def test_a_product_job_logs_the_commands_lines_or_its_error(tmp_path):
+    # the aggregate, plots, gallery and spectra rules run their command's work through
+    # product_job in Snakemake's process: the config loaded, the lines logged with the time
+    jobs = _icelattice_jobs()
+    log = tmp_path / "job.log"
+    seen = {}
+
+    def make(cfg, where, *, flag):
+        seen.update(cfg=cfg, where=where, flag=flag)
+        return ["first line", "second line"]
+
+    jobs.product_job("demo", str(log), make, str(SMOKE), "here", flag=3)
+    assert seen == {"cfg": load_config(SMOKE), "where": "here", "flag": 3}
+    lines = log.read_text().splitlines()
+    assert lines[:2] == ["first line", "second line"]
+    assert re.fullmatch(r"demo: \d+\.\d\d s in Snakemake's process", lines[2]), lines[2]
+
+    def broken(cfg):
+        raise ValueError("nothing to plot")
+
+    with pytest.raises(ValueError, match="nothing to plot"):
+        jobs.product_job("demo", str(log), broken, str(SMOKE))
+    assert log.read_text() == "demo: failed: ValueError: nothing to plot\n"
+    with pytest.raises(Exception):  # a config that does not load fails the job the same way
+        jobs.product_job("demo", str(log), make, str(tmp_path / "missing.yaml"), "x", flag=0)
+    assert log.read_text().startswith("demo: failed: ")
+
+
+def test_drawing_product_jobs_take_turns(tmp_path):
+    # pyplot's figure state is global: two drawing jobs in threads of one process draw one
+    # after the other, and the second says how long it waited
+    import threading
+    import time
+
+    jobs = _icelattice_jobs()
+    inside, overlaps = [], []
+
+    def draw(cfg, *, drawing):
+        with drawing:
+            inside.append(1)
+            overlaps.append(len(inside))
+            time.sleep(0.2)
+            inside.pop()
+        return []
+
+    logs = [tmp_path / f"j{k}.log" for k in range(2)]
+    threads = [threading.Thread(target=jobs.product_job, args=(f"j{k}", str(logs[k]), draw,
+                                                                str(SMOKE)),
+                                kwargs={"figures": True}) for k in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert overlaps == [1, 1]
+    waits = [re.search(r"(\d+\.\d\d) s of it waiting", p.read_text()) for p in logs]
+    assert sum(w is not None for w in waits) == 1  # the one that came second
+    assert float(next(w for w in waits if w).group(1)) >= 0.1
+
+
+def test_idle_timers_are_cancelled_at_the_end_of_a_run():
+    # Snakemake's scheduler leaves a non-daemon 1 s threading.Timer that Python waits for
+    # at exit; onsuccess cancels it (and the function it would have called never runs)
+    import threading
+    import time
+
+    jobs = _icelattice_jobs()
+    fired = []
+    timer = threading.Timer(30.0, lambda: fired.append(1))
+    timer.start()
+    t0 = time.perf_counter()
+    assert jobs.cancel_idle_timers() >= 1
+    timer.join(5.0)
+    assert not timer.is_alive() and time.perf_counter() - t0 < 5.0 and fired == []
 
 
 def test_a_workflow_sample_job_writes_what_icelattice_sample_writes(tmp_path):

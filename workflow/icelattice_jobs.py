@@ -212,6 +212,20 @@ def forget_run() -> None:
         os.remove(RUN_RECORD)
 
 
+def cancel_idle_timers() -> int:
+    """Cancel the process's pending ``threading.Timer`` threads (onsuccess); returns how many.
+
+    While jobs run, Snakemake's scheduler starts a 1 s ``threading.Timer`` to look again
+    (its ``--max-jobs-per-timespan`` limiter); a timer is not a daemon thread, so Python
+    waits for the last one at exit: up to 1 s after the study is done (measured 1.0 s
+    after the in-process plots job). After a successful run there is nothing for it to wake.
+    """
+    timers = [t for t in threading.enumerate() if isinstance(t, threading.Timer) and t.is_alive()]
+    for t in timers:
+        t.cancel()
+    return len(timers)
+
+
 # ---------------------------------------------------------------- the trade-off study's jobs
 
 

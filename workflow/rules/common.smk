@@ -52,6 +52,7 @@ onstart:
 
 onsuccess:
     icejobs.forget_run()
+    icejobs.cancel_idle_timers()
 
 
 CFG = icejobs.resolve_or_exit(resolve_config, config)
