@@ -75,6 +75,26 @@ def uniform_record(time_s, y):
     return np.interp(grid, t, y), dt
 
 
+def from_first_contact(time_s, y, force_N):
+    """``(time_s, y)`` from the first sample with ``force_N > 0`` on (the first contact),
+    the samples where any of the three is not finite dropped; None when fewer than four
+    samples are left. ``time_s``, ``y``, ``force_N``: (n,) arrays."""
+    t = np.asarray(time_s, dtype=float)
+    f = np.asarray(force_N, dtype=float)
+    y = np.asarray(y, dtype=float)
+    keep = np.isfinite(t) & np.isfinite(f) & np.isfinite(y)
+    t, f, y = t[keep], f[keep], y[keep]
+    touching = np.flatnonzero(f > 0.0)
+    if touching.size == 0 or t.size - touching[0] < 4:
+        return None
+    return t[touching[0]:], y[touching[0]:]
+
+
+def segment_samples(n: int, segment_s: float, dt: float) -> int:
+    """Welch segment length in samples: ``segment_s / dt``, at least 4, at most the record's n."""
+    return int(min(n, max(4, round(segment_s / dt))))
+
+
 def dominant_frequency(time_s, y, force_N, segment_s: float) -> float:
     """Frequency (Hz) of the largest nonzero-frequency peak of the Welch PSD of ``y`` (any
     unit), from the first sample with ``force_N > 0`` on (the first contact), on the
@@ -84,22 +104,13 @@ def dominant_frequency(time_s, y, force_N, segment_s: float) -> float:
 
     ``time_s``, ``y``, ``force_N``: (n,) arrays; samples where any is not finite are dropped.
     """
-    t = np.asarray(time_s, dtype=float)
-    f = np.asarray(force_N, dtype=float)
-    y = np.asarray(y, dtype=float)
-    keep = np.isfinite(t) & np.isfinite(f) & np.isfinite(y)
-    t, f, y = t[keep], f[keep], y[keep]
-    touching = np.flatnonzero(f > 0.0)
-    if touching.size == 0:
+    record = from_first_contact(time_s, y, force_N)
+    if record is None:
         return float("nan")
-    t, y = t[touching[0]:], y[touching[0]:]
-    if t.size < 4:
-        return float("nan")
-    yy, dt = uniform_record(t, y)
+    yy, dt = uniform_record(*record)
     if not dt > 0:
         return float("nan")
-    nperseg = int(min(yy.size, max(4, round(segment_s / dt))))
-    freq, psd = welch(yy, 1.0 / dt, nperseg, detrend="constant")
+    freq, psd = welch(yy, 1.0 / dt, segment_samples(yy.size, segment_s, dt), detrend="constant")
     psd = psd[1:]
     if psd.size == 0 or not np.any(psd > 0):
         return float("nan")

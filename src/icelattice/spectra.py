@@ -31,7 +31,8 @@ from scipy import integrate, optimize
 
 from icelattice.parquet_io import read_parquet_checked
 # dominant_frequency: the run summary's estimate, kept importable from here
-from icelattice.psd import dominant_frequency, uniform_record, welch  # noqa: F401
+from icelattice.psd import (dominant_frequency, from_first_contact,  # noqa: F401
+                            segment_samples, uniform_record, welch)
 
 #: Columns of the force-spectra table (``results/force_spectra.parquet``).
 SPECTRA_COLUMNS = ["velocity_m_s", "frequency_Hz", "psd_median_N2_Hz", "psd_p05_N2_Hz",
@@ -47,21 +48,13 @@ def force_psd(time_s, force_N, segment_s: float):
     after the first contact is shorter than four samples. The segment is cut to
     the record's length when the record is shorter than ``segment_s``.
     """
-    t = np.asarray(time_s, dtype=float)
-    f = np.asarray(force_N, dtype=float)
-    keep = np.isfinite(t) & np.isfinite(f)
-    t, f = t[keep], f[keep]
-    touching = np.flatnonzero(f > 0.0)
-    if touching.size == 0:
+    record = from_first_contact(time_s, force_N, force_N)
+    if record is None:
         return None
-    t, f = t[touching[0]:], f[touching[0]:]
-    if t.size < 4:
-        return None
-    y, dt = uniform_record(t, f)
+    y, dt = uniform_record(*record)
     if not dt > 0:
         raise ValueError("force history times must increase")
-    nperseg = int(min(y.size, max(4, round(segment_s / dt))))
-    freq, psd = welch(y, 1.0 / dt, nperseg, detrend="linear")
+    freq, psd = welch(y, 1.0 / dt, segment_samples(y.size, segment_s, dt), detrend="linear")
     return freq, psd, dt
 
 
