@@ -13,7 +13,8 @@ for the two dominant frequencies of its run summaries (:func:`dominant_frequency
 
 :func:`dominant_frequency` is the run summary's ``force_frequency_Hz`` and
 ``structure_frequency_Hz``; :func:`icelattice.spectra.force_psd` builds the study's
-force spectra on the same :func:`uniform_record` and :func:`welch`.
+force spectra on the same record (:func:`from_first_contact`, :func:`uniform_record`,
+:func:`segment_samples`) and :func:`welch`.
 """
 from __future__ import annotations
 
