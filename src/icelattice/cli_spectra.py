@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import sys
 from pathlib import Path
 
 from icelattice.cli_common import config_args
@@ -58,7 +57,7 @@ def write_force_spectra(cfg: dict, summary_path, out, plot=None, *,
 
 def cmd_spectra(args: argparse.Namespace) -> int:
     """Bad input (config, summary, histories, nothing to fit) is a ValueError: one line, exit 2."""
+    from icelattice.cli_study import _print
+
     cfg = load_config(args.config, args.overrides)
-    for line in write_force_spectra(cfg, args.summary, args.out, args.plot):
-        print(line, file=sys.stderr)
-    return 0
+    return _print(write_force_spectra(cfg, args.summary, args.out, args.plot))
